@@ -1,0 +1,279 @@
+"""Read mission files as ground stations write them: QGroundControl ``.plan`` and ``QGC WPL 110``.
+
+Both are turned into :class:`PlanItem` rows — the fields of a MAVLink ``MISSION_ITEM_INT`` —
+grouped by mission type (mission, fence, rally), ready for the mission upload protocol.
+
+- ``.plan`` (JSON): ``mission.items[]`` SimpleItems (``command``, ``frame``, seven ``params`` with
+  ``null`` for NaN), ``geoFence.circles[]`` / ``geoFence.polygons[]`` (``inclusion`` false →
+  exclusion: MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION 5004 / POLYGON_VERTEX_EXCLUSION 5002, true → 5003 /
+  5001) and ``rallyPoints.points[]`` (MAV_CMD_NAV_RALLY_POINT 5100). ComplexItems (surveys) are
+  refused with a clear error: they need QGroundControl's own expansion.
+- ``QGC WPL 110`` (text): twelve tab/space separated columns per line,
+  ``seq current frame command p1 p2 p3 p4 lat lon alt autocontinue``; ``#`` lines are comments.
+
+Every error names the file and the line or JSON path of the offending field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+MISSION_TYPE_MISSION = 0
+MISSION_TYPE_FENCE = 1
+MISSION_TYPE_RALLY = 2
+
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_CMD_FENCE_POLYGON_INCLUSION = 5001
+MAV_CMD_FENCE_POLYGON_EXCLUSION = 5002
+MAV_CMD_FENCE_CIRCLE_INCLUSION = 5003
+MAV_CMD_FENCE_CIRCLE_EXCLUSION = 5004
+MAV_CMD_RALLY_POINT = 5100
+
+# Commands whose x/y are latitude/longitude and therefore travel as degrees × 1e7.
+_POSITIONAL_COMMANDS = frozenset(
+    {16, 17, 18, 19, 21, 22, 31, 5001, 5002, 5003, 5004, 5100}
+)
+
+
+class MissionFileError(ValueError):
+    """A mission file is malformed; the message names the file and the field or line."""
+
+
+@dataclass(frozen=True, slots=True)
+class PlanItem:
+    """One mission item, with the meaning of MAVLink ``MISSION_ITEM_INT``.
+
+    ``x``/``y`` are latitude/longitude in degrees for positional commands (the uploader scales
+    them by 1e7); ``z`` is metres in ``frame``. NaN marks an unset parameter.
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: float
+    y: float
+    z: float
+    mission_type: int
+
+    @property
+    def is_positional(self) -> bool:
+        """True when x/y hold latitude/longitude."""
+        return self.command in _POSITIONAL_COMMANDS
+
+    def x_int(self) -> int:
+        """x as sent in MISSION_ITEM_INT (degrees × 1e7 for positional commands)."""
+        return _scaled(self.x) if self.is_positional else int(self.x)
+
+    def y_int(self) -> int:
+        """y as sent in MISSION_ITEM_INT (degrees × 1e7 for positional commands)."""
+        return _scaled(self.y) if self.is_positional else int(self.y)
+
+
+@dataclass(frozen=True, slots=True)
+class MissionPlan:
+    """Items of a file by mission type, plus the planned home when the file gives one."""
+
+    mission: tuple[PlanItem, ...]
+    fence: tuple[PlanItem, ...]
+    rally: tuple[PlanItem, ...]
+    planned_home: tuple[float, float, float] | None = None
+
+    def by_type(self, mission_type: int) -> tuple[PlanItem, ...]:
+        """Items of one MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally)."""
+        return {0: self.mission, 1: self.fence, 2: self.rally}[mission_type]
+
+    def with_fence_heights(self, heights_m: dict[int, float]) -> MissionPlan:
+        """Return a copy whose fence items ``seq`` carry a top altitude (m above home) in ``z``.
+
+        QGroundControl fences have no height; the scenario knows the obstacles' heights and the
+        ground station writes them into the fence items' altitude field, where the companion
+        reads them back.
+        """
+        fence = tuple(
+            replace(item, z=heights_m[item.seq]) if item.seq in heights_m else item
+            for item in self.fence
+        )
+        return replace(self, fence=fence)
+
+
+def _scaled(deg: float) -> int:
+    return round(deg * 1e7)
+
+
+def load_mission_file(path: str | Path) -> MissionPlan:
+    """Read a ``.plan`` (JSON) or ``QGC WPL 110`` file, chosen by its content."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MissionFileError(f"{path}: cannot read mission file: {exc.strerror}") from exc
+    if text.lstrip().startswith("{"):
+        return _parse_plan(path, text)
+    if text.startswith("QGC WPL 110"):
+        return _parse_wpl(path, text)
+    raise MissionFileError(
+        f"{path}: line 1: not a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file"
+    )
+
+
+def _number(path: Path, where: str, value: object) -> float:
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionFileError(f"{path}: {where}: expected a number or null, got {value!r}")
+    return float(value)
+
+
+def _check_lat_lon(path: Path, where: str, lat: float, lon: float) -> None:
+    if not (-90.0 <= lat <= 90.0) or not (-180.0 <= lon <= 180.0):
+        raise MissionFileError(f"{path}: {where}: latitude/longitude out of range ({lat}, {lon})")
+
+
+def _parse_plan(path: Path, text: str) -> MissionPlan:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}") from exc
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise MissionFileError(f'{path}: fileType: expected "Plan"')
+    mission = doc.get("mission", {})
+    if not isinstance(mission, dict):
+        raise MissionFileError(f"{path}: mission: expected an object")
+    home = mission.get("plannedHomePosition")
+    planned_home = None
+    if home is not None:
+        if not (isinstance(home, list) and len(home) == 3):
+            raise MissionFileError(f"{path}: mission.plannedHomePosition: expected [lat, lon, alt]")
+        lat, lon, alt = (_number(path, "mission.plannedHomePosition", v) for v in home)
+        _check_lat_lon(path, "mission.plannedHomePosition", lat, lon)
+        planned_home = (lat, lon, alt)
+
+    items: list[PlanItem] = []
+    for k, raw in enumerate(mission.get("items", [])):
+        where = f"mission.items[{k}]"
+        if not isinstance(raw, dict):
+            raise MissionFileError(f"{path}: {where}: expected an object")
+        if raw.get("type") != "SimpleItem":
+            raise MissionFileError(
+                f"{path}: {where}.type: {raw.get('type')!r} is not supported "
+                "(only SimpleItem; expand complex items in QGroundControl first)"
+            )
+        params = raw.get("params")
+        if not (isinstance(params, list) and len(params) == 7):
+            raise MissionFileError(f"{path}: {where}.params: expected 7 values")
+        p = [_number(path, f"{where}.params[{j}]", v) for j, v in enumerate(params)]
+        command = raw.get("command")
+        frame = raw.get("frame", MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        if not isinstance(command, int) or not isinstance(frame, int):
+            raise MissionFileError(f"{path}: {where}: command and frame must be integers")
+        item = PlanItem(
+            seq=len(items), frame=frame, command=command, current=int(len(items) == 0),
+            autocontinue=int(bool(raw.get("autoContinue", True))),
+            param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
+            mission_type=MISSION_TYPE_MISSION,
+        )
+        if item.is_positional:
+            _check_lat_lon(path, f"{where}.params[4:6]", item.x, item.y)
+        items.append(item)
+
+    fence = _plan_fence(path, doc.get("geoFence", {}))
+    rally = _plan_rally(path, doc.get("rallyPoints", {}))
+    return MissionPlan(tuple(items), fence, rally, planned_home)
+
+
+def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> PlanItem:
+    return PlanItem(
+        seq=seq, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, command=command, current=0,
+        autocontinue=1, param1=p1, param2=0.0, param3=0.0, param4=0.0,
+        x=lat, y=lon, z=0.0, mission_type=MISSION_TYPE_FENCE,
+    )
+
+
+def _plan_fence(path: Path, fence: object) -> tuple[PlanItem, ...]:
+    if not isinstance(fence, dict):
+        raise MissionFileError(f"{path}: geoFence: expected an object")
+    out: list[PlanItem] = []
+    for k, raw in enumerate(fence.get("circles", [])):
+        where = f"geoFence.circles[{k}]"
+        try:
+            centre = raw["circle"]["center"]
+            radius = _number(path, f"{where}.circle.radius", raw["circle"]["radius"])
+            inclusion = bool(raw["inclusion"])
+        except (KeyError, TypeError) as exc:
+            raise MissionFileError(f"{path}: {where}: missing field {exc}") from exc
+        lat, lon = (_number(path, f"{where}.circle.center", v) for v in centre)
+        _check_lat_lon(path, f"{where}.circle.center", lat, lon)
+        if not radius > 0:
+            raise MissionFileError(f"{path}: {where}.circle.radius: must be > 0, got {radius}")
+        command = MAV_CMD_FENCE_CIRCLE_INCLUSION if inclusion else MAV_CMD_FENCE_CIRCLE_EXCLUSION
+        out.append(_fence_item(len(out), command, radius, lat, lon))
+    for k, raw in enumerate(fence.get("polygons", [])):
+        where = f"geoFence.polygons[{k}]"
+        vertices = raw.get("polygon") if isinstance(raw, dict) else None
+        if not (isinstance(vertices, list) and len(vertices) >= 3):
+            raise MissionFileError(f"{path}: {where}.polygon: expected at least 3 vertices")
+        inclusion = bool(raw.get("inclusion", True))
+        command = MAV_CMD_FENCE_POLYGON_INCLUSION if inclusion else MAV_CMD_FENCE_POLYGON_EXCLUSION
+        for j, vertex in enumerate(vertices):
+            lat, lon = (_number(path, f"{where}.polygon[{j}]", v) for v in vertex)
+            _check_lat_lon(path, f"{where}.polygon[{j}]", lat, lon)
+            out.append(_fence_item(len(out), command, float(len(vertices)), lat, lon))
+    return tuple(out)
+
+
+def _plan_rally(path: Path, rally: object) -> tuple[PlanItem, ...]:
+    if not isinstance(rally, dict):
+        raise MissionFileError(f"{path}: rallyPoints: expected an object")
+    out: list[PlanItem] = []
+    for k, point in enumerate(rally.get("points", [])):
+        where = f"rallyPoints.points[{k}]"
+        if not (isinstance(point, list) and len(point) == 3):
+            raise MissionFileError(f"{path}: {where}: expected [lat, lon, alt]")
+        lat, lon, alt = (_number(path, where, v) for v in point)
+        _check_lat_lon(path, where, lat, lon)
+        out.append(PlanItem(
+            seq=k, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, command=MAV_CMD_RALLY_POINT, current=0,
+            autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+            x=lat, y=lon, z=alt, mission_type=MISSION_TYPE_RALLY,
+        ))
+    return tuple(out)
+
+
+def _parse_wpl(path: Path, text: str) -> MissionPlan:
+    items: list[PlanItem] = []
+    for lineno, line in enumerate(text.splitlines()[1:], start=2):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        cols = stripped.split()
+        if len(cols) != 12:
+            raise MissionFileError(f"{path}: line {lineno}: expected 12 columns, got {len(cols)}")
+        try:
+            seq, current, frame, command = (int(c) for c in cols[:4])
+            p = [float(c) for c in cols[4:11]]
+            autocontinue = int(cols[11])
+        except ValueError as exc:
+            raise MissionFileError(f"{path}: line {lineno}: {exc}") from exc
+        if seq != len(items):
+            raise MissionFileError(
+                f"{path}: line {lineno}: sequence number {seq}, expected {len(items)}"
+            )
+        item = PlanItem(
+            seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
+            param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
+            mission_type=MISSION_TYPE_MISSION,
+        )
+        if item.is_positional:
+            _check_lat_lon(path, f"line {lineno}", item.x, item.y)
+        items.append(item)
+    return MissionPlan(tuple(items), (), ())
