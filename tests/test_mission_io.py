@@ -12,6 +12,8 @@ from tools.mission_io import (
     load_mission_file,
 )
 
+MISSION_FILES = Path(__file__).resolve().parents[1] / "mission_files"
+
 WPL = """QGC WPL 110
 # a comment line
 0\t1\t3\t16\t0\t30\t0\t0\t47.402000\t8.550000\t80.000000\t1
@@ -34,7 +36,7 @@ def test_wpl_rows_become_items(tmp_path):
 
 
 def test_shipped_plan_has_tower_fence():
-    plan = load_mission_file("mission_files/fw3_tower.plan")
+    plan = load_mission_file(MISSION_FILES / "fw3_tower.plan")
     assert len(plan.mission) == 1 and plan.mission[0].command == 16
     assert math.isnan(plan.mission[0].param4)  # JSON null is NaN (unset yaw)
     (tower,) = plan.fence
@@ -54,7 +56,7 @@ def test_shipped_plan_has_tower_fence():
     ],
 )
 def test_bad_plan_names_the_field(tmp_path, mutate, where):
-    doc = json.loads(Path("mission_files/fw3_tower.plan").read_text())
+    doc = json.loads((MISSION_FILES / "fw3_tower.plan").read_text())
     mutate(doc)
     path = tmp_path / "bad.plan"
     path.write_text(json.dumps(doc))
