@@ -1,0 +1,410 @@
+"""The fixed-wing benchmark scenarios FW-0 … FW-5 as data (geometry, initial state, criteria).
+
+Fixed-wing scale (the paper's distances scaled up so that a real small airframe can fly them):
+cruise 18 m/s, bank limit 45°, airspeed band 14–24 m/s, load-factor limit 2, three followers on a
+formation sphere of radius R* = 29 m (side 50 m), altitude 100 m. The frame is the law's ENU
+(x east, y north, z up). Obstacles are vertical cylinders with an influence ellipsoid whose
+semi-axes are sized by the reaction distance of a fixed wing, not by the paper's Eq. 21 (which
+would give a region too small to turn in).
+
+Nothing here runs a simulation: :mod:`tools.sim` flies a scenario, :mod:`tools.metrics`
+summarises the run and :func:`failed_criteria` compares that summary with the scenario's pass
+criteria.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+CRUISE_M_S = 18.0
+ALTITUDE_M = 100.0
+FORMATION_RADIUS_M = 29.0
+FOLLOWER_BEARINGS_DEG = (90.0, 210.0, 330.0)
+GOAL_RADIUS_M = 30.0
+BANK_MAX_DEG = 45.0
+AIRSPEED_MIN_M_S = 14.0
+AIRSPEED_MAX_M_S = 24.0
+LOAD_FACTOR_MAX = 2.0
+SAFETY_MARGIN_M = 10.0
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Tower:
+    """A solid vertical cylinder and its influence ellipsoid, ENU.
+
+    Attributes
+    ----------
+    center_m : (x, y, z)
+        Centre of the cylinder (half-way up its axis).
+    radius_m, half_height_m : float
+        Solid cylinder.
+    semi_axis_h_m, semi_axis_v_m : float
+        Influence ellipsoid semi-axes A (horizontal) and B (vertical).
+    """
+
+    center_m: Vec3
+    radius_m: float
+    half_height_m: float
+    semi_axis_h_m: float
+    semi_axis_v_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class PassCriteria:
+    """Thresholds a run must meet; ``None`` means the scenario does not judge that metric.
+
+    Attributes
+    ----------
+    settle_within_s : float or None
+        e_R < ``settle_radius_fraction``·R* and e_S < ``settle_spread`` from this time on.
+    min_pairwise_m, min_clearance_m : float or None
+        Lower bounds on the follower pair distance and the clearance to the solid obstacles.
+    formation_rms_max_m, side_spread_max : float or None
+        Upper bounds on the formation RMS and the side spread after ``rms_after_s``.
+    radius_error_max_fraction : float or None
+        Upper bound on max e_R over the whole run, as a fraction of R*.
+    reformation_max_s : float or None
+        Upper bound on the re-formation time after the last obstacle region.
+    goal_required : bool
+        The formation centroid must reach the goal sphere before the timeout.
+    envelope_required : bool
+        No time below V_min, above bank limit + 1° or above the load-factor limit.
+    """
+
+    settle_within_s: float | None = None
+    settle_radius_fraction: float = 0.05
+    settle_spread: float = 0.05
+    min_pairwise_m: float | None = None
+    min_clearance_m: float | None = None
+    formation_rms_max_m: float | None = None
+    side_spread_max: float | None = None
+    rms_after_s: float = 0.0
+    radius_error_max_fraction: float | None = None
+    reformation_max_s: float | None = None
+    goal_required: bool = False
+    envelope_required: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class FwScenario:
+    """One fixed-wing benchmark scenario.
+
+    Attributes
+    ----------
+    name : str
+        Identifier (``"FW-3a"``).
+    leader_pos_m, leader_vel_m_s : (x, y, z)
+        Initial virtual-leader state.
+    follower_pos_m, follower_vel_m_s : tuple of (x, y, z)
+        Initial follower states, one per follower.
+    towers : tuple of Tower
+        Obstacles.
+    goal_m : (x, y, z)
+        The target the virtual leader is attracted to (Eq. 12/13) and the goal sphere centre.
+    duration_s : float
+        Timeout of the run.
+    path_scale : float or None
+        FW-2 only: the leader flies the §VI path shape scaled by this factor
+        (:func:`curved_path_point`) instead of chasing a fixed goal.
+    formation_level : bool
+        FW-3(b): the leader avoids the tower inflated by R* + 10 m; the followers keep formation.
+    criteria : PassCriteria
+        What the run must achieve.
+    """
+
+    name: str
+    leader_pos_m: Vec3
+    leader_vel_m_s: Vec3
+    follower_pos_m: tuple[Vec3, ...]
+    follower_vel_m_s: tuple[Vec3, ...]
+    towers: tuple[Tower, ...]
+    goal_m: Vec3
+    duration_s: float
+    criteria: PassCriteria
+    path_scale: float | None = None
+    formation_level: bool = False
+    goal_radius_m: float = GOAL_RADIUS_M
+    formation_radius_m: float = FORMATION_RADIUS_M
+    notes: str = field(default="")
+
+    @property
+    def n_followers(self) -> int:
+        """Number of followers."""
+        return len(self.follower_pos_m)
+
+
+def _timeout_s(start_m: Vec3, goal_m: Vec3) -> float:
+    """Timeout rule of the suite: twice the straight distance at cruise speed."""
+    return 2.0 * math.dist(start_m, goal_m) / CRUISE_M_S
+
+
+def _circle_followers(leader_m: Vec3, vel_m_s: Vec3) -> tuple[tuple[Vec3, ...], tuple[Vec3, ...]]:
+    """Followers on the horizontal circle of radius R* around the leader, leader's velocity."""
+    pos = tuple(
+        (
+            leader_m[0] + FORMATION_RADIUS_M * math.cos(math.radians(b)),
+            leader_m[1] + FORMATION_RADIUS_M * math.sin(math.radians(b)),
+            leader_m[2],
+        )
+        for b in FOLLOWER_BEARINGS_DEG
+    )
+    return pos, tuple(vel_m_s for _ in pos)
+
+
+@dataclass(frozen=True, slots=True)
+class InnerLoopStep:
+    """FW-0: one step of virtual acceleration μ (ENU, m/s²) commanded at cruise speed."""
+
+    name: str
+    accel_m_s2: Vec3
+    saturates: bool
+
+
+G_M_S2 = 9.80665
+
+
+def fw0_steps() -> tuple[InnerLoopStep, ...]:
+    """FW-0 μ steps: ±0.5 g lateral, ±0.3 g vertical (unsaturated), and saturating ones.
+
+    Lateral is +y (north) for a leader flying +x (east); the saturating cases ask for 3 g
+    sideways (beyond the 45° bank limit) and 1.5 g down-pull (negative lift).
+    """
+    g = G_M_S2
+    return (
+        InnerLoopStep("lateral +0.5 g", (0.0, 0.5 * g, 0.0), False),
+        InnerLoopStep("lateral -0.5 g", (0.0, -0.5 * g, 0.0), False),
+        InnerLoopStep("vertical +0.3 g", (0.0, 0.0, 0.3 * g), False),
+        InnerLoopStep("vertical -0.3 g", (0.0, 0.0, -0.3 * g), False),
+        InnerLoopStep("lateral 3 g", (0.0, 3.0 * g, 0.0), True),
+        InnerLoopStep("push -1.5 g", (0.0, 0.0, -1.5 * g), True),
+    )
+
+
+def fw0_turn_radius_m(airspeed_m_s: float = CRUISE_M_S, bank_deg: float = BANK_MAX_DEG) -> float:
+    """Level coordinated turn radius V²/(g tan φ): 33.0 m at 18 m/s and 45°."""
+    return airspeed_m_s**2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
+
+
+def fw1() -> FwScenario:
+    """FW-1 assembly: Fig. 9 scaled ×10; leader straight and level along +x."""
+    leader = (200.0, 100.0, 200.0)
+    vel = (CRUISE_M_S, 0.0, 0.0)
+    duration = 150.0
+    return FwScenario(
+        name="FW-1",
+        leader_pos_m=leader,
+        leader_vel_m_s=vel,
+        follower_pos_m=((20.0, 20.0, 160.0), (-100.0, 20.0, 170.0), (200.0, 0.0, 150.0)),
+        follower_vel_m_s=(vel, vel, vel),
+        towers=(),
+        goal_m=(leader[0] + 3.0 * CRUISE_M_S * duration, leader[1], leader[2]),
+        duration_s=duration,
+        criteria=PassCriteria(settle_within_s=120.0, min_pairwise_m=15.0),
+        notes="goal far ahead on +x so that the leader flies straight for the whole run",
+    )
+
+
+def curved_path_point(x_m: NDArray[np.float64] | float, scale: float) -> NDArray[np.float64]:
+    """FW-2 leader path: y = 10 s sin(x/(8 s)), z = 100 + 0.05 x (§VI shape scaled by s).
+
+    Returns an array of shape (..., 3).
+    """
+    x = np.asarray(x_m, dtype=float)
+    return np.stack([x, 10.0 * scale * np.sin(x / (8.0 * scale)), ALTITUDE_M + 0.05 * x], axis=-1)
+
+
+def curved_path_tangent(x_m: NDArray[np.float64] | float, scale: float) -> NDArray[np.float64]:
+    """Unit tangent of :func:`curved_path_point` (direction of increasing x), shape (..., 3)."""
+    x = np.asarray(x_m, dtype=float)
+    d = np.stack(
+        [np.ones_like(x), 1.25 * np.cos(x / (8.0 * scale)), np.full_like(x, 0.05)], axis=-1
+    )
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def curved_path_min_radius_m(scale: float) -> float:
+    """Smallest horizontal radius of curvature of the FW-2 path: 6.4 s (at the crests)."""
+    return 6.4 * scale
+
+
+FW2_SCALES = (21.0, 8.0, 5.0)
+FW2_LENGTH_X_M = 2000.0
+
+
+def fw2(scale: float) -> FwScenario:
+    """FW-2 curved leader path of scale s (21: R_min 134 m, 8: 51 m, 5: 32 m < turn radius).
+
+    Everyone starts on the path tangent (heading 51° at x = 0) at cruise speed, so that the
+    run measures formation keeping along the curve rather than a start transient.
+    """
+    start = tuple(float(v) for v in curved_path_point(0.0, scale))
+    vel = tuple(float(v) * CRUISE_M_S for v in curved_path_tangent(0.0, scale))
+    goal = tuple(float(v) for v in curved_path_point(FW2_LENGTH_X_M, scale))
+    pos, vels = _circle_followers(start, vel)  # type: ignore[arg-type]
+    return FwScenario(
+        name=f"FW-2 s={scale:g}",
+        leader_pos_m=start,  # type: ignore[arg-type]
+        leader_vel_m_s=vel,  # type: ignore[arg-type]
+        follower_pos_m=pos,
+        follower_vel_m_s=vels,
+        towers=(),
+        goal_m=goal,  # type: ignore[arg-type]
+        duration_s=_timeout_s(start, goal),  # type: ignore[arg-type]
+        criteria=PassCriteria(
+            formation_rms_max_m=3.0, side_spread_max=0.10, rms_after_s=60.0, goal_required=True
+        ),
+        path_scale=scale,
+    )
+
+
+FW3_TOWER = Tower(
+    center_m=(700.0, 0.0, ALTITUDE_M),
+    radius_m=30.0,
+    half_height_m=100.0,
+    semi_axis_h_m=110.0,
+    semi_axis_v_m=208.0,
+)
+
+
+def fw3(formation_level: bool) -> FwScenario:
+    """FW-3 head-on tower (start, tower centre and goal collinear: the exact tie).
+
+    ``formation_level=False`` is FW-3(a): the leader flies through, every follower avoids on
+    its own. ``True`` is FW-3(b): the leader avoids the tower inflated by R* + 10 m.
+    """
+    leader = (0.0, 0.0, ALTITUDE_M)
+    vel = (CRUISE_M_S, 0.0, 0.0)
+    goal = (1600.0, 0.0, ALTITUDE_M)
+    pos, vels = _circle_followers(leader, vel)
+    common: dict[str, Any] = {
+        "min_clearance_m": SAFETY_MARGIN_M,
+        "min_pairwise_m": 15.0,
+        "goal_required": True,
+    }
+    if formation_level:
+        criteria = PassCriteria(radius_error_max_fraction=0.3, reformation_max_s=10.0, **common)
+    else:
+        criteria = PassCriteria(reformation_max_s=30.0, **common)
+    return FwScenario(
+        name="FW-3b" if formation_level else "FW-3a",
+        leader_pos_m=leader,
+        leader_vel_m_s=vel,
+        follower_pos_m=pos,
+        follower_vel_m_s=vels,
+        towers=(FW3_TOWER,),
+        goal_m=goal,
+        duration_s=_timeout_s(leader, goal),
+        criteria=criteria,
+        formation_level=formation_level,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class LoiterScenario:
+    """FW-5: a single aircraft captures a counter-clockwise loiter circle next to a tower.
+
+    Attributes
+    ----------
+    center_m : (x, y, z)
+        Loiter centre; ``radius_m`` its radius.
+    tower : Tower
+        The tower whose surface passes 40 m from the orbit.
+    start_m, start_vel_m_s : (x, y, z)
+        Initial aircraft state.
+    laps : int
+        Laps over which the orbit error is judged after capture.
+    orbit_rms_max_m, min_clearance_m : float
+        Pass thresholds.
+    """
+
+    center_m: Vec3
+    radius_m: float
+    tower: Tower
+    start_m: Vec3
+    start_vel_m_s: Vec3
+    laps: int = 2
+    orbit_rms_max_m: float = 5.0
+    min_clearance_m: float = SAFETY_MARGIN_M
+
+
+def fw5() -> LoiterScenario:
+    """FW-5 (goal non-reachable with obstacle nearby): loiter r = 80 m, tower 40 m off the orbit."""
+    return LoiterScenario(
+        center_m=(1200.0, 0.0, ALTITUDE_M),
+        radius_m=80.0,
+        tower=Tower(
+            center_m=(1350.0, 0.0, ALTITUDE_M),
+            radius_m=30.0,
+            half_height_m=100.0,
+            semi_axis_h_m=110.0,
+            semi_axis_v_m=208.0,
+        ),
+        start_m=(0.0, 0.0, ALTITUDE_M),
+        start_vel_m_s=(CRUISE_M_S, 0.0, 0.0),
+    )
+
+
+def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str]:
+    """The criteria a run's :func:`tools.metrics.summarize` output misses (empty = pass).
+
+    The summary must have been computed with ``settle_after_s = criteria.rms_after_s`` and
+    carry ``settle_time_s`` (settle time at the criteria's fractions) when ``settle_within_s``
+    is judged.
+    """
+    failures: list[str] = []
+
+    def check(ok: bool, text: str) -> None:
+        if not ok:
+            failures.append(text)
+
+    r_star = summary["formation_radius_m"]
+    if criteria.settle_within_s is not None:
+        check(
+            summary["settle_time_s"] <= criteria.settle_within_s,
+            f"settle {summary['settle_time_s']:.1f} s > {criteria.settle_within_s} s",
+        )
+    if criteria.min_pairwise_m is not None:
+        check(
+            summary["min_pairwise_m"] >= criteria.min_pairwise_m,
+            f"min pairwise {summary['min_pairwise_m']:.2f} m < {criteria.min_pairwise_m} m",
+        )
+    if criteria.min_clearance_m is not None:
+        check(
+            summary["min_clearance_m"] >= criteria.min_clearance_m,
+            f"min clearance {summary['min_clearance_m']:.2f} m < {criteria.min_clearance_m} m",
+        )
+    if criteria.formation_rms_max_m is not None:
+        check(
+            summary["formation_rms_m"] <= criteria.formation_rms_max_m,
+            f"formation RMS {summary['formation_rms_m']:.2f} m > {criteria.formation_rms_max_m} m",
+        )
+    if criteria.side_spread_max is not None:
+        check(
+            summary["side_spread_max"] <= criteria.side_spread_max,
+            f"side spread {summary['side_spread_max']:.3f} > {criteria.side_spread_max}",
+        )
+    if criteria.radius_error_max_fraction is not None:
+        limit = criteria.radius_error_max_fraction * r_star
+        check(
+            summary["radius_error_max_m"] <= limit,
+            f"max e_R {summary['radius_error_max_m']:.2f} m > {limit:.2f} m",
+        )
+    if criteria.reformation_max_s is not None:
+        check(
+            summary["reformation_time_s"] <= criteria.reformation_max_s,
+            f"re-formation {summary['reformation_time_s']:.1f} s > {criteria.reformation_max_s} s",
+        )
+    if criteria.goal_required:
+        check(math.isfinite(summary["time_to_goal_s"]), "goal not reached before the timeout")
+    if criteria.envelope_required:
+        for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
+            check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")
+    check(summary["collisions"] == 0, f"{summary['collisions']} collision events")
+    return failures
