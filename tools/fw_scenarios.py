@@ -14,12 +14,15 @@ criteria.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from fake_autopilot.airframe import Airframe
 
 CRUISE_M_S = 18.0
 ALTITUDE_M = 100.0
@@ -33,6 +36,16 @@ LOAD_FACTOR_MAX = 2.0
 SAFETY_MARGIN_M = 10.0
 
 Vec3 = tuple[float, float, float]
+
+
+def fw_airframe(ideal: bool = False) -> Airframe:
+    """The suite's airframe: the project default with the suite's load-factor limit of 2.
+
+    ``ideal=True`` removes the inner-loop lags (the model is then exactly Eq. 1); otherwise the
+    realistic roll/pitch lags of the default preset apply.
+    """
+    base = Airframe.ideal() if ideal else Airframe.default()
+    return dataclasses.replace(base, load_factor_max=LOAD_FACTOR_MAX)
 
 
 @dataclass(frozen=True, slots=True)

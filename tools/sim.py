@@ -14,6 +14,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from companion import frames
+from companion.law.params import Envelope
+from fake_autopilot.airframe import Airframe
+from fake_autopilot.dynamics import PlaneStates
 from tools.fw_scenarios import Tower
 
 FloatArray = NDArray[np.float64]
@@ -173,3 +177,53 @@ def _no_events() -> dict[str, NDArray[Any]]:
         "event_aircraft": np.zeros(0, dtype=np.int64),
         "event_other": np.zeros(0, dtype=np.int64),
     }
+
+
+def envelope_from_airframe(airframe: Airframe) -> Envelope:
+    """The law's :class:`Envelope` from the emulator's :class:`Airframe`, field by field.
+
+    The real program reads these constants through the autopilot's parameters; in process the
+    fields that carry the same name in both dataclasses are copied directly (mass, wing, air,
+    lift curve, drag polar, thrust, bank, load factor, airspeed band, γ limit, g). The law's
+    own tuning fields (n_min, stall margin, barrier gains) keep their defaults.
+    """
+    shared = {f.name for f in fields(Envelope)} & {f.name for f in fields(Airframe)}
+    env = Envelope(**{name: float(getattr(airframe, name)) for name in sorted(shared)})
+    env.validate()
+    return env
+
+
+def trimmed_states(
+    pos_enu_m: FloatArray, vel_enu_m_s: FloatArray, airframe: Airframe
+) -> PlaneStates:
+    """Aircraft at the given ENU positions and velocities, wings level, lift trimmed to weight.
+
+    Roll 0 and pitch γ + α with α giving L = m g cos γ, so that the flight path starts straight
+    (the inner loop, if it has lags, starts at its trim attitude).
+    """
+    pos_ned = frames.vec_ned_from_enu(pos_enu_m)
+    vel = np.asarray(vel_enu_m_s, dtype=float)
+    speed = np.linalg.norm(vel, axis=1)
+    if np.any(speed <= 0.0) or not np.all(np.isfinite(vel)):
+        raise ValueError("initial airspeeds must be finite and > 0")
+    gamma = frames.flight_path_angle_rad(vel)
+    weight_n = airframe.mass_kg * airframe.g_m_s2
+    alpha = np.array(
+        [
+            airframe.alpha_for_lift_rad(weight_n * math.cos(g), v)
+            for g, v in zip(gamma, speed, strict=True)
+        ]
+    )
+    heading_ned = frames.heading_ned_from_heading_enu(frames.heading_enu_rad(vel))
+    n = speed.size
+    return PlaneStates(
+        north_m=pos_ned[:, 0].copy(),
+        east_m=pos_ned[:, 1].copy(),
+        down_m=pos_ned[:, 2].copy(),
+        airspeed_m_s=speed,
+        gamma_rad=gamma,
+        heading_rad=np.asarray(frames.wrap_pi(heading_ned)),
+        roll_rad=np.zeros(n),
+        pitch_rad=gamma + alpha,
+        crashed=np.zeros(n, dtype=bool),
+    )
