@@ -113,7 +113,8 @@ def test_any_single_byte_flip_in_a_batch_loses_at_most_the_rest_of_that_datagram
 
 def test_heartbeat_identity_and_wall_pacing():
     hb = HeartbeatService(period_s=1.0)
-    fields = HeartbeatFields(LOITER, mavlink.MAV_MODE_FLAG_AUTO_ENABLED, True, 4)
+    armed_auto = mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    fields = HeartbeatFields(armed_auto, LOITER, 4)
     first = hb.poll(10.0, fields)
     assert len(first) == 1
     msg = first[0]
@@ -129,7 +130,7 @@ def test_heartbeat_identity_and_wall_pacing():
 
 def test_heartbeat_decodes_as_px4_loiter_in_pymavlink():
     tx = Codec(1, 1)
-    fields = HeartbeatFields(LOITER, 0, False, 3)
+    fields = HeartbeatFields(0, LOITER, 3)
     frame = tx.encode(HeartbeatService().poll(0.0, fields)[0])
     msg = mavlink.MAVLink(None).parse_buffer(frame)[0]
     assert mavutil.mode_string_v10(msg) == "LOITER"

@@ -16,43 +16,44 @@ from dataclasses import dataclass
 
 from fake_autopilot.codec import mavlink
 
-MAV_TYPE_FIXED_WING = mavlink.MAV_TYPE_FIXED_WING
-MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
 STATUSTEXT_LEN = 50
 
 
 @dataclass(frozen=True, slots=True)
 class HeartbeatFields:
-    """What the vehicle tells the HEARTBEAT.
+    """What the vehicle tells the HEARTBEAT (the persona table supplies the encodings).
 
     Attributes
     ----------
+    base_mode : int
+        MAV_MODE_FLAG bits: CUSTOM_MODE_ENABLED, SAFETY_ARMED when armed, and the mode's own
+        flags (``Persona.base_mode(mode, armed)``).
     custom_mode : int
         Persona encoding of the flight mode (PX4: ``main << 16 | sub << 24``).
-    mode_flags : int
-        MAV_MODE_FLAG bits that belong to the mode (e.g. AUTO|GUIDED|STABILIZE for the AUTO and
-        OFFBOARD modes); CUSTOM_MODE_ENABLED and SAFETY_ARMED are added here.
-    armed : bool
-        Sets SAFETY_ARMED (128).
     system_status : int
         MAV_STATE (3 STANDBY, 4 ACTIVE, 5 CRITICAL, 6 EMERGENCY...).
+    vehicle_type : int
+        MAV_TYPE (1 FIXED_WING).
+    autopilot : int
+        MAV_AUTOPILOT (12 PX4).
     """
 
+    base_mode: int
     custom_mode: int
-    mode_flags: int
-    armed: bool
     system_status: int
+    vehicle_type: int = mavlink.MAV_TYPE_FIXED_WING
+    autopilot: int = mavlink.MAV_AUTOPILOT_PX4
 
 
 def heartbeat_message(fields: HeartbeatFields) -> mavlink.MAVLink_heartbeat_message:
-    """Build the HEARTBEAT for ``fields`` (type 1, autopilot 12, MAVLink version 3)."""
-    base_mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (fields.mode_flags & 0xFF)
-    if fields.armed:
-        base_mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    """Build the HEARTBEAT for ``fields`` (MAVLink version 3).
+
+    CUSTOM_MODE_ENABLED is always set: clients decode ``custom_mode`` only when it is.
+    """
     return mavlink.MAVLink_heartbeat_message(
-        MAV_TYPE_FIXED_WING,
-        MAV_AUTOPILOT_PX4,
-        base_mode,
+        fields.vehicle_type,
+        fields.autopilot,
+        (fields.base_mode | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) & 0xFF,
         fields.custom_mode & 0xFFFFFFFF,
         fields.system_status,
         3,
