@@ -1,0 +1,482 @@
+"""One control cycle of the formation law: the single entry point of the companion.
+
+Per cycle (PAPER_NOTES A.6), all in ENU:
+
+1. Sanitise the inputs: a follower whose state is NaN/inf or implausible is flown wings-level
+   at the leader's velocity and left out of the repulsion; a bad target keeps the last one; a
+   bad or negative ``dt_s`` is taken as 0 and a long one is capped at ``LawParams.dt_max_s``.
+2. Advance the virtual leader by ``dt_s`` to the time of the follower states (Eq. 12–15;
+   double integrator or fixed-wing kinematics; optional formation-level avoidance of the
+   obstacles inflated by R*).
+3. Followers: F_n = F_na + F_rep,n (+ F_plane) (Eq. 4–11), v_d0 = v_l + sat(K_f F_n), the
+   obstacle term (rotational fields, or the general APF for comparisons), then
+   μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2).
+4. μ → (T, L, φ) by Eq. 3 within the envelope, then the ``SET_ATTITUDE_TARGET`` fields.
+
+Nothing here raises on bad *values*: every output is finite and the :class:`Diagnostics`
+record says what was sanitised or clamped. Wrong *shapes* (a programming error) raise
+``ValueError``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from companion.frames import vec_enu_from_ned
+from companion.law.baseline import khatib_repulsion
+from companion.law.formation import (
+    equilibrium_radius_m,
+    formation_force,
+    nominal_velocity,
+    saturate_norm,
+)
+from companion.law.inversion import AttitudeSetpoints, attitude_setpoints, invert_within_envelope
+from companion.law.leader import LeaderState, leader_force, step_double_integrator, step_fixed_wing
+from companion.law.obstacles import Obstacle, avoid, influence_field
+from companion.law.params import AvoidanceMethod, AvoidanceMode, LawParams, LeaderModel
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int8]
+
+__all__ = [
+    "POSITION_ABS_MAX_M",
+    "VELOCITY_ABS_MAX_M_S",
+    "CycleOutput",
+    "Diagnostics",
+    "FollowerStates",
+    "LawMemory",
+    "control_cycle",
+    "initial_memory",
+]
+
+POSITION_ABS_MAX_M = 1.0e7
+"""A coordinate beyond this is treated like NaN (no aircraft is 10 000 km from home)."""
+VELOCITY_ABS_MAX_M_S = 1.0e3
+"""A velocity component beyond this is treated like NaN."""
+
+
+@dataclass(frozen=True, slots=True)
+class FollowerStates:
+    """Follower states in ENU.
+
+    Attributes
+    ----------
+    pos_m : ndarray, [N, 3]
+    vel_m_s : ndarray, [N, 3]
+    """
+
+    pos_m: FloatArray
+    vel_m_s: FloatArray
+
+    @classmethod
+    def from_ned(cls, pos_ned_m: ArrayLike, vel_ned_m_s: ArrayLike) -> FollowerStates:
+        """Build from MAVLink local NED arrays (LOCAL_POSITION_NED x, y, z / vx, vy, vz)."""
+        return cls(vec_enu_from_ned(pos_ned_m), vec_enu_from_ned(vel_ned_m_s))
+
+
+@dataclass(frozen=True, slots=True)
+class LawMemory:
+    """What the law carries from one cycle to the next.
+
+    Attributes
+    ----------
+    leader : LeaderState
+        Virtual leader at the time of the last follower states.
+    leader_mode : int
+        Latched avoidance mode of the leader (formation-level avoidance).
+    follower_modes : ndarray of int8, [N]
+        Latched avoidance mode of each follower (AvoidanceMode codes).
+    target_m : ndarray, [3] or None
+        Target of the last cycle (None before the first), for the target-velocity estimate.
+    n_obstacles : int
+        Obstacles the memory was made for (informational; the list may change).
+    """
+
+    leader: LeaderState
+    leader_mode: int
+    follower_modes: IntArray
+    target_m: FloatArray | None
+    n_obstacles: int
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostics:
+    """What the cycle sanitised or clamped (all arrays [N] unless noted).
+
+    Attributes
+    ----------
+    invalid_state : ndarray of bool
+        Follower state was NaN/inf/implausible: flown wings-level at the leader's velocity.
+    target_replaced : bool
+        ``target_m`` was not three finite numbers: the previous target (or the leader) was used.
+    dt_used_s : float
+        The step actually used.
+    dt_replaced : bool
+        ``dt_s`` was not finite, negative, or longer than ``LawParams.dt_max_s``.
+    coincident_pairs : int
+        Follower pairs closer than the separation floor.
+    in_region : ndarray of bool
+        Inside an obstacle's influence region.
+    inside_obstacle : ndarray of bool
+        Inside a solid cylinder.
+    accel_saturated : ndarray of bool
+        |μ| hit ``FormationParams.accel_max_m_s2``.
+    accel_lost_m_s2 : ndarray, [N, 3]
+        μ requested minus μ realised by the envelope-limited Eq. 3.
+    speed_limited, gamma_limited, lift_limited, bank_limited, thrust_limited : ndarray of bool
+        Which envelope clamp acted.
+    nonfinite_output : bool
+        A non-finite intermediate was caught at the end and replaced (should never happen).
+    notes : tuple of str
+        Human-readable summary of everything above that is not nominal.
+    """
+
+    invalid_state: BoolArray
+    target_replaced: bool
+    dt_used_s: float
+    dt_replaced: bool
+    coincident_pairs: int
+    in_region: BoolArray
+    inside_obstacle: BoolArray
+    accel_saturated: BoolArray
+    accel_lost_m_s2: FloatArray
+    speed_limited: BoolArray
+    gamma_limited: BoolArray
+    lift_limited: BoolArray
+    bank_limited: BoolArray
+    thrust_limited: BoolArray
+    nonfinite_output: bool
+    notes: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class CycleOutput:
+    """Result of :func:`control_cycle` (docs/architecture.md "Law API").
+
+    Attributes
+    ----------
+    memory : LawMemory
+        Pass it to the next cycle.
+    setpoints : AttitudeSetpoints
+        roll_ned_rad, pitch_rad, thrust_frac, each [N].
+    accel_cmd_m_s2 : ndarray, [N, 3]
+        Virtual acceleration μ of Eq. 2 as the guidance asks for it (before the envelope).
+    accel_achieved_m_s2 : ndarray, [N, 3]
+        The μ the envelope-limited (T, L, φ) realise (added field).
+    vel_cmd_m_s : ndarray, [N, 3]
+        Desired velocity v_d after the obstacle term (added field).
+    thrust_n, lift_n, bank_rad : ndarray, [N]
+        Eq. 3 outputs after the envelope clamps (bank in ENU: positive turns left).
+    modes : ndarray of int8, [N]
+        Avoidance mode per follower (AvoidanceMode: 0 none, 1 cw, 2 ccw, 3 up, 4 down).
+    leader_pos_m, leader_vel_m_s : ndarray, [3]
+        Virtual leader after this cycle (added fields).
+    diagnostics : Diagnostics
+    """
+
+    memory: LawMemory
+    setpoints: AttitudeSetpoints
+    accel_cmd_m_s2: FloatArray
+    accel_achieved_m_s2: FloatArray
+    vel_cmd_m_s: FloatArray
+    thrust_n: FloatArray
+    lift_n: FloatArray
+    bank_rad: FloatArray
+    modes: IntArray
+    leader_pos_m: FloatArray
+    leader_vel_m_s: FloatArray
+    diagnostics: Diagnostics
+
+
+def _vec3(value: ArrayLike, name: str) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 components, got shape {np.shape(value)}")
+    return arr
+
+
+def initial_memory(
+    leader_pos_m: ArrayLike,
+    leader_vel_m_s: ArrayLike,
+    n_followers: int,
+    n_obstacles: int,
+    params: LawParams,
+) -> LawMemory:
+    """Memory for the first cycle.
+
+    Parameters
+    ----------
+    leader_pos_m, leader_vel_m_s : array_like, [3]
+        Initial virtual leader state, ENU (finite). A fixed-wing leader is put at its cruise
+        speed along ``leader_vel_m_s`` (+x if that is zero).
+    n_followers, n_obstacles : int
+    params : LawParams
+
+    Returns
+    -------
+    LawMemory
+
+    Raises
+    ------
+    ValueError
+        Non-finite leader state or a negative count.
+    """
+    pos = _vec3(leader_pos_m, "leader_pos_m")
+    vel = _vec3(leader_vel_m_s, "leader_vel_m_s")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        raise ValueError("initial leader state must be finite")
+    if n_followers < 0 or n_obstacles < 0:
+        raise ValueError("counts must be ≥ 0")
+    if params.leader.model is LeaderModel.FIXED_WING:
+        speed = float(np.linalg.norm(vel))
+        direction = vel / speed if speed > 0.0 else np.array([1.0, 0.0, 0.0])
+        vel = params.leader.speed_m_s * direction
+    leader = LeaderState(pos_m=pos, vel_m_s=vel, accel_m_s2=np.zeros(3))
+    return LawMemory(
+        leader=leader,
+        leader_mode=int(AvoidanceMode.NONE),
+        follower_modes=np.zeros(n_followers, dtype=np.int8),
+        target_m=None,
+        n_obstacles=n_obstacles,
+    )
+
+
+def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
+    try:
+        dt = float(dt_s)
+    except (TypeError, ValueError):
+        return 0.0, True
+    if not math.isfinite(dt) or dt < 0.0:
+        return 0.0, True
+    if dt > dt_max_s:
+        return dt_max_s, True
+    return dt, False
+
+
+def _advance_leader(
+    memory: LawMemory,
+    target: FloatArray,
+    target_vel: FloatArray,
+    obstacles: Sequence[Obstacle],
+    n_followers: int,
+    params: LawParams,
+    dt: float,
+) -> tuple[LeaderState, int]:
+    lp = params.leader
+    state = memory.leader
+    if dt == 0.0:
+        return state, memory.leader_mode
+    force = leader_force(state, target, target_vel, lp)
+    if lp.model is LeaderModel.DOUBLE_INTEGRATOR:
+        return step_double_integrator(state, force, lp.mass_kg, dt), memory.leader_mode
+    direction = force
+    mode = memory.leader_mode
+    if lp.avoid_obstacles and obstacles:
+        r_star = equilibrium_radius_m(params.formation, max(n_followers, 1))
+        field = influence_field(obstacles, params.avoidance, inflate_m=r_star)
+        f_norm = float(np.linalg.norm(force))
+        wish = (lp.speed_m_s / f_norm) * force if f_norm > 0.0 else state.vel_m_s
+        res = avoid(
+            wish[None, :],
+            state.pos_m[None, :],
+            state.vel_m_s[None, :],
+            [mode],
+            field,
+            params.avoidance,
+        )
+        direction, mode = res.vel_cmd_m_s[0], int(res.modes[0])
+    return step_fixed_wing(state, direction, lp, dt), mode
+
+
+def control_cycle(
+    memory: LawMemory,
+    followers: FollowerStates,
+    target_m: ArrayLike,
+    obstacles: Sequence[Obstacle],
+    params: LawParams,
+    dt_s: float,
+) -> CycleOutput:
+    """Run one cycle of the law (module docstring).
+
+    Parameters
+    ----------
+    memory : LawMemory
+        From :func:`initial_memory` or the previous cycle.
+    followers : FollowerStates
+        States at the time ``dt_s`` after the previous cycle's states, ENU.
+    target_m : array_like, [3]
+        Target of the virtual leader (may move every cycle).
+    obstacles : sequence of Obstacle
+    params : LawParams
+    dt_s : float
+        Time since the previous cycle's states (the autopilot's clock, not the companion's).
+
+    Returns
+    -------
+    CycleOutput
+
+    Raises
+    ------
+    ValueError
+        Only for wrong shapes: follower arrays not [N, 3] with N = len(memory.follower_modes),
+        or a target that does not have three components.
+    """
+    pos = np.array(followers.pos_m, dtype=np.float64)
+    vel = np.array(followers.vel_m_s, dtype=np.float64)
+    n = memory.follower_modes.shape[0]
+    if pos.shape != (n, 3) or vel.shape != (n, 3):
+        raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
+    notes: list[str] = []
+    fp, ap, env = params.formation, params.avoidance, params.envelope
+
+    dt, dt_replaced = _sanitise_dt(dt_s, params.dt_max_s)
+    if dt_replaced:
+        notes.append(f"dt_s={dt_s!r} replaced by {dt}")
+
+    target = _vec3(target_m, "target_m")
+    target_replaced = not np.all(np.isfinite(target))
+    if target_replaced:
+        target = memory.leader.pos_m.copy() if memory.target_m is None else memory.target_m
+        notes.append("non-finite target replaced by the previous one")
+    if memory.target_m is None or dt == 0.0:
+        target_vel = np.zeros(3)
+    else:
+        target_vel = saturate_norm(
+            (target - memory.target_m) / dt, params.leader.target_speed_max_m_s
+        )
+
+    invalid = ~(
+        np.all(np.isfinite(pos), axis=1)
+        & np.all(np.isfinite(vel), axis=1)
+        & np.all(np.abs(pos) <= POSITION_ABS_MAX_M, axis=1)
+        & np.all(np.abs(vel) <= VELOCITY_ABS_MAX_M_S, axis=1)
+    )
+
+    leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
+    if invalid.any():
+        notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
+        pos[invalid] = leader.pos_m
+        vel[invalid] = leader.vel_m_s
+    valid = ~invalid
+
+    force = np.zeros((n, 3))
+    n_close = 0
+    if valid.any():
+        force[valid], n_close = formation_force(pos[valid], leader.pos_m, fp)
+    if n_close:
+        notes.append(f"{n_close} coincident follower pair(s)")
+    field = influence_field(obstacles, ap)
+    if ap.method is AvoidanceMethod.GENERAL_APF:
+        force += khatib_repulsion(pos, field, ap.khatib_eta)
+    v_nominal = nominal_velocity(leader.vel_m_s, force, fp)
+
+    modes = memory.follower_modes
+    if ap.method is AvoidanceMethod.ROTATIONAL:
+        res = avoid(v_nominal, pos, vel, modes, field, ap)
+        vel_cmd, modes = res.vel_cmd_m_s, res.modes
+        in_region, inside = res.in_region, res.inside_obstacle
+    else:
+        vel_cmd = v_nominal
+        in_region = np.zeros(n, dtype=bool)
+        inside = np.zeros(n, dtype=bool)
+        modes = np.zeros(n, dtype=np.int8)
+    if inside.any():
+        notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
+
+    mu_raw = fp.k_v_per_s * (vel_cmd - vel) + leader.accel_m_s2
+    mu = saturate_norm(mu_raw, fp.accel_max_m_s2)
+    accel_saturated = np.any(mu != mu_raw, axis=1)
+    mu[invalid] = 0.0
+    vel_cmd[invalid] = vel[invalid]
+    modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)
+
+    leader_dir = leader.vel_m_s if np.any(leader.vel_m_s) else np.array([1.0, 0.0, 0.0])
+    inv = invert_within_envelope(mu, vel, env, fallback_dir=leader_dir)
+    sp = attitude_setpoints(
+        inv.thrust_n, inv.lift_n, inv.bank_rad, inv.basis.speed_m_s, inv.basis.gamma_rad, env
+    )
+
+    outputs = (
+        mu,
+        vel_cmd,
+        inv.thrust_n,
+        inv.lift_n,
+        inv.bank_rad,
+        sp.roll_ned_rad,
+        sp.pitch_rad,
+        sp.thrust_frac,
+    )
+    bad_rows = np.zeros(n, dtype=bool)
+    for arr in outputs:
+        finite = np.isfinite(arr)
+        bad_rows |= ~(finite.all(axis=1) if arr.ndim == 2 else finite)
+    nonfinite = bool(bad_rows.any())
+    if nonfinite:
+        notes.append(f"followers {np.flatnonzero(bad_rows).tolist()}: non-finite output replaced")
+        safe = _level_flight(params)
+        mu[bad_rows] = 0.0
+        vel_cmd[bad_rows] = 0.0
+        for arr, value in zip(
+            (inv.thrust_n, inv.lift_n, inv.bank_rad, sp.roll_ned_rad, sp.pitch_rad, sp.thrust_frac),
+            safe,
+            strict=True,
+        ):
+            arr[bad_rows] = value
+
+    diagnostics = Diagnostics(
+        invalid_state=invalid,
+        target_replaced=bool(target_replaced),
+        dt_used_s=dt,
+        dt_replaced=dt_replaced,
+        coincident_pairs=n_close,
+        in_region=in_region,
+        inside_obstacle=inside,
+        accel_saturated=accel_saturated,
+        accel_lost_m_s2=np.where(bad_rows[:, None], 0.0, mu - inv.accel_achieved_m_s2),
+        speed_limited=inv.speed_limited,
+        gamma_limited=inv.gamma_limited,
+        lift_limited=inv.lift_limited,
+        bank_limited=inv.bank_limited,
+        thrust_limited=inv.thrust_limited,
+        nonfinite_output=nonfinite,
+        notes=tuple(notes),
+    )
+    new_memory = LawMemory(
+        leader=leader,
+        leader_mode=leader_mode,
+        follower_modes=modes,
+        target_m=target,
+        n_obstacles=len(obstacles),
+    )
+    return CycleOutput(
+        memory=new_memory,
+        setpoints=sp,
+        accel_cmd_m_s2=mu,
+        accel_achieved_m_s2=np.where(bad_rows[:, None], 0.0, inv.accel_achieved_m_s2),
+        vel_cmd_m_s=vel_cmd,
+        thrust_n=inv.thrust_n,
+        lift_n=inv.lift_n,
+        bank_rad=inv.bank_rad,
+        modes=modes,
+        leader_pos_m=leader.pos_m,
+        leader_vel_m_s=leader.vel_m_s,
+        diagnostics=diagnostics,
+    )
+
+
+def _level_flight(params: LawParams) -> tuple[float, float, float, float, float, float]:
+    """Wings-level cruise (T, L, φ, roll, pitch, thrust) used if anything came out non-finite."""
+    env = params.envelope
+    speed = env.airspeed_cruise_m_s
+    lift = env.mass_kg * env.g_m_s2
+    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
+    cl = min(lift / qs, env.cl_max)
+    thrust = min(qs * (env.cd0 + env.cd_k * cl**2), env.thrust_max_n)
+    alpha = (cl - env.cl0) / env.cl_alpha_per_rad
+    return thrust, lift, 0.0, 0.0, alpha, thrust / env.thrust_max_n

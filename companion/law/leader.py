@@ -1,0 +1,206 @@
+"""The virtual leader: attraction to the target, damping, and how the leader moves.
+
+Paper §III.B, corrected as in PAPER_NOTES A.2:
+
+* Eq. 12–13, conic-quadratic attraction: F_a = −k_t (p_l − p_t) inside the target sphere
+  (d_lt ≤ r_t) and F_a = −k_t r_t (p_l − p_t)/d_lt outside (constant magnitude k_t r_t). The
+  printed factor d_lt/r_t would make |F_a| grow like d²; both forms meet at d_lt = r_t.
+* Eq. 14, damping on the velocity relative to the (possibly moving) target:
+  F_dam = −k_m (v_l − v_t).
+* Eq. 15, resultant F_l = F_a + F_dam.
+* Sec. VI forcing of Figs. 9/12: F_a = (8, 10 cos(x_l/8), 2), x_l the leader's x.
+
+Two ways to move under F_l (PAPER_NOTES A.6): the paper-scale double integrator
+m_l v̇_l = F_l, and a fixed-wing leader that flies at cruise speed along F_l with a heading rate
+of at most V_c / R_l,min and a bounded flight-path angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.frames import wrap_pi
+from companion.law.params import LeaderForce, LeaderParams
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "LeaderState",
+    "conic_attraction",
+    "damping_force",
+    "leader_force",
+    "section_vi_attraction",
+    "step_double_integrator",
+    "step_fixed_wing",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class LeaderState:
+    """Virtual leader state, ENU.
+
+    Attributes
+    ----------
+    pos_m, vel_m_s, accel_m_s2 : ndarray, [3]
+        Position, velocity and the acceleration of the last step (the followers' feed-forward
+        v̇_l of PAPER_NOTES A.6).
+    """
+
+    pos_m: FloatArray
+    vel_m_s: FloatArray
+    accel_m_s2: FloatArray
+
+
+def conic_attraction(
+    pos_m: FloatArray, target_m: FloatArray, k_t: float, r_t_m: float
+) -> FloatArray:
+    """Conic-quadratic attraction toward the target (corrected Eq. 12–13).
+
+    Parameters
+    ----------
+    pos_m : ndarray, [..., 3]
+        Attracted point(s) (the leader, or a single UAV in the Fig. 8 scenarios).
+    target_m : ndarray, [3] or [..., 3]
+    k_t : float
+        Gain (force per metre inside the target sphere).
+    r_t_m : float
+        Target-sphere radius: beyond it the magnitude stays k_t r_t.
+
+    Returns
+    -------
+    ndarray, [..., 3]
+    """
+    delta = np.asarray(pos_m, dtype=np.float64) - np.asarray(target_m, dtype=np.float64)
+    dist = np.linalg.norm(delta, axis=-1, keepdims=True)
+    scale = np.where(dist <= r_t_m, 1.0, r_t_m / np.maximum(dist, 1e-300))
+    return -k_t * scale * delta
+
+
+def damping_force(vel_m_s: FloatArray, target_vel_m_s: FloatArray, k_m: float) -> FloatArray:
+    """Damping on the velocity relative to the target (corrected Eq. 14): −k_m (v_l − v_t)."""
+    return -k_m * (
+        np.asarray(vel_m_s, dtype=np.float64) - np.asarray(target_vel_m_s, dtype=np.float64)
+    )
+
+
+def section_vi_attraction(pos_m: FloatArray, params: LeaderParams) -> FloatArray:
+    """The paper's Sec. VI leader forcing F_a = (8, 10 cos(x_l/8), 2) (Figs. 9 and 12).
+
+    Parameters
+    ----------
+    pos_m : ndarray, [..., 3]
+        Leader position; only x enters.
+    params : LeaderParams
+        ``sec6_fx``, ``sec6_fy_amp``, ``sec6_wavenumber_per_m``, ``sec6_fz``.
+
+    Returns
+    -------
+    ndarray, [..., 3]
+    """
+    x = np.asarray(pos_m, dtype=np.float64)[..., 0]
+    return np.stack(
+        (
+            np.full_like(x, params.sec6_fx),
+            params.sec6_fy_amp * np.cos(params.sec6_wavenumber_per_m * x),
+            np.full_like(x, params.sec6_fz),
+        ),
+        axis=-1,
+    )
+
+
+def leader_force(
+    state: LeaderState, target_m: FloatArray, target_vel_m_s: FloatArray, params: LeaderParams
+) -> FloatArray:
+    """Resultant leader force F_l = F_a + F_dam (Eq. 15).
+
+    Parameters
+    ----------
+    state : LeaderState
+    target_m, target_vel_m_s : ndarray, [3]
+        Target position and velocity (unused by the Sec. VI forcing, where v_t = 0).
+    params : LeaderParams
+
+    Returns
+    -------
+    ndarray, [3]
+    """
+    if params.force is LeaderForce.SECTION_VI:
+        attraction = section_vi_attraction(state.pos_m, params)
+        target_vel_m_s = np.zeros(3)
+    else:
+        attraction = conic_attraction(state.pos_m, target_m, params.k_t, params.r_t_m)
+    return attraction + damping_force(state.vel_m_s, target_vel_m_s, params.k_m)
+
+
+def step_double_integrator(
+    state: LeaderState, force: FloatArray, mass_kg: float, dt_s: float
+) -> LeaderState:
+    """Paper-scale leader m_l v̇_l = F_l, one semi-implicit Euler step.
+
+    Parameters
+    ----------
+    state : LeaderState
+    force : ndarray, [3]
+        F_l of Eq. 15.
+    mass_kg, dt_s : float
+
+    Returns
+    -------
+    LeaderState
+    """
+    accel = np.asarray(force, dtype=np.float64) / mass_kg
+    vel = state.vel_m_s + accel * dt_s
+    return LeaderState(pos_m=state.pos_m + vel * dt_s, vel_m_s=vel, accel_m_s2=accel)
+
+
+def step_fixed_wing(
+    state: LeaderState, desired_dir: FloatArray, params: LeaderParams, dt_s: float
+) -> LeaderState:
+    """Fixed-wing leader: cruise speed, course turned toward ``desired_dir`` at a bounded rate.
+
+    The course changes by at most (V_c / R_l,min)·dt and the flight-path angle moves toward the
+    desired one (clipped to ±γ_max) at the same angular rate, so the leader path never needs
+    more than the turn a wingman can fly (PAPER_NOTES A.6, §0 #9). A zero desired direction
+    keeps the current one.
+
+    Parameters
+    ----------
+    state : LeaderState
+    desired_dir : ndarray, [3]
+        Direction to fly (any length; typically F_l or an avoidance velocity).
+    params : LeaderParams
+    dt_s : float
+
+    Returns
+    -------
+    LeaderState
+    """
+    speed = params.speed_m_s
+    vel = state.vel_m_s
+    psi = np.arctan2(vel[1], vel[0])
+    gamma = np.arctan2(vel[2], np.hypot(vel[0], vel[1]))
+    d = np.asarray(desired_dir, dtype=np.float64)
+    if np.hypot(d[0], d[1]) > 0.0:
+        psi_d = np.arctan2(d[1], d[0])
+        gamma_d = np.clip(
+            np.arctan2(d[2], np.hypot(d[0], d[1])), -params.gamma_max_rad, params.gamma_max_rad
+        )
+    else:
+        psi_d, gamma_d = psi, np.clip(gamma, -params.gamma_max_rad, params.gamma_max_rad)
+    max_turn = speed / params.turn_radius_min_m * dt_s
+    psi_new = psi + np.clip(wrap_pi(psi_d - psi), -max_turn, max_turn)
+    gamma_new = gamma + np.clip(gamma_d - gamma, -max_turn, max_turn)
+    vel_new = speed * np.array(
+        [
+            np.cos(gamma_new) * np.cos(psi_new),
+            np.cos(gamma_new) * np.sin(psi_new),
+            np.sin(gamma_new),
+        ]
+    )
+    accel = (vel_new - vel) / dt_s if dt_s > 0.0 else np.zeros(3)
+    return LeaderState(
+        pos_m=state.pos_m + 0.5 * (vel + vel_new) * dt_s, vel_m_s=vel_new, accel_m_s2=accel
+    )

@@ -1,0 +1,509 @@
+"""Obstacle avoidance with rotational fields around vertical cylinders (paper §V, corrected).
+
+Geometry. An obstacle is a vertical cylinder (centre c, radius r, half-height h). Its influence
+region is an ellipsoid of revolution with the axis **up** (Eq. 21 puts it on y; PAPER_NOTES
+A.2 #3), semi-axes A (horizontal) and B (vertical):
+
+    ρ_E(p) = √(Δx²/A² + Δy²/A² + Δz²/B²),  Δ = p − c,    ρ_E = 1 on the boundary (Eq. 27).
+
+Eq. 21 gives A = √3 r, B = √3 h (the Löwner ellipsoid of the bounding box). The law scales it
+by ``eq21_scale``, optionally enlarges A to the reaction distance a fixed wing needs,
+D = √(r_s (r_s + 2R)) + V τ with r_s = r + d_s (PAPER_NOTES A.6), and always enlarges both so
+that the rim of the safety cylinder (r + d_s, h + d_s) lies at ρ_E ≤ 0.8, leaving room for the
+normal modulation to act.
+
+Fields. With the outward normal g ∝ ∇ρ_E, the four rotational fields are tangents of the level
+sets of ρ_E (so they cannot lead inward in the kinematic limit):
+
+    t_cw  = unit(−ẑ × g) ∝ (Δy, −Δx, 0)                  Eq. 31 (and the corrected Eq. 23)
+    t_ccw = −t_cw                                         Eq. 32 / corrected Eq. 24
+    t_up  = unit(ê⊥ × g), ê⊥ = ẑ × ê_h                    corrected Eq. 34, with a = A/B
+          ∝ (a Δz cos ψ, a Δz sin ψ, −s/a),  s = Δ·ê_h
+    t_down = −t_up                                        Eq. 35 / 26
+
+(the printed Eq. 23/24 are saddles and the printed Eq. 25/34 have a sign error on the
+(y − y0) sin φ term; PAPER_NOTES A.2 #2). Eq. 39 is a vector normalisation t̂ = F/‖F‖; the
+printed per-component form is sign(F).
+
+Several regions. Where influence regions overlap, the law uses the combined weight
+Φ = Σ_j (1/ρ_j − 1)₊ and its outward normal g = Σ_j ∇ρ_j/ρ_j² (over the regions the aircraft is
+in), so a close pair behaves as one obstacle: the rotation does not cancel in the gap between
+two cylinders, which is what lets P3b escape the baseline's trap. For one obstacle this is
+exactly w = k_w (1/ρ_E − 1) and g ∥ ∇ρ_E.
+
+Blend (direction form of Eq. 29/30, PAPER_NOTES A.2 #7): v = |v_d0|·unit(v̂_d0 + k_w Φ t̂).
+Then, per obstacle, the normal modulation removes the inward component, in full once the
+aircraft is inside the level of the safety rim: λ = clip((1 − ρ)/(1 − ρ_safe), 0, 1),
+v ← v − λ min(v·n̂, 0) n̂.
+
+Mode choice at entry, latched until the aircraft is outside every region by
+``exit_hysteresis``: least steering (max v̂·t̂_k, minus a penalty on the vertical modes), ties
+within ``tie_tolerance`` broken in the order cw, ccw, up, down; or the literal paper rule
+(Eq. 33: cw if wrap(φ_n − ρ_n) ≥ 0; Eq. 36: up if γ_n ≥ ϑ_n; Eq. 37/38: the x–y field if
+|γ_n − ζ_n| < |φ_n − χ_n|, else the vertical one). As printed the plane rule picks the field
+that is *worse* aligned with the velocity (PAPER_NOTES A.2, Eq. 37–38); it is kept behind
+``ModeRule.PAPER`` for comparison.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from companion.frames import wrap_pi
+from companion.law.params import AvoidanceMode, AvoidanceParams, ModeRule
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int8]
+BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "AvoidanceResult",
+    "Obstacle",
+    "ObstacleField",
+    "avoid",
+    "blend_direction",
+    "choose_modes",
+    "cylinder_clearance_m",
+    "ellipsoid_level",
+    "influence_field",
+    "influence_semi_axes",
+    "modulate_normal",
+    "reaction_distance_m",
+    "rotational_tangents",
+]
+
+RHO_SAFE_MAX = 0.8
+"""Largest ellipsoid level allowed for the rim of the safety cylinder."""
+
+_MODE_ORDER = (AvoidanceMode.CW, AvoidanceMode.CCW, AvoidanceMode.UP, AvoidanceMode.DOWN)
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True, slots=True)
+class Obstacle:
+    """A vertical cylinder, ENU (``center_m`` is the centre of its volume).
+
+    Raises
+    ------
+    ValueError
+        If the centre is not three finite numbers or a size is not finite and positive.
+    """
+
+    center_m: FloatArray
+    radius_m: float
+    half_height_m: float
+
+    def __post_init__(self) -> None:
+        c = np.array(self.center_m, dtype=np.float64).reshape(-1)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"Obstacle.center_m must be 3 finite numbers, got {self.center_m!r}")
+        c.setflags(write=False)
+        object.__setattr__(self, "center_m", c)
+        for name in ("radius_m", "half_height_m"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"Obstacle.{name} must be finite and > 0, got {value!r}")
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleField:
+    """M obstacles packed into arrays, with their influence ellipsoids.
+
+    Attributes
+    ----------
+    center_m : ndarray, [M, 3]
+    radius_m, half_height_m : ndarray, [M]
+        Cylinder (after any inflation).
+    semi_axis_h_m, semi_axis_v_m : ndarray, [M]
+        A and B of the influence ellipsoid.
+    rho_safe : ndarray, [M]
+        Ellipsoid level of the rim of the cylinder inflated by d_s.
+    """
+
+    center_m: FloatArray
+    radius_m: FloatArray
+    half_height_m: FloatArray
+    semi_axis_h_m: FloatArray
+    semi_axis_v_m: FloatArray
+    rho_safe: FloatArray
+
+    @property
+    def count(self) -> int:
+        """Number of obstacles M."""
+        return int(self.radius_m.shape[0])
+
+
+def reaction_distance_m(
+    clear_radius_m: float, turn_radius_m: float, speed_m_s: float, lag_s: float
+) -> float:
+    """Head-on reaction distance D = √(r_s (r_s + 2R)) + V τ (PAPER_NOTES A.6 sizing table).
+
+    Parameters
+    ----------
+    clear_radius_m : float
+        r_s: the radius to clear (cylinder radius plus safety distance).
+    turn_radius_m : float
+        R: the turn radius flown during the avoidance.
+    speed_m_s, lag_s : float
+        Speed and the lag before the turn is established.
+
+    Returns
+    -------
+    float
+        Distance from the centre at which a maximum-rate turn must start.
+    """
+    return math.sqrt(clear_radius_m * (clear_radius_m + 2.0 * turn_radius_m)) + speed_m_s * lag_s
+
+
+def influence_semi_axes(
+    radius_m: float, half_height_m: float, params: AvoidanceParams
+) -> tuple[float, float]:
+    """Semi-axes (A, B) of the influence ellipsoid of one cylinder (see the module docstring).
+
+    Parameters
+    ----------
+    radius_m, half_height_m : float
+    params : AvoidanceParams
+
+    Returns
+    -------
+    (float, float)
+    """
+    a = params.eq21_scale * math.sqrt(3.0) * radius_m
+    b = params.eq21_scale * math.sqrt(3.0) * half_height_m
+    if params.size_by_reaction:
+        react = reaction_distance_m(
+            radius_m + params.safety_m,
+            params.reaction_turn_radius_m,
+            params.reaction_speed_m_s,
+            params.reaction_lag_s,
+        )
+        a = max(a, react + params.reaction_margin_m)
+    rs, hs = radius_m + params.safety_m, half_height_m + params.safety_m
+    rim = math.sqrt((rs / a) ** 2 + (hs / b) ** 2)
+    if rim > RHO_SAFE_MAX:
+        grow = rim / RHO_SAFE_MAX
+        a, b = a * grow, b * grow
+    return a, b
+
+
+def influence_field(
+    obstacles: Sequence[Obstacle], params: AvoidanceParams, inflate_m: float = 0.0
+) -> ObstacleField:
+    """Pack obstacles (optionally inflated by ``inflate_m`` in radius and half-height).
+
+    Parameters
+    ----------
+    obstacles : sequence of Obstacle
+    params : AvoidanceParams
+    inflate_m : float
+        Formation-level avoidance inflates each cylinder by R* (the safety d_s is added by the
+        modulation as for any aircraft).
+
+    Returns
+    -------
+    ObstacleField
+    """
+    m = len(obstacles)
+    centers = np.array([o.center_m for o in obstacles], dtype=np.float64).reshape(m, 3)
+    radius = np.array([o.radius_m + inflate_m for o in obstacles], dtype=np.float64)
+    half = np.array([o.half_height_m + inflate_m for o in obstacles], dtype=np.float64)
+    axes = [influence_semi_axes(r, h, params) for r, h in zip(radius, half, strict=True)]
+    a = np.array([ab[0] for ab in axes], dtype=np.float64)
+    b = np.array([ab[1] for ab in axes], dtype=np.float64)
+    rho_safe = np.sqrt(((radius + params.safety_m) / a) ** 2 + ((half + params.safety_m) / b) ** 2)
+    return ObstacleField(centers, radius, half, a, b, rho_safe)
+
+
+def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray, FloatArray]:
+    """Ellipsoidal distance ρ_E and its gradient for N points and M obstacles.
+
+    Parameters
+    ----------
+    pos_m : ndarray, [N, 3]
+    field : ObstacleField
+
+    Returns
+    -------
+    rho : ndarray, [N, M]
+        ρ_E (1 on the influence boundary).
+    grad : ndarray, [N, M, 3]
+        ∇ρ_E = M Δ / ρ_E (outward). At the exact centre, where it is undefined, (1/A, 0, 0).
+    """
+    delta = pos_m[:, None, :] - field.center_m[None, :, :]
+    inv2 = np.stack(
+        (field.semi_axis_h_m**-2, field.semi_axis_h_m**-2, field.semi_axis_v_m**-2), axis=1
+    )  # [M, 3]
+    scaled = delta * inv2[None, :, :]
+    rho = np.sqrt(np.einsum("nmi,nmi->nm", delta, scaled))
+    at_centre = rho < 1e-12
+    grad = scaled / np.maximum(rho, 1e-12)[:, :, None]
+    if at_centre.any():
+        fallback = np.zeros((field.count, 3))
+        fallback[:, 0] = 1.0 / field.semi_axis_h_m
+        grad = np.where(at_centre[:, :, None], fallback[None, :, :], grad)
+    return rho, grad
+
+
+def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
+    """Signed distance from each point to each solid cylinder (negative inside).
+
+    Parameters
+    ----------
+    pos_m : ndarray, [N, 3]
+    field : ObstacleField
+
+    Returns
+    -------
+    ndarray, [N, M]
+    """
+    delta = pos_m[:, None, :] - field.center_m[None, :, :]
+    radial = np.hypot(delta[..., 0], delta[..., 1]) - field.radius_m[None, :]
+    axial = np.abs(delta[..., 2]) - field.half_height_m[None, :]
+    outside = np.hypot(np.maximum(radial, 0.0), np.maximum(axial, 0.0))
+    inside = np.minimum(np.maximum(radial, axial), 0.0)
+    return outside + inside
+
+
+def _unit(vec: FloatArray, fallback: FloatArray) -> FloatArray:
+    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))[..., None]
+    return np.where(norm > 1e-12, vec / np.maximum(norm, 1e-300), fallback)
+
+
+def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatArray:
+    """The four rotational-field directions (cw, ccw, up, down) as unit tangents.
+
+    Parameters
+    ----------
+    outward : ndarray, [N, 3]
+        Outward normal g of the level set the aircraft is on (any positive length).
+    heading_dir : ndarray, [N, 3]
+        Horizontal unit course ê_h that fixes the vertical plane of the up/down fields.
+
+    Returns
+    -------
+    ndarray, [N, 4, 3]
+        Unit tangents in the order of :class:`AvoidanceMode` CW, CCW, UP, DOWN; all are ⊥ g.
+    """
+    x_hat = np.broadcast_to(np.array([1.0, 0.0, 0.0]), outward.shape)
+    t_cw = np.cross(-_Z, outward)
+    # On the axis of the ellipsoid g is vertical; circle about it in a fixed sense (+x ⊥ g).
+    t_cw = _unit(t_cw, np.cross(np.cross(outward, x_hat), outward))
+    t_cw = _unit(t_cw, x_hat)
+    e_perp = np.cross(_Z, heading_dir)
+    t_up = _unit(np.cross(e_perp, outward), _Z)
+    return np.stack((t_cw, -t_cw, t_up, -t_up), axis=1)
+
+
+def choose_modes(
+    vel_dir: FloatArray,
+    tangents: FloatArray,
+    pos_m: FloatArray,
+    nearest_center_m: FloatArray,
+    params: AvoidanceParams,
+) -> IntArray:
+    """Mode for aircraft entering a region (see the module docstring for both rules).
+
+    Parameters
+    ----------
+    vel_dir : ndarray, [N, 3]
+        Unit velocity of each aircraft.
+    tangents : ndarray, [N, 4, 3]
+        From :func:`rotational_tangents`.
+    pos_m : ndarray, [N, 3]
+    nearest_center_m : ndarray, [N, 3]
+        Centre of the obstacle of smallest ρ_E (used by the paper rule's angles ρ_n, ϑ_n).
+    params : AvoidanceParams
+
+    Returns
+    -------
+    ndarray of int8, [N]
+        AvoidanceMode codes (never NONE).
+    """
+    n = vel_dir.shape[0]
+    if params.forced_mode is not AvoidanceMode.NONE:
+        return np.full(n, int(params.forced_mode), dtype=np.int8)
+    codes = np.array([int(m) for m in _MODE_ORDER], dtype=np.int8)
+    if params.mode_rule is ModeRule.PAPER:
+        return _paper_rule(vel_dir, tangents, pos_m, nearest_center_m, params)
+    score = np.einsum("nki,ni->nk", tangents, vel_dir)
+    score[:, 2:] -= params.vertical_penalty
+    if params.horizontal_only:
+        score[:, 2:] = -np.inf
+    best = score.max(axis=1, keepdims=True)
+    first = np.argmax(score >= best - params.tie_tolerance, axis=1)
+    return codes[first]
+
+
+def _paper_rule(
+    vel_dir: FloatArray,
+    tangents: FloatArray,
+    pos_m: FloatArray,
+    center_m: FloatArray,
+    params: AvoidanceParams,
+) -> IntArray:
+    """Literal Eq. 33/36 side choice and Eq. 37/38 plane choice (angles wrapped)."""
+    phi = np.arctan2(vel_dir[:, 1], vel_dir[:, 0])
+    gamma = np.arctan2(vel_dir[:, 2], np.hypot(vel_dir[:, 0], vel_dir[:, 1]))
+    to_c = center_m - pos_m
+    rho_n = np.arctan2(to_c[:, 1], to_c[:, 0])
+    theta_n = np.arctan2(to_c[:, 2], np.hypot(to_c[:, 0], to_c[:, 1]))
+    cw = wrap_pi(phi - rho_n) >= 0.0
+    up = gamma >= theta_n
+    horiz = np.where(cw[:, None], tangents[:, 0], tangents[:, 1])
+    vert = np.where(up[:, None], tangents[:, 2], tangents[:, 3])
+    chi = np.arctan2(horiz[:, 1], horiz[:, 0])
+    e_h = np.stack((np.cos(phi), np.sin(phi)), axis=1)
+    zeta = np.arctan2(vert[:, 2], np.einsum("ni,ni->n", vert[:, :2], e_h))
+    use_xy = np.abs(wrap_pi(gamma - zeta)) < np.abs(wrap_pi(phi - chi))
+    if params.horizontal_only:
+        use_xy[:] = True
+    mode_xy = np.where(cw, int(AvoidanceMode.CW), int(AvoidanceMode.CCW))
+    mode_v = np.where(up, int(AvoidanceMode.UP), int(AvoidanceMode.DOWN))
+    return np.where(use_xy, mode_xy, mode_v).astype(np.int8)
+
+
+def blend_direction(v_nominal: FloatArray, tangent: FloatArray, weight: FloatArray) -> FloatArray:
+    """Direction-form blend of Eq. 29/30: |v_d0|·unit(v̂_d0 + w t̂).
+
+    Parameters
+    ----------
+    v_nominal : ndarray, [N, 3]
+        v_d0 (the formation or goal command).
+    tangent : ndarray, [N, 3]
+        Unit rotational tangent t̂ (Eq. 39 as a vector normalisation).
+    weight : ndarray, [N]
+        w = k_w Φ ≥ 0 (0 outside every region: Eq. 30).
+
+    Returns
+    -------
+    ndarray, [N, 3]
+        Same speed as v_d0, direction turned toward t̂.
+    """
+    speed = np.sqrt(np.einsum("ij,ij->i", v_nominal, v_nominal))
+    v_hat = v_nominal / np.maximum(speed, 1e-300)[:, None]
+    mixed = _unit(v_hat + weight[:, None] * tangent, tangent)
+    return speed[:, None] * mixed
+
+
+def modulate_normal(vel: FloatArray, normal: FloatArray, strength: FloatArray) -> FloatArray:
+    """Remove the fraction ``strength`` of the inward component: v − λ min(v·n̂, 0) n̂.
+
+    Parameters
+    ----------
+    vel : ndarray, [N, 3]
+    normal : ndarray, [N, 3]
+        Outward unit normal n̂.
+    strength : ndarray, [N]
+        λ ∈ [0, 1].
+
+    Returns
+    -------
+    ndarray, [N, 3]
+    """
+    inward = np.minimum(np.einsum("ij,ij->i", vel, normal), 0.0)
+    return vel - (strength * inward)[:, None] * normal
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidanceResult:
+    """Output of :func:`avoid`.
+
+    Attributes
+    ----------
+    vel_cmd_m_s : ndarray, [N, 3]
+        Commanded velocity after the blend and the modulation.
+    modes : ndarray of int8, [N]
+        Latched modes (AvoidanceMode codes).
+    rho_min : ndarray, [N]
+        Smallest ellipsoid level over the obstacles (inf without obstacles).
+    in_region : ndarray of bool, [N]
+        Inside at least one influence region.
+    inside_obstacle : ndarray of bool, [N]
+        Inside a solid cylinder (should never happen; reported, and the modulation pushes out).
+    """
+
+    vel_cmd_m_s: FloatArray
+    modes: IntArray
+    rho_min: FloatArray
+    in_region: BoolArray
+    inside_obstacle: BoolArray
+
+
+def avoid(
+    v_nominal: FloatArray,
+    pos_m: FloatArray,
+    vel_m_s: FloatArray,
+    modes: ArrayLike,
+    field: ObstacleField,
+    params: AvoidanceParams,
+) -> AvoidanceResult:
+    """Rotational-field avoidance of every obstacle for N aircraft (module docstring).
+
+    Parameters
+    ----------
+    v_nominal : ndarray, [N, 3]
+        v_d0, the velocity the aircraft would fly without obstacles.
+    pos_m, vel_m_s : ndarray, [N, 3]
+        Current positions and velocities (the velocity picks the mode and the vertical plane;
+        where it is zero, v_d0 is used).
+    modes : array_like of int, [N]
+        Latched modes from the previous cycle.
+    field : ObstacleField
+    params : AvoidanceParams
+
+    Returns
+    -------
+    AvoidanceResult
+    """
+    n = pos_m.shape[0]
+    modes = np.asarray(modes, dtype=np.int8).copy()
+    if field.count == 0:
+        none = np.zeros(n, dtype=bool)
+        return AvoidanceResult(
+            v_nominal, np.zeros(n, np.int8), np.full(n, np.inf), none, none.copy()
+        )
+    rho, grad = ellipsoid_level(pos_m, field)
+    rho_min = rho.min(axis=1)
+    inside_obstacle = (cylinder_clearance_m(pos_m, field) < 0.0).any(axis=1)
+    in_region = rho_min < 1.0
+    released = rho_min > 1.0 + params.exit_hysteresis
+    modes[released] = int(AvoidanceMode.NONE)
+    vel_cmd = v_nominal
+    if in_region.any():
+        active = rho < 1.0
+        rho_safe = np.maximum(rho, 1e-12)
+        phi = np.where(active, 1.0 / rho_safe - 1.0, 0.0).sum(axis=1)
+        outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
+        nearest = np.argmin(rho, axis=1)
+        fallback_out = grad[np.arange(n), nearest]
+        outward = _unit(outward, _unit(fallback_out, np.broadcast_to(_Z, fallback_out.shape)))
+        vel_dir = _unit(vel_m_s, _unit(v_nominal, -outward))
+        heading = vel_dir.copy()
+        heading[:, 2] = 0.0
+        toward = -outward.copy()
+        toward[:, 2] = 0.0
+        heading = _unit(
+            heading, _unit(toward, np.broadcast_to(np.array([1.0, 0.0, 0.0]), heading.shape))
+        )
+        tangents = rotational_tangents(outward, heading)
+        entering = in_region & (modes == int(AvoidanceMode.NONE))
+        if entering.any():
+            chosen = choose_modes(vel_dir, tangents, pos_m, field.center_m[nearest], params)
+            modes = np.where(entering, chosen, modes).astype(np.int8)
+        use = in_region & (modes != int(AvoidanceMode.NONE))
+        idx = np.clip(modes.astype(np.intp) - 1, 0, 3)
+        t_hat = tangents[np.arange(n), idx]
+        weight = np.where(use, params.k_w * phi, 0.0)
+        vel_cmd = blend_direction(v_nominal, t_hat, weight)
+        lam = np.clip((1.0 - rho) / (1.0 - field.rho_safe[None, :]), 0.0, 1.0)
+        n_hat = grad / np.maximum(np.linalg.norm(grad, axis=2, keepdims=True), 1e-300)
+        for j in range(field.count):
+            vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
+    return AvoidanceResult(vel_cmd, modes, rho_min, in_region, inside_obstacle)
