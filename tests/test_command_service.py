@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fake_autopilot.codec import Codec, mavlink
+from fake_autopilot.persona import FlightMode
 from fake_autopilot.services.command import (
     ACCEPTED,
     Arm,
@@ -29,10 +30,7 @@ from fake_autopilot.services.heartbeat import HeartbeatService
 NAN = math.nan
 SYSID, COMPID = 3, 1
 GCS = (245, 190)  # MAVSDK's ground-station ids
-OFFBOARD = 0x00060000
-AUTO_LOITER = 0x03040000
-AUTO_MISSION = 0x04040000
-AUTO_RTL = 0x05040000
+AUTO_RTL_CUSTOM_MODE = 0x05040000
 
 
 class FakeShell:
@@ -114,22 +112,23 @@ def test_vehicle_refusal_becomes_the_ack_with_its_statustext(service, shell):
 
 
 @pytest.mark.parametrize(
-    ("p1", "p2", "p3", "custom"),
+    ("p1", "p2", "p3", "mode"),
     [
-        (1.0 + 128.0, 6.0, 0.0, OFFBOARD),  # MAVSDK offboard.start() while armed
-        (1.0, 4.0, 3.0, AUTO_LOITER),  # hold
-        (1.0, 4.0, 4.0, AUTO_MISSION),
-        (1.0, 6.0, NAN, OFFBOARD),  # sub mode left unset
+        (1.0 + 128.0, 6.0, 0.0, FlightMode.OFFBOARD),  # MAVSDK offboard.start() while armed
+        (1.0, 4.0, 3.0, FlightMode.AUTO_LOITER),  # hold
+        (1.0, 4.0, 4.0, FlightMode.AUTO_MISSION),
+        (1.0, 6.0, NAN, FlightMode.OFFBOARD),  # sub mode left unset
     ],
 )
-def test_do_set_mode_packs_px4_main_and_sub(service, shell, p1, p2, p3, custom):
+def test_do_set_mode_decodes_px4_main_and_sub(service, shell, p1, p2, p3, mode):
     ack = ack_of(service.handle(long(176, p1, p2, p3), GCS, 0.0))
     assert ack.result == MavResult.ACCEPTED
-    assert shell.applied == [SetMode(int(p1), custom)]
+    assert shell.applied == [SetMode(mode)]
 
 
 @pytest.mark.parametrize(
-    ("p1", "p2"), [(0.0, 6.0), (128.0, 6.0), (NAN, 6.0), (1.0, NAN), (1.0, 6.5), (1.0, 300.0)]
+    ("p1", "p2"),
+    [(0.0, 6.0), (128.0, 6.0), (NAN, 6.0), (1.0, NAN), (1.0, 6.5), (1.0, 300.0), (1.0, 99.0)],
 )
 def test_do_set_mode_without_custom_flag_or_with_bad_mode_is_denied(service, shell, p1, p2):
     assert ack_of(service.handle(long(176, p1, p2, 0.0), GCS, 0.0)).result == MavResult.DENIED
@@ -145,30 +144,38 @@ def test_offboard_gate_rejection_reaches_the_client(service, shell):
 
 
 def test_legacy_set_mode_is_acked_as_do_set_mode(service, shell):
-    msg = mavlink.MAVLink_set_mode_message(SYSID, 1, AUTO_RTL)
+    msg = mavlink.MAVLink_set_mode_message(SYSID, 1, AUTO_RTL_CUSTOM_MODE)
     ack = ack_of(service.handle(msg, GCS, 0.0))
     assert (ack.command, ack.result) == (176, MavResult.ACCEPTED)
-    assert shell.applied == [SetMode(1, AUTO_RTL)]
+    assert shell.applied == [SetMode(FlightMode.AUTO_RTL)]
+
+
+@pytest.mark.parametrize(("base", "custom"), [(0, AUTO_RTL_CUSTOM_MODE), (1, 0x00990000)])
+def test_legacy_set_mode_without_flag_or_with_unknown_mode_is_denied(service, shell, base, custom):
+    ack = ack_of(service.handle(mavlink.MAVLink_set_mode_message(SYSID, base, custom), GCS, 0.0))
+    assert (ack.command, ack.result) == (176, MavResult.DENIED)
+    assert shell.applied == []
 
 
 def test_legacy_set_mode_for_another_system_is_ignored(service, shell):
-    assert service.handle(mavlink.MAVLink_set_mode_message(SYSID + 1, 1, AUTO_RTL), GCS, 0) == []
+    msg = mavlink.MAVLink_set_mode_message(SYSID + 1, 1, AUTO_RTL_CUSTOM_MODE)
+    assert service.handle(msg, GCS, 0.0) == []
     assert shell.applied == []
 
 
 def test_return_to_launch_switches_to_auto_rtl(service, shell):
     assert ack_of(service.handle(long(20), GCS, 0.0)).result == MavResult.ACCEPTED
-    assert shell.applied == [SetMode(1, AUTO_RTL)]
+    assert shell.applied == [SetMode(FlightMode.AUTO_RTL)]
 
 
 def test_mission_start_sets_first_item_then_mission_mode(service, shell):
     service.handle(long(300, 2.0, 5.0), GCS, 0.0)
-    assert shell.applied == [SetMissionCurrent(2), SetMode(1, AUTO_MISSION)]
+    assert shell.applied == [SetMissionCurrent(2), SetMode(FlightMode.AUTO_MISSION)]
 
 
 def test_mission_start_without_first_item_keeps_current(service, shell):
     service.handle(long(300), GCS, 0.0)
-    assert shell.applied == [SetMode(1, AUTO_MISSION)]
+    assert shell.applied == [SetMode(FlightMode.AUTO_MISSION)]
 
 
 def test_first_refused_effect_stops_the_command(service, shell):
@@ -321,7 +328,7 @@ def test_duplicates_are_reacked_identically(service, shell):
     third = service.handle(long(176, 1.0, 6.0, 0.0, confirmation=1), GCS, 2.0)
     acks = [ack_of(o) for o in (first, second, third)]
     assert [(a.command, a.result, a.target_system) for a in acks] == [(176, 0, 245)] * 3
-    assert shell.applied == [SetMode(1, OFFBOARD)] * 3  # "make it so" again: idempotent
+    assert shell.applied == [SetMode(FlightMode.OFFBOARD)] * 3  # "make it so" again: idempotent
 
 
 def test_stats_count_each_kind(service, shell):

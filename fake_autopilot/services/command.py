@@ -29,10 +29,11 @@ Commands handled (PX4 persona):
 =====================================  ======================================================
 COMPONENT_ARM_DISARM (400)             :class:`Arm`; p1 1/0, p2 = 21196 forces
 DO_SET_MODE (176)                      :class:`SetMode`; p1 base_mode (needs bit 1), p2 main,
-                                       p3 sub (NaN → 0); custom_mode = main<<16 | sub<<24
-NAV_RETURN_TO_LAUNCH (20)              :class:`SetMode` AUTO.RTL
+                                       p3 sub (NaN → 0), decoded by the persona table;
+                                       an unknown mode is DENIED
+NAV_RETURN_TO_LAUNCH (20)              :class:`SetMode` AUTO_RTL
 MISSION_START (300)                    :class:`SetMissionCurrent` (p1 ≥ 0) then
-                                       :class:`SetMode` AUTO.MISSION
+                                       :class:`SetMode` AUTO_MISSION
 DO_SET_MISSION_CURRENT (224)           :class:`SetMissionCurrent` (p1 = −1: no change)
 REQUEST_MESSAGE (512)                  :class:`RequestMessage` p1 id, p2 id-specific (NaN → 0)
 REQUEST_AUTOPILOT_CAPABILITIES (520)   :class:`RequestMessage` AUTOPILOT_VERSION (148)
@@ -48,9 +49,9 @@ DO_SET_HOME (179)                      :class:`SetHome` p1 = 1 here, else p5 lat
 
 What the shell's ``apply`` must do for each effect, and the result it should give:
 
-- :class:`SetMode`: map ``custom_mode`` with the persona table; unknown mode → ``DENIED``; a
-  refused transition (e.g. the offboard gate) → the vehicle's result, usually
-  ``TEMPORARILY_REJECTED``, with its STATUSTEXT as ``Outcome.status_text``.
+- :class:`SetMode`: ask the vehicle for the mode; a refused transition (e.g. the offboard
+  gate) → the vehicle's result, usually ``TEMPORARILY_REJECTED``, with its STATUSTEXT as
+  ``Outcome.status_text``.
 - :class:`RequestMessage`: build the message once (for MESSAGE_INTERVAL, the interval of message
   ``int(param2)``) and return it in ``Outcome.messages`` with ``ACCEPTED``; a message it cannot
   build → ``UNSUPPORTED``.
@@ -66,6 +67,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from fake_autopilot.codec import mavlink
+from fake_autopilot.persona import PX4, FlightMode, ModeFlag, Persona
 
 Sender = tuple[int, int]
 """(sysid, compid) of the requester, from the frame header."""
@@ -106,16 +108,11 @@ class MavCmd(IntEnum):
 FORCE_MAGIC = 21196
 """COMPONENT_ARM_DISARM param2 that forces the (dis)arm (PX4)."""
 
-CUSTOM_MODE_ENABLED = 1
-"""base_mode bit a DO_SET_MODE must carry for its custom mode to count."""
-
-PX4_AUTO_MISSION = 4 << 16 | 4 << 24
-PX4_AUTO_RTL = 4 << 16 | 5 << 24
-
 MSG_ID_AUTOPILOT_VERSION = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 MSG_ID_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 MSG_ID_MESSAGE_INTERVAL = mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL
 
+_LEGACY_SET_MODE = -mavlink.MAVLINK_MSG_ID_SET_MODE  # handler key; no MAV_CMD is negative
 _MAX_MSG_ID = 0xFFFFFF  # MAVLink 2 message ids are 24 bits
 _AMSL_FRAMES = frozenset({0, 5})  # MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT
 _GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # lat/lon as int32 degE7 in COMMAND_INT
@@ -126,18 +123,13 @@ _GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # lat/lon as int32 degE7 in CO
 
 @dataclass(frozen=True, slots=True)
 class SetMode:
-    """Switch the flight mode.
+    """Switch to flight mode ``mode``.
 
-    Attributes
-    ----------
-    base_mode : int
-        MAV_MODE_FLAG bits the client sent (always includes CUSTOM_MODE_ENABLED).
-    custom_mode : int
-        PX4 custom mode, ``main << 16 | sub << 24`` (e.g. OFFBOARD 0x00060000).
+    The SAFETY_ARMED bit clients put into DO_SET_MODE's base_mode is not an arming request (PX4
+    arms only through COMPONENT_ARM_DISARM), so only the mode travels.
     """
 
-    base_mode: int
-    custom_mode: int
+    mode: FlightMode
 
 
 @dataclass(frozen=True, slots=True)
@@ -282,7 +274,7 @@ class CommandStats:
 
 @dataclass(frozen=True, slots=True)
 class _Request:
-    """A command normalised from COMMAND_LONG, COMMAND_INT or SET_MODE."""
+    """A command normalised from COMMAND_LONG, COMMAND_INT or SET_MODE (as DO_SET_MODE)."""
 
     command: int
     params: tuple[float, float, float, float, float, float, float]
@@ -325,11 +317,10 @@ def _request_from(msg: mavlink.MAVLink_message) -> _Request | None:
         )
         return _Request(msg.command, params, msg.frame, msg.target_system, msg.target_component)
     if msg_id == mavlink.MAVLINK_MSG_ID_SET_MODE:
-        main = (msg.custom_mode >> 16) & 0xFF
-        sub = (msg.custom_mode >> 24) & 0xFF
-        params = (float(msg.base_mode), float(main), float(sub), math.nan, math.nan, math.nan, 0.0)
-        # SET_MODE has no target component: it is meant for the system's autopilot.
-        return _Request(MavCmd.DO_SET_MODE, params, None, msg.target_system, 0)
+        # Carried as (base_mode, custom_mode) under an internal key and acknowledged as
+        # DO_SET_MODE. SET_MODE has no target component: it is meant for the autopilot.
+        params = (float(msg.base_mode), float(msg.custom_mode), *(math.nan,) * 5)
+        return _Request(_LEGACY_SET_MODE, params, None, msg.target_system, 0)
     return None
 
 
@@ -353,58 +344,72 @@ def _unset(value: float) -> bool:
 # --------------------------------------------------------------------------- handlers
 
 
-def _arm(req: _Request) -> list[Effect]:
+_Handler = Callable[[_Request, Persona], list[Effect]]
+
+
+def _arm(req: _Request, persona: Persona) -> list[Effect]:
     arm = _integer(req.params[0], 0, 1)
     return [Arm(arm=bool(arm), force=req.params[1] == FORCE_MAGIC)]
 
 
-def _set_mode(req: _Request) -> list[Effect]:
-    base_mode = _integer(req.params[0], 0, 255)
-    if not base_mode & CUSTOM_MODE_ENABLED:
-        raise _Refused(MavResult.DENIED)  # plain MAV_MODE values are not a PX4 way to fly
-    main = _integer(req.params[1], 0, 255)
-    sub = 0 if _unset(req.params[2]) else _integer(req.params[2], 0, 255)
-    return [SetMode(base_mode, main << 16 | sub << 24)]
+def _set_mode(req: _Request, persona: Persona) -> list[Effect]:
+    # None: no CUSTOM_MODE_ENABLED bit, non-integral values, or a mode the table lacks.
+    mode = persona.decode_do_set_mode(*req.params[:3])
+    if mode is None:
+        raise _Refused(MavResult.DENIED)
+    return [SetMode(mode)]
 
 
-def _return_to_launch(req: _Request) -> list[Effect]:
-    return [SetMode(CUSTOM_MODE_ENABLED, PX4_AUTO_RTL)]
+def _legacy_set_mode(req: _Request, persona: Persona) -> list[Effect]:
+    base_mode, custom_mode = int(req.params[0]), int(req.params[1])
+    mode = (
+        persona.mode_from_custom_mode(custom_mode)
+        if base_mode & ModeFlag.CUSTOM_MODE_ENABLED
+        else None
+    )
+    if mode is None:
+        raise _Refused(MavResult.DENIED)
+    return [SetMode(mode)]
 
 
-def _mission_start(req: _Request) -> list[Effect]:
+def _return_to_launch(req: _Request, persona: Persona) -> list[Effect]:
+    return [SetMode(FlightMode.AUTO_RTL)]
+
+
+def _mission_start(req: _Request, persona: Persona) -> list[Effect]:
     first = req.params[0]
     effects: list[Effect] = []
     if not _unset(first) and first >= 0:
         effects.append(SetMissionCurrent(_integer(first, 0, 0xFFFF)))
-    effects.append(SetMode(CUSTOM_MODE_ENABLED, PX4_AUTO_MISSION))
+    effects.append(SetMode(FlightMode.AUTO_MISSION))
     return effects
 
 
-def _set_mission_current(req: _Request) -> list[Effect]:
+def _set_mission_current(req: _Request, persona: Persona) -> list[Effect]:
     seq = _integer(req.params[0], -1, 0xFFFF)
     return [] if seq == -1 else [SetMissionCurrent(seq)]
 
 
-def _request_message(req: _Request) -> list[Effect]:
+def _request_message(req: _Request, persona: Persona) -> list[Effect]:
     message_id = _integer(req.params[0], 0, _MAX_MSG_ID)
     param2 = 0.0 if _unset(req.params[1]) else _finite(req.params[1])
     return [RequestMessage(message_id, param2)]
 
 
-def _request_autopilot_version(req: _Request) -> list[Effect]:
+def _request_autopilot_version(req: _Request, persona: Persona) -> list[Effect]:
     return [RequestMessage(MSG_ID_AUTOPILOT_VERSION)]
 
 
-def _get_home_position(req: _Request) -> list[Effect]:
+def _get_home_position(req: _Request, persona: Persona) -> list[Effect]:
     return [RequestMessage(MSG_ID_HOME_POSITION)]
 
 
-def _get_message_interval(req: _Request) -> list[Effect]:
+def _get_message_interval(req: _Request, persona: Persona) -> list[Effect]:
     message_id = _integer(req.params[0], 0, _MAX_MSG_ID)
     return [RequestMessage(MSG_ID_MESSAGE_INTERVAL, float(message_id))]
 
 
-def _set_message_interval(req: _Request) -> list[Effect]:
+def _set_message_interval(req: _Request, persona: Persona) -> list[Effect]:
     message_id = _integer(req.params[0], 0, _MAX_MSG_ID)
     interval = _finite(req.params[1])
     if interval < -1.0 or -1.0 < interval < 0.0 or interval > 2**31 - 1:
@@ -414,7 +419,7 @@ def _set_message_interval(req: _Request) -> list[Effect]:
     return [SetMessageInterval(message_id, interval_us)]
 
 
-def _change_speed(req: _Request) -> list[Effect]:
+def _change_speed(req: _Request, persona: Persona) -> list[Effect]:
     speed_type = _integer(req.params[0], 0, 3)
     if speed_type > 1:
         raise _Refused(MavResult.UNSUPPORTED)  # climb/descent speeds: not a fixed-wing target
@@ -428,7 +433,7 @@ def _change_speed(req: _Request) -> list[Effect]:
     return [ChangeSpeed(speed)]
 
 
-def _set_home(req: _Request) -> list[Effect]:
+def _set_home(req: _Request, persona: Persona) -> list[Effect]:
     use_current = 0 if _unset(req.params[0]) else _integer(req.params[0], 0, 1)
     if use_current:
         return [SetHome()]
@@ -442,9 +447,10 @@ def _set_home(req: _Request) -> list[Effect]:
     return [SetHome(lat, lon, alt)]
 
 
-_HANDLERS: dict[int, Callable[[_Request], list[Effect]]] = {
+_HANDLERS: dict[int, _Handler] = {
     MavCmd.COMPONENT_ARM_DISARM: _arm,
     MavCmd.DO_SET_MODE: _set_mode,
+    _LEGACY_SET_MODE: _legacy_set_mode,
     MavCmd.NAV_RETURN_TO_LAUNCH: _return_to_launch,
     MavCmd.MISSION_START: _mission_start,
     MavCmd.DO_SET_MISSION_CURRENT: _set_mission_current,
@@ -477,6 +483,8 @@ class CommandService:
     statustext : callable
         ``statustext(severity, text) -> list of STATUSTEXT``, e.g.
         ``HeartbeatService.statustext``, which numbers the chunks of long texts.
+    persona : Persona
+        The firmware's mode table (default PX4).
     """
 
     handles = frozenset(
@@ -488,12 +496,18 @@ class CommandService:
     )
 
     def __init__(
-        self, sysid: int, compid: int, apply: ApplyEffect, statustext: StatusTextEncoder
+        self,
+        sysid: int,
+        compid: int,
+        apply: ApplyEffect,
+        statustext: StatusTextEncoder,
+        persona: Persona = PX4,
     ) -> None:
         self._sysid = sysid
         self._compid = compid
         self._apply = apply
         self._statustext = statustext
+        self._persona = persona
         self._received = 0
         self._ignored_target = 0
         self._accepted = 0
@@ -539,7 +553,7 @@ class CommandService:
         outcome = self._run(req, now_s)
         self._count(outcome.result)
         ack = mavlink.MAVLink_command_ack_message(
-            req.command, int(outcome.result), 0, 0, sender[0], sender[1]
+            _ack_command(req), int(outcome.result), 0, 0, sender[0], sender[1]
         )
         out: list[mavlink.MAVLink_message] = [ack, *outcome.messages]
         if outcome.status_text:
@@ -551,7 +565,7 @@ class CommandService:
         if handler is None:
             return Outcome(MavResult.UNSUPPORTED)
         try:
-            effects = handler(req)
+            effects = handler(req, self._persona)
         except _Refused as refused:
             return Outcome(refused.result)
         return _apply_all(self._apply, effects, now_s)
@@ -563,6 +577,10 @@ class CommandService:
             self._unsupported += 1
         else:
             self._refused += 1
+
+
+def _ack_command(req: _Request) -> int:
+    return MavCmd.DO_SET_MODE if req.command == _LEGACY_SET_MODE else req.command
 
 
 def _apply_all(apply: ApplyEffect, effects: Sequence[Effect], now_s: float) -> Outcome:
