@@ -1,0 +1,289 @@
+"""World truth: home, geodetic ↔ local conversion, obstacles and collision judging (pure).
+
+Local coordinates are NED metres about home. :func:`lla_to_ned` and :func:`ned_to_lla` use an
+equirectangular (flat-earth) approximation on a sphere of radius 6 371 km about the home point:
+north = R·Δφ, east = R·cos φ₀·Δλ, down = −(alt − alt_home). Over the few kilometres of a
+formation flight the error against an ellipsoidal projection is far below a metre, and the two
+functions are exact inverses of each other, so positions round-trip through GLOBAL_POSITION_INT.
+
+Obstacles are vertical cylinders standing on the ground (the home altitude): a point is inside
+when its horizontal distance to the axis is below ``radius_m`` and its altitude above home lies
+in [0, ``height_m``]. :func:`judge` finds, for N aircraft positions, who is inside an obstacle,
+which pairs are closer than the collision distance and who touched the ground; an ongoing
+collision is reported once, when it starts: the caller passes back the ``ongoing`` set of the
+previous call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "EARTH_RADIUS_M",
+    "CollisionEvent",
+    "CollisionKind",
+    "Cylinder",
+    "Home",
+    "Judgement",
+    "World",
+    "judge",
+    "lla_to_ned",
+    "ned_to_lla",
+]
+
+EARTH_RADIUS_M = 6_371_000.0
+"""Sphere radius of the equirectangular approximation (PX4's CONSTANTS_RADIUS_OF_EARTH)."""
+
+
+def _finite(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Home:
+    """Origin of the local NED frame: latitude/longitude (degrees) and altitude AMSL (m)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    def __post_init__(self) -> None:
+        _finite("Home", lat_deg=self.lat_deg, lon_deg=self.lon_deg, alt_amsl_m=self.alt_amsl_m)
+        if not -89.0 <= self.lat_deg <= 89.0:
+            raise ValueError(f"Home.lat_deg must be within ±89° (flat-earth), got {self.lat_deg}")
+        if not -180.0 <= self.lon_deg <= 180.0:
+            raise ValueError(f"Home.lon_deg must be within ±180°, got {self.lon_deg}")
+
+
+def lla_to_ned(lat_deg: Any, lon_deg: Any, alt_amsl_m: Any, home: Home) -> tuple[Any, Any, Any]:
+    """Geodetic position (degrees, m AMSL) → local NED metres about ``home``.
+
+    Works on floats or NumPy arrays. The longitude difference is wrapped to ±180°.
+    """
+    lat0 = math.radians(home.lat_deg)
+    dlon = (np.asarray(lon_deg, dtype=float) - home.lon_deg + 180.0) % 360.0 - 180.0
+    north = EARTH_RADIUS_M * np.radians(np.asarray(lat_deg, dtype=float) - home.lat_deg)
+    east = EARTH_RADIUS_M * math.cos(lat0) * np.radians(dlon)
+    down = home.alt_amsl_m - np.asarray(alt_amsl_m, dtype=float)
+    return _unwrap(north), _unwrap(east), _unwrap(down)
+
+
+def ned_to_lla(north_m: Any, east_m: Any, down_m: Any, home: Home) -> tuple[Any, Any, Any]:
+    """Local NED metres about ``home`` → (latitude °, longitude °, altitude m AMSL).
+
+    Exact inverse of :func:`lla_to_ned`; floats or NumPy arrays.
+    """
+    lat0 = math.radians(home.lat_deg)
+    lat = home.lat_deg + np.degrees(np.asarray(north_m, dtype=float) / EARTH_RADIUS_M)
+    lon = home.lon_deg + np.degrees(
+        np.asarray(east_m, dtype=float) / (EARTH_RADIUS_M * math.cos(lat0))
+    )
+    lon = (lon + 180.0) % 360.0 - 180.0
+    alt = home.alt_amsl_m - np.asarray(down_m, dtype=float)
+    return _unwrap(lat), _unwrap(lon), _unwrap(alt)
+
+
+def _unwrap(value: np.ndarray) -> Any:
+    """A 0-d result back to a Python float; arrays stay arrays."""
+    return float(value) if np.ndim(value) == 0 else value
+
+
+@dataclass(frozen=True, slots=True)
+class Cylinder:
+    """Vertical cylinder obstacle: axis at (north_m, east_m), base on the ground, top at height_m
+    above home."""
+
+    north_m: float
+    east_m: float
+    radius_m: float
+    height_m: float
+
+    def __post_init__(self) -> None:
+        _finite(
+            "Cylinder",
+            north_m=self.north_m,
+            east_m=self.east_m,
+            radius_m=self.radius_m,
+            height_m=self.height_m,
+        )
+        if self.radius_m <= 0.0:
+            raise ValueError(f"Cylinder.radius_m must be > 0, got {self.radius_m}")
+        if self.height_m <= 0.0:
+            raise ValueError(f"Cylinder.height_m must be > 0, got {self.height_m}")
+
+
+@dataclass(frozen=True, slots=True)
+class World:
+    """Everything the emulator judges collisions against."""
+
+    home: Home
+    obstacles: tuple[Cylinder, ...] = ()
+    collision_distance_m: float = 2.0
+
+    def __post_init__(self) -> None:
+        _finite("World", collision_distance_m=self.collision_distance_m)
+        if self.collision_distance_m <= 0.0:
+            raise ValueError(
+                f"World.collision_distance_m must be > 0, got {self.collision_distance_m}"
+            )
+        if not all(isinstance(o, Cylinder) for o in self.obstacles):
+            raise ValueError("World.obstacles must all be Cylinder")
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+
+
+class CollisionKind(Enum):
+    """What was hit."""
+
+    OBSTACLE = "obstacle"
+    PAIR = "pair"
+    GROUND = "ground"
+
+
+CollisionKey = tuple[CollisionKind, int, int]
+"""(kind, a, b): OBSTACLE (aircraft, obstacle), PAIR (i, j) with i < j, GROUND (aircraft, −1)."""
+
+
+@dataclass(frozen=True, slots=True)
+class CollisionEvent:
+    """The start of one collision.
+
+    Attributes
+    ----------
+    kind : CollisionKind
+        Obstacle, aircraft pair or ground.
+    aircraft : tuple[int, ...]
+        0-based aircraft index (two for a pair, lower first).
+    obstacle : int | None
+        0-based obstacle index for OBSTACLE events.
+    time_s : float
+        Simulated time of the judgement.
+    position_ned_m : tuple[float, float, float]
+        Where it happened (for a pair: the midpoint).
+    distance_m : float | None
+        Separation for a pair.
+    statustext : str
+        STATUSTEXT wording (≤ 50 characters; vehicles named by sysid = index + 1).
+    """
+
+    kind: CollisionKind
+    aircraft: tuple[int, ...]
+    obstacle: int | None
+    time_s: float
+    position_ned_m: tuple[float, float, float]
+    distance_m: float | None
+    statustext: str
+
+    @property
+    def key(self) -> CollisionKey:
+        """Identity of the collision while it lasts."""
+        if self.kind is CollisionKind.PAIR:
+            return (self.kind, self.aircraft[0], self.aircraft[1])
+        if self.kind is CollisionKind.OBSTACLE:
+            assert self.obstacle is not None
+            return (self.kind, self.aircraft[0], self.obstacle)
+        return (self.kind, self.aircraft[0], -1)
+
+
+@dataclass(frozen=True, slots=True)
+class Judgement:
+    """Result of :func:`judge`: the collisions that started now and every ongoing one."""
+
+    events: tuple[CollisionEvent, ...]
+    ongoing: frozenset[CollisionKey]
+
+
+def _point(p: np.ndarray) -> tuple[float, float, float]:
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def judge(
+    positions_ned_m: ArrayLike,
+    world: World,
+    t_s: float,
+    already: frozenset[CollisionKey] = frozenset(),
+) -> Judgement:
+    """Judge collisions of N aircraft at one instant.
+
+    Parameters
+    ----------
+    positions_ned_m : array_like, shape (N, 3)
+        Aircraft positions, NED metres about home.
+    world : World
+        Obstacles and the collision distance.
+    t_s : float
+        Simulated time stamped on the events.
+    already : frozenset
+        ``Judgement.ongoing`` of the previous call; collisions in it are not reported again.
+
+    Returns
+    -------
+    Judgement
+        ``events``: collisions that are present now and were not in ``already`` (ordered:
+        ground, obstacles, pairs; each by index); ``ongoing``: all collisions present now.
+    """
+    pos = np.asarray(positions_ned_m, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions_ned_m must have shape (N, 3), got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions_ned_m must be finite")
+    found: list[CollisionEvent] = []
+    for i in np.flatnonzero(pos[:, 2] >= 0.0):
+        found.append(
+            CollisionEvent(
+                CollisionKind.GROUND,
+                (int(i),),
+                None,
+                t_s,
+                _point(pos[i]),
+                None,
+                f"Crash: vehicle {i + 1} hit the ground",
+            )
+        )
+    altitude = -pos[:, 2]
+    for k, obstacle in enumerate(world.obstacles):
+        horizontal = np.hypot(pos[:, 0] - obstacle.north_m, pos[:, 1] - obstacle.east_m)
+        inside = (horizontal < obstacle.radius_m) & (altitude >= 0.0)
+        inside &= altitude <= obstacle.height_m
+        for i in np.flatnonzero(inside):
+            found.append(
+                CollisionEvent(
+                    CollisionKind.OBSTACLE,
+                    (int(i),),
+                    k,
+                    t_s,
+                    _point(pos[i]),
+                    None,
+                    f"Collision: vehicle {i + 1} hit obstacle {k + 1}",
+                )
+            )
+    if len(pos) > 1:
+        limit = world.collision_distance_m
+        for i, j in sorted(cKDTree(pos).query_pairs(limit)):
+            distance = float(np.linalg.norm(pos[i] - pos[j]))
+            if distance >= limit:  # query_pairs includes the boundary; "closer than" excludes it
+                continue
+            found.append(
+                CollisionEvent(
+                    CollisionKind.PAIR,
+                    (int(i), int(j)),
+                    None,
+                    t_s,
+                    _point(0.5 * (pos[i] + pos[j])),
+                    distance,
+                    f"Collision: vehicles {i + 1} and {j + 1} ({distance:.1f} m)",
+                )
+            )
+    ongoing = frozenset(event.key for event in found)
+    fresh = tuple(event for event in found if event.key not in already)
+    return Judgement(fresh, ongoing)
