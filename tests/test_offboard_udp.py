@@ -1,0 +1,245 @@
+"""Offboard path and command ACKs over real UDP, the emulator in its own process.
+
+The client is raw pymavlink (``mavutil``) listening on the API link's remote port, as a
+companion computer would, with the companion's ids 191/191. It checks, on the wire:
+
+- the offboard gate (PROTOCOL.md §2.3, C14): DO_SET_MODE(OFFBOARD) is TEMPORARILY_REJECTED with a
+  STATUSTEXT without a setpoint stream, and ACCEPTED after > 1 s of a 20 Hz stream;
+- the loss failsafe (C15): when the stream stops, HEARTBEAT leaves OFFBOARD for AUTO.LOITER, and
+  not before COM_OF_LOSS_T of simulated time;
+- setpoint checks (C16): a burst of NaN setpoints is rejected with a STATUSTEXT while the aircraft
+  keeps flying the last good setpoint;
+- command handling (C7, C9, C10): ACK addressing, duplicates re-ACKed, NaN in unused params
+  accepted, NaN in a used param denied, unknown commands UNSUPPORTED, other targets ignored.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+from tests.emulator_harness import running_emulator
+
+pytestmark = [pytest.mark.slow, pytest.mark.interop]
+
+mavlink = mavutil.mavlink
+NAN = math.nan
+SYSID = 1
+OFFBOARD = 0x00060000
+AUTO_LOITER = 0x03040000
+COM_OF_LOSS_T_S = 1.0  # PX4 default, the emulator's parameter default
+TIMEOUT_S = 20.0  # generous: the machine is shared
+
+
+def attitude_q(roll_rad: float, pitch_rad: float) -> list[float]:
+    """Quaternion (w, x, y, z) of roll then pitch, yaw 0."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    return [cr * cp, sr * cp, cr * sp, -sr * sp]
+
+
+def recv_until(
+    conn: Any, types: list[str], predicate: Callable[[Any], bool], timeout_s: float = TIMEOUT_S
+) -> Any:
+    """Receive messages of ``types`` until one satisfies ``predicate``; fail on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        msg = conn.recv_match(type=types, blocking=True, timeout=min(left, 0.5))
+        if msg is not None and predicate(msg):
+            return msg
+    raise TimeoutError(f"no {types} satisfying the condition within {timeout_s} s")
+
+
+def command_ack(conn: Any, command: int) -> Any:
+    return recv_until(conn, ["COMMAND_ACK"], lambda m: m.command == command)
+
+
+def custom_mode_is(conn: Any, custom_mode: int) -> Any:
+    return recv_until(
+        conn,
+        ["HEARTBEAT"],
+        lambda m: (
+            m.get_srcSystem() == SYSID
+            and m.get_srcComponent() == 1
+            and m.custom_mode == custom_mode
+        ),
+    )
+
+
+def send_long(conn: Any, command: int, *params: float, confirmation: int = 0, target=(SYSID, 1)):
+    p = [*params, *([NAN] * (7 - len(params)))]
+    conn.mav.command_long_send(target[0], target[1], command, confirmation, *p)
+
+
+class SetpointStream:
+    """Sends SET_ATTITUDE_TARGET (type_mask 7) at ``rate_hz`` from a thread, like a companion.
+
+    ``q`` and ``thrust`` can be changed while it runs; ``bad_burst(n)`` sends ``n`` NaN
+    quaternions in place of the next ``n`` setpoints and returns once they are out.
+    """
+
+    def __init__(self, conn: Any, roll_rad: float, thrust: float, rate_hz: float = 20.0) -> None:
+        self._conn = conn
+        self.q = attitude_q(roll_rad, 0.05)
+        self.thrust = thrust
+        self._period_s = 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._bad_left = 0
+        self._bad_done = threading.Event()
+        self._lock = threading.Lock()
+        self.sent = 0
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> SetpointStream:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+    def bad_burst(self, n: int) -> None:
+        with self._lock:
+            self._bad_left = n
+            self._bad_done.clear()
+        assert self._bad_done.wait(TIMEOUT_S)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            with self._lock:
+                bad = self._bad_left > 0
+                if bad:
+                    self._bad_left -= 1
+                    if self._bad_left == 0:
+                        self._bad_done.set()
+            q = [NAN, NAN, NAN, NAN] if bad else self.q
+            self._conn.mav.set_attitude_target_send(0, SYSID, 1, 7, q, 0.0, 0.0, 0.0, self.thrust)
+            self.sent += 1
+            self._stop.wait(self._period_s)  # pacing of the sender, not a wait for a result
+
+
+@pytest.fixture
+def link() -> Iterator[Any]:
+    with running_emulator(n_aircraft=1, clock="realtime") as emu:
+        conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{emu.remote_api_port(0)}",
+            source_system=191,
+            source_component=191,
+        )
+        try:
+            hb = conn.wait_heartbeat(timeout=TIMEOUT_S)
+            assert hb is not None, "no HEARTBEAT from the emulator"
+            assert conn.WIRE_PROTOCOL_VERSION == "2.0"
+            yield conn
+        finally:
+            conn.close()
+
+
+def test_offboard_refused_without_a_stream(link):
+    send_long(link, 176, 1.0, 6.0, 0.0)
+    ack = command_ack(link, 176)
+    assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert (ack.target_system, ack.target_component) == (191, 191)
+    text = recv_until(link, ["STATUSTEXT"], lambda m: "Offboard" in m.text)
+    assert "not available" in text.text
+
+
+def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(link):
+    stream = SetpointStream(link, math.radians(15.0), 0.6).start()
+    try:
+        # Try until the gate opens: > 2 Hz for >= 1 s of simulated time.
+        first_attitude = recv_until(link, ["ATTITUDE"], lambda m: True)
+        t_open_ms = None
+        while t_open_ms is None:
+            send_long(link, 176, 1.0, 6.0, 0.0)
+            ack = command_ack(link, 176)
+            att = recv_until(link, ["ATTITUDE"], lambda m: True)
+            if ack.result == mavlink.MAV_RESULT_ACCEPTED:
+                t_open_ms = att.time_boot_ms
+            else:
+                assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        # The gate needs a second of stream: it cannot have opened earlier than that.
+        assert t_open_ms - first_attitude.time_boot_ms >= 900
+        custom_mode_is(link, OFFBOARD)
+        roll = recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - 15.0) < 1.0)
+        assert roll is not None
+    finally:
+        stream.stop()
+    t_stop_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+    hb = recv_until(link, ["HEARTBEAT"], lambda m: m.custom_mode != OFFBOARD)
+    t_left_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+    assert hb.custom_mode == AUTO_LOITER
+    # Not before the loss timeout in simulated time (allowing two telemetry periods of stamp
+    # granularity on each side).
+    assert t_left_ms - t_stop_ms >= COM_OF_LOSS_T_S * 1000 - 100
+    failsafe = recv_until(link, ["STATUSTEXT"], lambda m: "ffboard" in m.text)
+    assert failsafe.severity <= mavlink.MAV_SEVERITY_WARNING
+
+
+def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(link):
+    roll_deg = 20.0
+    stream = SetpointStream(link, math.radians(roll_deg), 0.6).start()
+    try:
+        while True:
+            send_long(link, 176, 1.0, 6.0, 0.0)
+            if command_ack(link, 176).result == mavlink.MAV_RESULT_ACCEPTED:
+                break
+        recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - roll_deg) < 0.5)
+        stream.bad_burst(6)  # 0.3 s of NaN quaternions, well inside COM_OF_LOSS_T
+        text = recv_until(link, ["STATUSTEXT"], lambda m: "rejected" in m.text)
+        assert "attitude not finite" in text.text
+        # Flying on: still OFFBOARD, roll still the last good 20°, over the next 0.5 s.
+        t0 = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+        rolls = []
+        while not rolls or rolls[-1][0] < t0 + 500:
+            att = recv_until(link, ["ATTITUDE"], lambda m: True)
+            rolls.append((att.time_boot_ms, math.degrees(att.roll)))
+        assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
+        custom_mode_is(link, OFFBOARD)
+    finally:
+        stream.stop()
+
+
+def test_command_acks_nan_params_duplicates_and_unknown(link):
+    # MAVSDK-style arm: NaN in every unused param; the aircraft is already armed in the air.
+    send_long(link, 400, 1.0)
+    ack = command_ack(link, 400)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert (ack.target_system, ack.target_component) == (191, 191)
+    # NaN in a used param.
+    send_long(link, 400, NAN)
+    assert command_ack(link, 400).result == mavlink.MAV_RESULT_DENIED
+    # A retry with confirmation incremented, and a byte-identical one: each gets its ACK.
+    for confirmation in (0, 1, 1):
+        send_long(link, 176, 1.0, 4.0, 3.0, confirmation=confirmation)
+        assert command_ack(link, 176).result == mavlink.MAV_RESULT_ACCEPTED
+    custom_mode_is(link, AUTO_LOITER)
+    # Unknown command.
+    send_long(link, 31_010, 1.0)
+    assert command_ack(link, 31_010).result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_request_message_sends_ack_then_the_message(link):
+    send_long(link, 512, float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
+    assert command_ack(link, 512).result == mavlink.MAV_RESULT_ACCEPTED
+    version = recv_until(link, ["AUTOPILOT_VERSION"], lambda m: True)
+    assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+    send_long(link, 410)
+    assert command_ack(link, 410).result == mavlink.MAV_RESULT_ACCEPTED
+    recv_until(link, ["HOME_POSITION"], lambda m: True)
+
+
+def test_commands_for_other_targets_are_not_answered(link):
+    # Ordered on the loopback link: if the first were answered, its ACK would come first.
+    send_long(link, 31_011, target=(SYSID + 7, 1))
+    send_long(link, 31_012, target=(SYSID, 1))
+    seen = []
+    recv_until(link, ["COMMAND_ACK"], lambda m: seen.append(m.command) or m.command == 31_012)
+    assert 31_011 not in seen
