@@ -184,6 +184,11 @@ class LockstepGate:
         """True once every aircraft has received at least one setpoint."""
         return len(self._attached) == self.n_aircraft
 
+    @property
+    def complete(self) -> bool:
+        """True when every aircraft is attached and has answered the current frame."""
+        return len(self._answered) == self.n_aircraft and self.all_attached
+
     def on_setpoint(self, aircraft: int, time_boot_ms: int) -> None:
         """Record a valid SET_ATTITUDE_TARGET of ``aircraft`` stamped ``time_boot_ms``."""
         if not 0 <= aircraft < self.n_aircraft:
@@ -207,7 +212,7 @@ class LockstepGate:
         """Whether the next period may run at ``now_wall_s``."""
         if not self.all_attached or self._frame_wall_s is None:
             return GateDecision.WAIT
-        if len(self._answered) == self.n_aircraft:
+        if self.complete:
             self.periods += 1
             return GateDecision.ADVANCE
         if now_wall_s - self._frame_wall_s >= self.timeout_s:

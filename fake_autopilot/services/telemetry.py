@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from fake_autopilot.codec import mavlink
+from fake_autopilot.world import Home
 
 M = mavlink
 
@@ -98,15 +99,6 @@ ON_REQUEST_ONLY = frozenset({M.MAVLINK_MSG_ID_AUTOPILOT_VERSION})
 
 
 # -- inputs ----------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class Home:
-    """Home position (origin of the local NED frame) in WGS-84 degrees and metres AMSL."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-
-
 @dataclass(frozen=True, slots=True)
 class AttitudeTarget:
     """The last accepted attitude setpoint, echoed by ATTITUDE_TARGET.
