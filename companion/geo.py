@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 __all__ = ["EARTH_RADIUS_M", "Home", "enu_to_lla", "lla_to_enu"]
 
-EARTH_RADIUS_M = 6_378_137.0
-"""WGS-84 equatorial radius, the scale of the projection."""
+EARTH_RADIUS_M = 6_371_000.0
+"""Sphere radius of the projection (PX4's CONSTANTS_RADIUS_OF_EARTH, as the emulator uses)."""
 
 
 @dataclass(frozen=True, slots=True)

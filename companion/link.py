@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from collections.abc import Callable
+from typing import cast
 
 from companion.codec import Codec, mavlink
 from companion.services.heartbeat import is_autopilot_heartbeat
@@ -66,8 +67,7 @@ class Link(asyncio.DatagramProtocol):
         self.unsent = 0
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.DatagramTransport)
-        self._transport = transport
+        self._transport = cast(asyncio.DatagramTransport, transport)
         # Selector transports read at most max_size bytes per datagram; keep it small and fast.
         if hasattr(transport, "max_size"):
             transport.max_size = _RECEIVE_SIZE

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from pymavlink.generator.mavcrc import x25crc
 
 from companion.codec import Codec, mavlink
-from companion.geo import Home, enu_to_lla, lla_to_enu
+from companion.geo import EARTH_RADIUS_M, Home, enu_to_lla, lla_to_enu
 from companion.services.command import CommandRetry, CommandSender
 from companion.services.heartbeat import Px4Mode, mode_name, observe_heartbeat
 from companion.services.mission import (
@@ -254,6 +254,7 @@ def test_bytewise_int32_round_trips_every_value(value: int) -> None:
 def test_envelope_needs_every_parameter_and_converts_degrees() -> None:
     values = {
         "FW_AIRSPD_MIN": 14.0, "FW_AIRSPD_TRIM": 18.0, "FW_AIRSPD_MAX": 24.0, "FW_R_LIM": 40.0,
+        "FW_P_LIM_MAX": 30.0, "FW_P_LIM_MIN": -20.0,
         "SIM_MASS": 3.5, "SIM_WING_AREA": 0.4, "SIM_RHO": 1.2, "SIM_CL0": 0.2, "SIM_CLA": 5.0,
         "SIM_CLMAX": 1.0, "SIM_CD0": 0.03, "SIM_CDK": 0.05, "SIM_THR_MAX": 15.0, "SIM_NMAX": 2.5,
     }  # fmt: skip
@@ -261,6 +262,7 @@ def test_envelope_needs_every_parameter_and_converts_degrees() -> None:
     env = envelope_from_params(values)
     assert env.mass_kg == 3.5 and env.air_density_kg_m3 == 1.2
     assert math.isclose(env.bank_max_rad, math.radians(40.0))
+    assert math.isclose(env.gamma_max_rad, math.radians(20.0))  # the tighter pitch limit
     with pytest.raises(KeyError, match="SIM_CDK"):
         envelope_from_params({k: v for k, v in values.items() if k != "SIM_CDK"})
 
@@ -428,7 +430,7 @@ def _mission_item(seq, command, enu, frame=3, param1=0.0, param2=0.0, z=None, mi
                        up if z is None else z, mission_type)  # fmt: skip
 
 
-def _haversine_m(lat1, lon1, lat2, lon2, radius_m=6_378_137.0):
+def _haversine_m(lat1, lon1, lat2, lon2, radius_m=EARTH_RADIUS_M):
     p1, p2 = math.radians(lat1), math.radians(lat2)
     dp, dl = p2 - p1, math.radians(lon2 - lon1)
     a = math.sin(dp / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(dl / 2) ** 2

@@ -35,6 +35,8 @@ ENVELOPE_PARAMS = (
     "FW_AIRSPD_TRIM",
     "FW_AIRSPD_MAX",
     "FW_R_LIM",
+    "FW_P_LIM_MAX",
+    "FW_P_LIM_MIN",
     "SIM_MASS",
     "SIM_WING_AREA",
     "SIM_RHO",
@@ -216,7 +218,8 @@ def envelope_from_params(values: Mapping[str, float | int]) -> Envelope:
 
     Every name of :data:`ENVELOPE_PARAMS` must be present: an envelope half made of defaults
     would fly a different aircraft than the one on the link. The mapping itself (units, degrees
-    to radians) is :meth:`Envelope.from_autopilot_params`.
+    to radians) is :meth:`Envelope.from_autopilot_params`; the flight-path limit is the tighter of
+    ``FW_P_LIM_MAX`` and ``−FW_P_LIM_MIN`` (the envelope is symmetric in γ, as the autopilot's).
 
     Raises
     ------
@@ -228,4 +231,6 @@ def envelope_from_params(values: Mapping[str, float | int]) -> Envelope:
     missing = [name for name in ENVELOPE_PARAMS if name not in values]
     if missing:
         raise KeyError(f"missing parameters: {', '.join(missing)}")
-    return Envelope.from_autopilot_params({name: float(values[name]) for name in ENVELOPE_PARAMS})
+    v = {name: float(values[name]) for name in ENVELOPE_PARAMS}
+    gamma_max_deg = min(v["FW_P_LIM_MAX"], -v["FW_P_LIM_MIN"])
+    return Envelope.from_autopilot_params(v, gamma_max_rad=math.radians(gamma_max_deg))
