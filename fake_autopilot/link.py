@@ -19,6 +19,7 @@ import asyncio
 import ipaddress
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import cast
 
 from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.tlog import TlogWriter
@@ -62,8 +63,9 @@ class Link(asyncio.DatagramProtocol):
         Short label for logs and events, e.g. ``"gcs0"`` or ``"api2"``.
     codec : Codec
         This link's encoder/decoder (sysid/compid of the aircraft).
-    default_remote : (str, int)
-        Address sent to from boot, before any peer has spoken.
+    default_remote : (str, int) or None
+        Address sent to from boot, before any peer has spoken (None: stay silent until a peer
+        speaks).
     on_messages : callable
         ``on_messages(link, messages, source_address)`` for every datagram that held at least one
         valid MAVLink 2 message.
@@ -78,7 +80,7 @@ class Link(asyncio.DatagramProtocol):
         self,
         name: str,
         codec: Codec,
-        default_remote: Address,
+        default_remote: Address | None,
         on_messages: MessageHandler,
         *,
         tlog: TlogWriter | None = None,
@@ -91,13 +93,12 @@ class Link(asyncio.DatagramProtocol):
         self._on_messages = on_messages
         self._tlog = tlog
         self._accept_foreign = accept_foreign
-        self._peers: dict[Address, None] = {default_remote: None}
+        self._peers: dict[Address, None] = {} if default_remote is None else {default_remote: None}
         self._transport: asyncio.DatagramTransport | None = None
 
     # -- asyncio protocol -------------------------------------------------------------------
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.DatagramTransport)
-        self._transport = transport
+        self._transport = cast(asyncio.DatagramTransport, transport)
         # The selector transport reads ``max_size`` bytes per recvfrom; see RECEIVE_BUFFER_BYTES.
         if hasattr(transport, "max_size"):
             transport.max_size = RECEIVE_BUFFER_BYTES

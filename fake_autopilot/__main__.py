@@ -1,0 +1,247 @@
+"""Command line of the emulator: ``python -m fake_autopilot`` / ``fake-autopilot``.
+
+Exit codes: 0 clean stop (SIGINT, SIGTERM or ``--duration`` reached), 2 bad arguments or
+scenario (the message names the option, file or field), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+
+from fake_autopilot.app import ConfigError, EmulatorConfig, PortPlan, run
+from fake_autopilot.clock import ClockParams
+from fake_autopilot.scenario import ScenarioError, default_scenario, load_scenario
+
+EPILOG = """\
+ports (PX4 SITL layout):
+  aircraft i (0-based) has sysid i+1, compid 1 and two UDP links, each one socket that talks
+  first (HEARTBEAT from boot) and also answers every peer that sends it valid MAVLink:
+    GCS link  binds GCS_LOCAL_PORT_BASE+i   and sends to GCS_PORT        (normal streams)
+    API link  binds LOCAL_PORT_BASE+i       and sends to API_PORT+i      (onboard streams)
+  defaults: GCS 18570+i -> 14550, API 14580+i -> 14540+i. A base of 0 binds ephemeral ports;
+  a remote port of 0 sends nothing until a peer speaks. The READY line on stdout reports the
+  ports actually bound:  READY {"aircraft": [{"sysid": 1, "gcs_port": ..., "api_port": ...}]}
+
+clocks:
+  realtime  t_sim follows the wall clock x SPEEDUP; physics catches up in fixed steps.
+  lockstep  t_sim advances one control period once every aircraft has answered the last
+            telemetry frame (LOCAL_POSITION_NED + ATTITUDE in one datagram on the API link)
+            with a SET_ATTITUDE_TARGET whose time_boot_ms is at least the frame's, or after
+            LOCKSTEP_TIMEOUT s of wall time (counted). t_sim stays 0 until every aircraft has
+            received a setpoint. HEARTBEAT keeps 1 Hz of wall time in both.
+"""
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a UDP port 0..65535, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (``--help`` documents every option)."""
+    p = argparse.ArgumentParser(
+        prog="fake-autopilot",
+        description=(
+            "Fixed-wing autopilot emulator: N simulated aircraft that look like PX4 SITL on the "
+            "wire (MAVLink 2 over UDP)."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--aircraft", type=int, default=1, metavar="N", help="number of aircraft (default 1)"
+    )
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        metavar="FILE",
+        help="TOML scenario (home, aircraft, airframe, obstacles); default: N aircraft in "
+        "AUTO.LOITER near the PX4 default home",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="how simulated time advances (default realtime; see below)",
+    )
+    p.add_argument(
+        "--speedup",
+        type=_positive,
+        default=1.0,
+        metavar="K",
+        help="realtime clock: simulated seconds per wall second (default 1)",
+    )
+    p.add_argument(
+        "--control-rate-hz",
+        type=_positive,
+        default=50.0,
+        metavar="HZ",
+        help="control period: lockstep frame rate and the API link's LOCAL_POSITION_NED and "
+        "ATTITUDE rate (default 50; must divide the physics rate)",
+    )
+    p.add_argument(
+        "--physics-rate-hz",
+        type=_positive,
+        default=250.0,
+        metavar="HZ",
+        help="fixed RK4 physics step rate (default 250)",
+    )
+    p.add_argument(
+        "--lockstep-timeout",
+        type=_positive,
+        default=1.0,
+        metavar="S",
+        help="lockstep: wall seconds to wait for every answer before advancing anyway "
+        "(counted and logged; default 1)",
+    )
+    p.add_argument(
+        "--pin-cpu",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="pin the process to one CPU (the lowest allowed; reported as 'cpu' in READY). "
+        "Default: on for lockstep (pin the controller to the same CPU), off for realtime",
+    )
+    p.add_argument(
+        "--gcs-port",
+        type=_port,
+        default=14550,
+        metavar="PORT",
+        help="remote port every GCS link sends to (default 14550; 0: none)",
+    )
+    p.add_argument(
+        "--api-port",
+        type=_port,
+        default=14540,
+        metavar="PORT",
+        help="remote port of aircraft 0's API link; aircraft i sends to PORT+i (default 14540; "
+        "0: none)",
+    )
+    p.add_argument(
+        "--local-port-base",
+        type=_port,
+        default=14580,
+        metavar="PORT",
+        help="API link of aircraft i binds PORT+i (default 14580; 0: ephemeral)",
+    )
+    p.add_argument(
+        "--gcs-local-port-base",
+        type=_port,
+        default=18570,
+        metavar="PORT",
+        help="GCS link of aircraft i binds PORT+i (default 18570; 0: ephemeral)",
+    )
+    p.add_argument(
+        "--bind-address",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address every link binds (default 127.0.0.1). Datagrams from outside loopback "
+        "are dropped unless this is set to a non-loopback address",
+    )
+    p.add_argument(
+        "--remote-host",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="host of the default remotes (default 127.0.0.1)",
+    )
+    p.add_argument("--tlog", type=Path, metavar="PATH", help="write every frame to a .tlog")
+    p.add_argument(
+        "--events",
+        type=Path,
+        metavar="PATH",
+        help="JSON lines: start, mode changes, collisions, rejected setpoints, lockstep "
+        "timeouts, parameter and mission changes, final summary",
+    )
+    p.add_argument(
+        "--truth",
+        type=Path,
+        metavar="PATH",
+        help="CSV of true states per control period (t_s, aircraft, north_m, east_m, down_m, "
+        "airspeed_m_s, gamma_rad, heading_rad, roll_rad, pitch_rad, thrust_frac, mode)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive,
+        metavar="S",
+        help="stop after S simulated seconds (default: run until SIGINT/SIGTERM)",
+    )
+    p.add_argument("--quiet", action="store_true", help="print only the READY and SUMMARY lines")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    """Turn parsed arguments into an :class:`EmulatorConfig` (raises ConfigError)."""
+    try:
+        clock = ClockParams(
+            physics_rate_hz=args.physics_rate_hz,
+            control_rate_hz=args.control_rate_hz,
+            speedup=args.speedup,
+            lockstep_timeout_s=args.lockstep_timeout,
+        )
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    pin = args.pin_cpu if args.pin_cpu is not None else args.clock == "lockstep"
+    ports = PortPlan(
+        bind_address=args.bind_address,
+        remote_host=args.remote_host,
+        gcs_remote_port=args.gcs_port,
+        api_remote_base=args.api_port,
+        api_local_base=args.local_port_base,
+        gcs_local_base=args.gcs_local_port_base,
+    )
+    return EmulatorConfig(
+        n_aircraft=args.aircraft,
+        scenario_path=args.scenario,
+        clock_mode=args.clock,
+        clock=clock,
+        pin_cpu=pin,
+        ports=ports,
+        tlog_path=args.tlog,
+        events_path=args.events,
+        truth_path=args.truth,
+        duration_s=args.duration,
+        quiet=args.quiet,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console-script entry: parse, load the scenario, run; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)  # exits with 2 on bad arguments
+    try:
+        config = config_from_args(args)
+        if config.scenario_path is not None:
+            scenario = load_scenario(config.scenario_path)
+        else:
+            scenario = default_scenario(config.n_aircraft)
+        if not config.quiet:
+            print(
+                f"fake-autopilot: {config.n_aircraft} aircraft, {config.clock_mode} clock, "
+                f"physics {config.clock.physics_rate_hz:g} Hz, control "
+                f"{config.clock.control_rate_hz:g} Hz",
+                file=sys.stderr,
+            )
+        return run(config, scenario)
+    except (ConfigError, ScenarioError) as exc:
+        print(f"fake-autopilot: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception:
+        traceback.print_exc()
+        print("fake-autopilot: internal error", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
