@@ -5,8 +5,9 @@ RECORD_PART
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -15,10 +16,29 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion import frames
-from companion.law.params import Envelope
+from companion.law.cycle import CycleOutput, FollowerStates, control_cycle, initial_memory
+from companion.law.formation import equilibrium_radius_m
+from companion.law.obstacles import Obstacle, influence_field
+from companion.law.params import Envelope, LawParams, fixed_wing_scale
 from fake_autopilot.airframe import Airframe
-from fake_autopilot.dynamics import PlaneStates
-from tools.fw_scenarios import Tower
+from fake_autopilot.dynamics import (
+    AttitudeCommand,
+    PlaneState,
+    PlaneStates,
+    load_factor,
+    step,
+    velocity_ned_m_s,
+)
+from fake_autopilot.world import (
+    CollisionEvent,
+    CollisionKey,
+    CollisionKind,
+    Cylinder,
+    Home,
+    World,
+    judge,
+)
+from tools.fw_scenarios import FwScenario, Tower, curved_path_point, fw_airframe
 
 FloatArray = NDArray[np.float64]
 
@@ -226,4 +246,366 @@ def trimmed_states(
         roll_rad=np.zeros(n),
         pitch_rad=gamma + alpha,
         crashed=np.zeros(n, dtype=bool),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Rates and options of an in-process run.
+
+    Attributes
+    ----------
+    control_rate_hz : float
+        Law cycles per simulated second (the lockstep control period of the real run).
+    physics_rate_hz : float
+        RK4 steps per simulated second; must be a whole multiple of the control rate.
+    wire_float32 : bool
+        Round telemetry and setpoints to float32, the precision of the MAVLink fields, so a
+        run can be compared sample for sample with a hardware-in-the-loop flight.
+    stop_after_goal_s : float or None
+        End the run this long after the formation centroid reached the goal sphere
+        (None: always run the full duration).
+    """
+
+    control_rate_hz: float = 50.0
+    physics_rate_hz: float = 250.0
+    wire_float32: bool = False
+    stop_after_goal_s: float | None = 20.0
+
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        ratio = self.physics_rate_hz / self.control_rate_hz
+        if not (math.isfinite(ratio) and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-9):
+            raise ValueError(
+                f"physics rate {self.physics_rate_hz} Hz must be a whole multiple of the "
+                f"control rate {self.control_rate_hz} Hz"
+            )
+        return round(ratio)
+
+
+TargetFn = Callable[[float, FloatArray], FloatArray]
+"""Target of the virtual leader as a function of (t_s, leader_pos_m), ENU."""
+
+
+def fixed_target(target_m: Sequence[float]) -> TargetFn:
+    """A target that never moves."""
+    target = np.asarray(target_m, dtype=float)
+    return lambda _t, _leader: target
+
+
+def path_target(scale: float, lookahead_m: float = 60.0) -> TargetFn:
+    """A carrot on the FW-2 path, ``lookahead_m`` ahead of the leader along x."""
+    return lambda _t, leader: curved_path_point(float(leader[0]) + lookahead_m, scale)
+
+
+def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
+    """The law's obstacle list from scenario towers (same ENU cylinders)."""
+    return [Obstacle(np.asarray(t.center_m, float), t.radius_m, t.half_height_m) for t in towers]
+
+
+def law_towers(towers: Sequence[Tower], params: LawParams) -> tuple[Tower, ...]:
+    """The towers with the influence semi-axes the law actually uses (it sizes its own)."""
+    field = influence_field(law_obstacles(towers), params.avoidance)
+    return tuple(
+        dataclasses.replace(t, semi_axis_h_m=float(a), semi_axis_v_m=float(b))
+        for t, a, b in zip(towers, field.semi_axis_h_m, field.semi_axis_v_m, strict=True)
+    )
+
+
+SIM_HOME = Home(lat_deg=47.397742, lon_deg=8.545594, alt_amsl_m=488.0)
+"""Home of in-process runs (PX4 SITL's default); collision judging does not depend on it."""
+
+
+def world_cylinders(towers: Sequence[Tower]) -> tuple[Cylinder, ...]:
+    """The emulator's world obstacles (NED, base on the ground) for scenario towers.
+
+    Raises
+    ------
+    ValueError
+        A tower that does not stand on the ground (z_centre − half-height ≠ 0), which the
+        emulator's world cannot represent.
+    """
+    out = []
+    for t in towers:
+        base = t.center_m[2] - t.half_height_m
+        if abs(base) > 1e-9:
+            raise ValueError(
+                f"tower at {t.center_m} must stand on the ground, its base is {base} m"
+            )
+        out.append(Cylinder(t.center_m[1], t.center_m[0], t.radius_m, 2.0 * t.half_height_m))
+    return tuple(out)
+
+
+def _event_row(event: CollisionEvent) -> tuple[float, str, int, int]:
+    """(time, kind, aircraft, other) of a world event; other = pair partner, obstacle or −1."""
+    if event.kind is CollisionKind.PAIR:
+        other = event.aircraft[1]
+    elif event.kind is CollisionKind.OBSTACLE:
+        other = -1 if event.obstacle is None else event.obstacle
+    else:
+        other = -1
+    return (event.time_s, event.kind.value, event.aircraft[0], other)
+
+
+def _f32(values: FloatArray, enabled: bool) -> FloatArray:
+    """Round to float32 and back when the wire precision is simulated."""
+    return values.astype(np.float32).astype(np.float64) if enabled else values
+
+
+def fly(
+    follower_pos_m: FloatArray,
+    follower_vel_m_s: FloatArray,
+    leader_pos_m: Sequence[float],
+    leader_vel_m_s: Sequence[float],
+    towers: Sequence[Tower],
+    target: TargetFn,
+    params: LawParams,
+    airframe: Airframe,
+    duration_s: float,
+    goal_m: Sequence[float],
+    goal_radius_m: float,
+    config: SimConfig = SimConfig(),
+) -> TrajectoryRecord:
+    """Fly the law against the emulator's dynamics in process and record the run.
+
+    Each control period: the aircraft states (NED) are converted to ENU by
+    ``companion.frames`` exactly as the telemetry would be, the law runs one
+    :func:`companion.law.cycle.control_cycle`, and its ``SET_ATTITUDE_TARGET`` fields
+    (roll_ned, pitch, thrust_frac) are held over the period's physics steps of
+    :func:`fake_autopilot.dynamics.step`, the emulator's own inner loop and RK4. After every
+    physics step :func:`fake_autopilot.world.judge` judges collisions (each reported once, when
+    it starts). ``dt`` of the law is the
+    control period of the simulated clock, as the real program takes it from ``time_boot_ms``.
+
+    Parameters
+    ----------
+    follower_pos_m, follower_vel_m_s : ndarray, [N, 3]
+        Initial follower states, ENU; aircraft start trimmed wings-level.
+    leader_pos_m, leader_vel_m_s : sequence of 3 floats
+        Initial virtual leader, ENU.
+    towers : sequence of Tower
+        Obstacles (the law sizes its own influence regions; the record keeps those).
+    target : TargetFn
+        Target of the virtual leader.
+    params : LawParams
+        Law parameters; the envelope should come from :func:`envelope_from_airframe`.
+    airframe : Airframe
+        Emulator airframe (inner-loop lags included).
+    duration_s : float
+        Timeout.
+    goal_m, goal_radius_m
+        Goal sphere of the formation centroid (for the early stop and the metrics).
+    config : SimConfig
+
+    Returns
+    -------
+    TrajectoryRecord
+    """
+    substeps = config.substeps()
+    dt_control = 1.0 / config.control_rate_hz
+    dt_physics = dt_control / substeps
+    n = int(np.shape(follower_pos_m)[0])
+    planes = trimmed_states(follower_pos_m, follower_vel_m_s, airframe).to_states()
+    obstacles = law_obstacles(towers)
+    world = World(SIM_HOME, world_cylinders(towers))
+    ongoing: frozenset[CollisionKey] = frozenset()
+    memory = initial_memory(leader_pos_m, leader_vel_m_s, n, len(obstacles), params)
+    goal = np.asarray(goal_m, dtype=float)
+    cols: dict[str, list[Any]] = {k: [] for k in _SAMPLED}
+    events: list[tuple[float, str, int, int]] = []
+    n_cycles = math.floor(duration_s / dt_control + 1e-9) + 1
+    stop_at = math.inf
+    t = 0.0
+    for k in range(n_cycles):
+        t = k * dt_control
+        pos_ned = np.array([(p.north_m, p.east_m, p.down_m) for p in planes])
+        vel_ned = np.array([velocity_ned_m_s(p) for p in planes])
+        followers = FollowerStates.from_ned(
+            _f32(pos_ned, config.wire_float32), _f32(vel_ned, config.wire_float32)
+        )
+        out = control_cycle(
+            memory,
+            followers,
+            target(t, memory.leader.pos_m),
+            obstacles,
+            params,
+            0.0 if k == 0 else dt_control,
+        )
+        memory = out.memory
+        sp = out.setpoints
+        roll = _f32(sp.roll_ned_rad, config.wire_float32)
+        pitch = _f32(sp.pitch_rad, config.wire_float32)
+        thrust = _f32(sp.thrust_frac, config.wire_float32)
+        _append_sample(cols, t, planes, out, roll, pitch, thrust, airframe)
+        centroid = frames.vec_enu_from_ned(pos_ned.mean(axis=0))
+        if (
+            config.stop_after_goal_s is not None
+            and math.isinf(stop_at)
+            and np.linalg.norm(centroid - goal) <= goal_radius_m
+        ):
+            stop_at = t + config.stop_after_goal_s
+        if t >= stop_at - 1e-9 or k == n_cycles - 1:
+            break
+        cmds = [
+            AttitudeCommand(float(r), float(p), float(th))
+            for r, p, th in zip(roll, pitch, thrust, strict=True)
+        ]
+        for s in range(substeps):
+            planes = [step(p, c, airframe, dt_physics) for p, c in zip(planes, cmds, strict=True)]
+            verdict = judge(
+                [(p.north_m, p.east_m, p.down_m) for p in planes],
+                world,
+                t + (s + 1) * dt_physics,
+                ongoing,
+            )
+            ongoing = verdict.ongoing
+            events.extend(_event_row(e) for e in verdict.events)
+    return _build_record(
+        cols,
+        events,
+        towers=law_towers(towers, params),
+        goal_m=goal,
+        goal_radius_m=goal_radius_m,
+        formation_radius_m=equilibrium_radius_m(params.formation, n),
+        airframe=airframe,
+    )
+
+
+_SAMPLED = (
+    "time_s",
+    "leader_pos_m",
+    "leader_vel_m_s",
+    "pos_m",
+    "vel_m_s",
+    "airspeed_m_s",
+    "heading_rad",
+    "gamma_rad",
+    "bank_rad",
+    "load_factor",
+    "roll_cmd_ned_rad",
+    "pitch_cmd_rad",
+    "thrust_frac_cmd",
+    "mode",
+)
+
+
+def _append_sample(
+    cols: dict[str, list[Any]],
+    t_s: float,
+    planes: Sequence[PlaneState],
+    out: CycleOutput,
+    roll: FloatArray,
+    pitch: FloatArray,
+    thrust: FloatArray,
+    airframe: Airframe,
+) -> None:
+    """Store one control-period sample (true states, ENU) and the setpoint answering it."""
+    pos_ned = np.array([(p.north_m, p.east_m, p.down_m) for p in planes])
+    vel_ned = np.array([velocity_ned_m_s(p) for p in planes])
+    cols["time_s"].append(t_s)
+    cols["leader_pos_m"].append(out.leader_pos_m)
+    cols["leader_vel_m_s"].append(out.leader_vel_m_s)
+    cols["pos_m"].append(frames.vec_enu_from_ned(pos_ned))
+    cols["vel_m_s"].append(frames.vec_enu_from_ned(vel_ned))
+    cols["airspeed_m_s"].append([p.airspeed_m_s for p in planes])
+    cols["heading_rad"].append(frames.heading_enu_from_heading_ned([p.heading_rad for p in planes]))
+    cols["gamma_rad"].append([p.gamma_rad for p in planes])
+    cols["bank_rad"].append(frames.bank_enu_from_roll_ned([p.roll_rad for p in planes]))
+    cols["load_factor"].append([load_factor(p, airframe) for p in planes])
+    cols["roll_cmd_ned_rad"].append(roll)
+    cols["pitch_cmd_rad"].append(pitch)
+    cols["thrust_frac_cmd"].append(thrust)
+    cols["mode"].append(out.modes.astype(np.int64))
+
+
+def _build_record(
+    cols: dict[str, list[Any]],
+    events: Sequence[tuple[float, str, int, int]],
+    *,
+    towers: Sequence[Tower],
+    goal_m: FloatArray,
+    goal_radius_m: float,
+    formation_radius_m: float,
+    airframe: Airframe,
+) -> TrajectoryRecord:
+    """Stack the sampled columns and the events into a record."""
+    arrays = {k: np.asarray(v) for k, v in cols.items()}
+    arrays["time_s"] = arrays["time_s"].astype(float)
+    return TrajectoryRecord(
+        **arrays,
+        **_tower_arrays(towers),
+        goal_m=np.asarray(goal_m, dtype=float),
+        goal_radius_m=float(goal_radius_m),
+        formation_radius_m=float(formation_radius_m),
+        airspeed_min_m_s=float(airframe.airspeed_min_m_s),
+        bank_max_rad=float(airframe.bank_max_rad),
+        load_factor_max=float(airframe.load_factor_max),
+        event_time_s=np.array([e[0] for e in events], dtype=float),
+        event_kind=np.array([e[1] for e in events], dtype="<U16"),
+        event_aircraft=np.array([e[2] for e in events], dtype=np.int64),
+        event_other=np.array([e[3] for e in events], dtype=np.int64),
+    )
+
+
+def scenario_params(scenario: FwScenario, airframe: Airframe) -> LawParams:
+    """The law's fixed-wing gains for a scenario, with the envelope read from the airframe.
+
+    FW-3(b) switches on the leader's formation-level avoidance (tower inflated by R*) and sizes
+    the influence regions by Eq. 21 (× ``eq21_scale``) instead of by the reaction distance: the
+    leader's region around the inflated tower is then 1.2·√3·(r + R*) = 123 m, more than the
+    108 m a 50 m leader turn needs, and the followers keep only a 62 m shell as a safety net.
+    With reaction sizing each follower's own 122 m region starts while the leader's detour is
+    still small, and the follower on the far side picks the other side of the tower.
+    """
+    params = fixed_wing_scale(envelope_from_airframe(airframe))
+    if scenario.formation_level:
+        params = dataclasses.replace(
+            params,
+            leader=dataclasses.replace(params.leader, avoid_obstacles=True),
+            avoidance=dataclasses.replace(params.avoidance, size_by_reaction=False),
+        )
+    return params
+
+
+def fly_scenario(
+    scenario: FwScenario,
+    airframe: Airframe | None = None,
+    params: LawParams | None = None,
+    config: SimConfig = SimConfig(),
+) -> TrajectoryRecord:
+    """Fly one fixed-wing benchmark scenario (``tools.fw_scenarios``) in process.
+
+    Parameters
+    ----------
+    scenario : FwScenario
+    airframe : Airframe, optional
+        Defaults to the suite's realistic airframe (``fw_airframe()``, inner-loop lags on).
+    params : LawParams, optional
+        Defaults to :func:`scenario_params`.
+    config : SimConfig
+
+    Returns
+    -------
+    TrajectoryRecord
+    """
+    af = fw_airframe() if airframe is None else airframe
+    law = scenario_params(scenario, af) if params is None else params
+    target = (
+        fixed_target(scenario.goal_m)
+        if scenario.path_scale is None
+        else path_target(scenario.path_scale)
+    )
+    return fly(
+        np.array(scenario.follower_pos_m, dtype=float),
+        np.array(scenario.follower_vel_m_s, dtype=float),
+        scenario.leader_pos_m,
+        scenario.leader_vel_m_s,
+        scenario.towers,
+        target,
+        law,
+        af,
+        scenario.duration_s,
+        scenario.goal_m,
+        scenario.goal_radius_m,
+        config,
     )
