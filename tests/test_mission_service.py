@@ -858,3 +858,91 @@ def test_non_positional_item_has_no_altitude() -> None:
 def test_service_rejects_inconsistent_timers() -> None:
     with pytest.raises(ValueError, match="retry_s"):
         MissionService(SYSID, retry_s=5.0, timeout_s=1.0)
+
+
+# --------------------------------------------------------------------------- hostile input
+
+ANY_FLOAT = st.floats(width=32)
+ANY_PEER = st.sampled_from([GCS, COMPANION, (1, 1)])
+MISSION_TYPES = st.sampled_from([0, 1, 2, 3, 255])
+SMALL_SEQ = st.integers(0, 6)
+HOSTILE = st.one_of(
+    st.builds(
+        lambda n, t: mavlink.MAVLink_mission_count_message(SYSID, 1, n, t),
+        st.integers(0, 8) | st.just(65535),
+        MISSION_TYPES,
+    ),
+    st.builds(
+        lambda seq, frame, cmd, p, x, y, z, t: mavlink.MAVLink_mission_item_int_message(
+            SYSID, 1, seq, frame, cmd, 0, 1, *p, x, y, z, t
+        ),
+        SMALL_SEQ,
+        st.integers(0, 255),
+        st.sampled_from([16, 17, 18, 20, 177, 178, 5001, 5003, 5100, 0, 65535]),
+        st.tuples(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT),
+        st.integers(-(2**31), 2**31 - 1),
+        st.integers(-(2**31), 2**31 - 1),
+        ANY_FLOAT,
+        MISSION_TYPES,
+    ),
+    st.builds(
+        lambda seq, cmd, x, y, z, t: mavlink.MAVLink_mission_item_message(
+            SYSID, 1, seq, 3, cmd, 0, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, t
+        ),
+        SMALL_SEQ,
+        st.sampled_from([16, 20]),
+        ANY_FLOAT,
+        ANY_FLOAT,
+        ANY_FLOAT,
+        MISSION_TYPES,
+    ),
+    st.builds(lambda t: mavlink.MAVLink_mission_request_list_message(SYSID, 1, t), MISSION_TYPES),
+    st.builds(
+        lambda seq, t: mavlink.MAVLink_mission_request_int_message(SYSID, 1, seq, t),
+        SMALL_SEQ,
+        MISSION_TYPES,
+    ),
+    st.builds(
+        lambda seq, t: mavlink.MAVLink_mission_request_message(SYSID, 1, seq, t),
+        SMALL_SEQ,
+        MISSION_TYPES,
+    ),
+    st.builds(
+        lambda r, t: mavlink.MAVLink_mission_ack_message(SYSID, 1, r, t),
+        st.integers(0, 15),
+        MISSION_TYPES,
+    ),
+    st.builds(lambda t: mavlink.MAVLink_mission_clear_all_message(SYSID, 1, t), MISSION_TYPES),
+    st.builds(
+        lambda seq: mavlink.MAVLink_mission_set_current_message(SYSID, 1, seq),
+        st.integers(0, 65535),
+    ),
+)
+
+
+@settings(max_examples=100, deadline=None)
+@given(script=st.lists(st.tuples(HOSTILE, ANY_PEER, st.floats(0.0, 3.0)), min_size=1, max_size=40))
+def test_arbitrary_message_sequences_never_break_the_service(script: list[tuple]) -> None:
+    svc = MissionService(SYSID, capacity={t: 5 for t in list(MissionType)[:3]})
+    client = Codec(*GCS)
+    vehicle = Codec(SYSID, 1)
+    now_s = 0.0
+    for msg, peer, dt_s in script:
+        now_s += dt_s
+        (decoded,) = vehicle.decode(client.encode(msg))
+        out = svc.handle(decoded, peer, now_s) + svc.poll(now_s)
+        for reply in out:
+            vehicle.encode(reply)  # every reply is a well-formed message
+            target = getattr(reply, "target_system", None), getattr(reply, "target_component", None)
+            assert target in ((None, None), peer) or reply.get_type() in (
+                "MISSION_REQUEST_INT",
+                "MISSION_REQUEST",
+                "MISSION_ACK",
+            )
+        for plan in (svc.mission_items, svc.fence_items, svc.rally_items):
+            assert len(plan) <= 5
+            assert [it.seq for it in plan] == list(range(len(plan)))
+            for it in plan:
+                assert not math.isinf(it.z) and -(2**31) <= it.x < 2**31
+        assert 0 <= svc.current_seq < max(1, len(svc.mission_items))
+        svc.take_events()

@@ -8,7 +8,7 @@ import random
 import struct
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fake_autopilot.airframe import Airframe
@@ -371,3 +371,32 @@ def test_change_on_one_link_is_announced_on_the_other(wire: Wire) -> None:
     assert api_link.poll(0.2) == []
     assert api_link.take_events() == []  # one ParamChanged per change, from the link that set it
     assert len(gcs_link.take_events()) == 1
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([s.name for s in PARAMETERS]) | st.text(max_size=16),
+            st.integers(0, 2**32 - 1),
+            st.integers(0, 12),
+            st.integers(-5, PARAM_COUNT + 5),
+        ),
+        max_size=20,
+    )
+)
+def test_arbitrary_sets_and_reads_never_break_the_service(ops: list[tuple]) -> None:
+    wire = Wire()
+    svc = make_service()
+    for name, bits, param_type, index in ops:
+        encoded = name.encode("ascii", "replace")[:16]
+        value = struct.unpack("<f", struct.pack("<I", bits))[0]
+        for msg in (
+            mavlink.MAVLink_param_set_message(SYSID, 1, encoded, value, param_type),
+            mavlink.MAVLink_param_request_read_message(SYSID, 1, encoded, index),
+        ):
+            for reply in wire.down(svc.handle(wire.up(msg), GCS, 0.0)):
+                assert reply.param_count == PARAM_COUNT
+                assert 0 <= reply.param_index < PARAM_COUNT
+        # The held values always form a valid store and airframe.
+        assert ParamStore(svc.bank.store.values).to_airframe(Airframe()) == svc.bank.airframe

@@ -633,6 +633,7 @@ class MissionService:
 
     def _store(self, plan_type: MissionType, items: tuple[MissionItem, ...], sender: Sender) -> int:
         plan_id = _plan_id(items)
+        self._completed = None  # a stray repeat of an earlier upload's last item is not re-ACKed
         self._plans[plan_type] = items
         self._plan_ids[plan_type] = plan_id
         if plan_type is MissionType.MISSION:
@@ -744,7 +745,7 @@ def _plan_id(items: tuple[MissionItem, ...]) -> int:
     for it in items:
         crc = zlib.crc32(
             struct.pack(
-                "<HHHBBffffiifB",
+                "<HHHBBddddiidB",
                 it.seq,
                 it.frame,
                 it.command,
