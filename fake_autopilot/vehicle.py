@@ -69,6 +69,7 @@ from fake_autopilot.persona import PX4, FlightMode, Persona
 from fake_autopilot.world import Home, lla_to_ned
 
 __all__ = [
+    "INITIAL_MODES",
     "ArmResult",
     "ArmedChanged",
     "CommandResult",
@@ -340,7 +341,8 @@ _MANUAL_LIKE = frozenset(
     {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ALTCTL, FlightMode.POSCTL}
 )
 _UNSUPPORTED = frozenset({FlightMode.AUTO_TAKEOFF, FlightMode.AUTO_LAND, FlightMode.ACRO})
-_INITIAL_MODES = frozenset({FlightMode.AUTO_LOITER, FlightMode.AUTO_RTL}) | _MANUAL_LIKE
+INITIAL_MODES = frozenset({FlightMode.AUTO_LOITER, FlightMode.AUTO_RTL}) | _MANUAL_LIKE
+"""Modes an aircraft may start in (no setpoint stream or mission exists yet)."""
 
 
 def _check_time(now_s: float) -> None:
@@ -405,10 +407,10 @@ class Vehicle:
         persona: Persona = PX4,
     ) -> Vehicle:
         """A new airborne aircraft in ``mode`` (AUTO.LOITER, AUTO.RTL or a manual mode)."""
-        if mode not in _INITIAL_MODES:
+        if mode not in INITIAL_MODES:
             raise ValueError(
                 f"an aircraft cannot start in {mode.name}; use one of "
-                f"{sorted(m.name for m in _INITIAL_MODES)}"
+                f"{sorted(m.name for m in INITIAL_MODES)}"
             )
         return cls(mode=mode, armed=armed, config=config or VehicleConfig(), persona=persona)
 
