@@ -97,9 +97,13 @@ class _ArrayMath:
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)
     floor = staticmethod(np.floor)
-    clip = staticmethod(np.clip)
     maximum = staticmethod(np.maximum)
     where = staticmethod(np.where)
+
+    @staticmethod
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
+        # Two ufuncs cost less than np.clip's Python-level dispatch on small arrays.
+        return np.minimum(np.maximum(x, lo), hi)
 
 
 def _math_for(value: Any) -> type[_ScalarMath] | type[_ArrayMath]:
