@@ -37,7 +37,7 @@ from companion.law.formation import (
 )
 from companion.law.inversion import AttitudeSetpoints, attitude_setpoints, invert_within_envelope
 from companion.law.leader import LeaderState, leader_force, step_double_integrator, step_fixed_wing
-from companion.law.obstacles import Obstacle, avoid, influence_field
+from companion.law.obstacles import Obstacle, avoid, influence_field, normal_braking
 from companion.law.params import AvoidanceMethod, AvoidanceMode, LawParams, LeaderModel
 
 FloatArray = NDArray[np.float64]
@@ -392,6 +392,9 @@ def control_cycle(
     mu_raw = fp.k_v_per_s * (vel_cmd - vel) + leader.accel_m_s2
     mu = saturate_norm(mu_raw, fp.accel_max_m_s2)
     accel_saturated = np.any(mu != mu_raw, axis=1)
+    if ap.method is AvoidanceMethod.ROTATIONAL:
+        mu, braked = normal_braking(mu, vel, res, ap, fp.accel_max_m_s2)
+        accel_saturated &= ~braked
     mu[invalid] = 0.0
     vel_cmd[invalid] = vel[invalid]
     modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)

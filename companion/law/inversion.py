@@ -119,7 +119,7 @@ def eq3_controls(
     accel_m_s2: FloatArray,
     vel_m_s: FloatArray,
     drag_force_n: FloatArray,
-    mass_kg: float,
+    mass_kg: float | FloatArray,
     g_m_s2: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Paper Eq. 3 with atan2/hypot: the exact inverse of the corrected Eq. 1 (no limits).
@@ -132,7 +132,8 @@ def eq3_controls(
         Current velocities, ENU; γ and ψ are taken from them (sin γ = ż/V, tan ψ = ẏ/ẋ).
     drag_force_n : ndarray, [N]
         Drag D (paper: "damping coefficient"; a force).
-    mass_kg, g_m_s2 : float
+    mass_kg : float or ndarray, [N]
+    g_m_s2 : float
 
     Returns
     -------
@@ -266,11 +267,10 @@ def invert_within_envelope(
         kv * (env.airspeed_max_m_s - speed),
     )
     speed_limited = vdot != vdot_req
-    along = vdot + g * sg
-    along_thr = np.clip(along, -drag / m, (env.thrust_max_n - drag) / m)
-    thrust_limited = along_thr != along
-    along = along_thr
-    thrust = m * along + drag
+    thrust_req = m * (vdot + g * sg) + drag
+    thrust = np.clip(thrust_req, 0.0, env.thrust_max_n)
+    thrust_limited = thrust != thrust_req
+    along = (thrust - drag) / m
 
     achieved = along[:, None] * b.e_v + den[:, None] * b.e_gamma + num[:, None] * b.e_psi
     achieved[:, 2] -= g

@@ -73,12 +73,14 @@ __all__ = [
     "influence_field",
     "influence_semi_axes",
     "modulate_normal",
+    "normal_braking",
     "reaction_distance_m",
     "rotational_tangents",
 ]
 
 RHO_SAFE_MAX = 0.8
 """Largest ellipsoid level allowed for the rim of the safety cylinder."""
+_BRAKE_ROOM_MIN_M = 0.05
 
 _MODE_ORDER = (AvoidanceMode.CW, AvoidanceMode.CCW, AvoidanceMode.UP, AvoidanceMode.DOWN)
 _Z = np.array([0.0, 0.0, 1.0])
@@ -354,14 +356,18 @@ def _paper_rule(
     to_c = center_m - pos_m
     rho_n = np.arctan2(to_c[:, 1], to_c[:, 0])
     theta_n = np.arctan2(to_c[:, 2], np.hypot(to_c[:, 0], to_c[:, 1]))
-    cw = wrap_pi(phi - rho_n) >= 0.0
-    up = gamma >= theta_n
+    # The printed "≥" sends an exact alignment to cw / up; the tolerance makes that hold
+    # under round-off too.
+    tol = params.tie_tolerance
+    cw = wrap_pi(phi - rho_n) >= -tol
+    up = gamma - theta_n >= -tol
     horiz = np.where(cw[:, None], tangents[:, 0], tangents[:, 1])
     vert = np.where(up[:, None], tangents[:, 2], tangents[:, 3])
     chi = np.arctan2(horiz[:, 1], horiz[:, 0])
     e_h = np.stack((np.cos(phi), np.sin(phi)), axis=1)
     zeta = np.arctan2(vert[:, 2], np.einsum("ni,ni->n", vert[:, :2], e_h))
-    use_xy = np.abs(wrap_pi(gamma - zeta)) < np.abs(wrap_pi(phi - chi))
+    # Strict "<" as printed: a tie takes the "else" branch (Eq. 38, the vertical field).
+    use_xy = np.abs(wrap_pi(gamma - zeta)) < np.abs(wrap_pi(phi - chi)) - tol
     if params.horizontal_only:
         use_xy[:] = True
     mode_xy = np.where(cw, int(AvoidanceMode.CW), int(AvoidanceMode.CCW))
@@ -427,6 +433,12 @@ class AvoidanceResult:
         Inside at least one influence region.
     inside_obstacle : ndarray of bool, [N]
         Inside a solid cylinder (should never happen; reported, and the modulation pushes out).
+    rho : ndarray, [N, M]
+        Ellipsoid level of every aircraft for every obstacle.
+    normal : ndarray, [N, M, 3]
+        Outward unit normal n̂ of the level set through each aircraft.
+    clearance_m : ndarray, [N, M]
+        Signed distance to each solid cylinder.
     """
 
     vel_cmd_m_s: FloatArray
@@ -434,6 +446,9 @@ class AvoidanceResult:
     rho_min: FloatArray
     in_region: BoolArray
     inside_obstacle: BoolArray
+    rho: FloatArray
+    normal: FloatArray
+    clearance_m: FloatArray
 
 
 def avoid(
@@ -467,11 +482,20 @@ def avoid(
     if field.count == 0:
         none = np.zeros(n, dtype=bool)
         return AvoidanceResult(
-            v_nominal, np.zeros(n, np.int8), np.full(n, np.inf), none, none.copy()
+            v_nominal,
+            np.zeros(n, np.int8),
+            np.full(n, np.inf),
+            none,
+            none.copy(),
+            np.zeros((n, 0)),
+            np.zeros((n, 0, 3)),
+            np.zeros((n, 0)),
         )
     rho, grad = ellipsoid_level(pos_m, field)
     rho_min = rho.min(axis=1)
-    inside_obstacle = (cylinder_clearance_m(pos_m, field) < 0.0).any(axis=1)
+    clearance = cylinder_clearance_m(pos_m, field)
+    inside_obstacle = (clearance < 0.0).any(axis=1)
+    n_hat = grad / np.maximum(np.linalg.norm(grad, axis=2, keepdims=True), 1e-300)
     in_region = rho_min < 1.0
     released = rho_min > 1.0 + params.exit_hysteresis
     modes[released] = int(AvoidanceMode.NONE)
@@ -503,7 +527,69 @@ def avoid(
         weight = np.where(use, params.k_w * phi, 0.0)
         vel_cmd = blend_direction(v_nominal, t_hat, weight)
         lam = np.clip((1.0 - rho) / (1.0 - field.rho_safe[None, :]), 0.0, 1.0)
-        n_hat = grad / np.maximum(np.linalg.norm(grad, axis=2, keepdims=True), 1e-300)
         for j in range(field.count):
             vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
-    return AvoidanceResult(vel_cmd, modes, rho_min, in_region, inside_obstacle)
+    return AvoidanceResult(
+        vel_cmd, modes, rho_min, in_region, inside_obstacle, rho, n_hat, clearance
+    )
+
+
+def normal_braking(
+    accel_m_s2: FloatArray,
+    vel_m_s: FloatArray,
+    avoidance: AvoidanceResult,
+    params: AvoidanceParams,
+    accel_max_m_s2: float,
+) -> tuple[FloatArray, BoolArray]:
+    """Brake the inward velocity in time to stop at the safety distance.
+
+    The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
+    aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
+    still carries its inward speed v_n < 0 into the region. Inside a region the normal
+    acceleration is therefore raised to at least v_n² / (2 s), s = clearance − d_s, the
+    constant deceleration that stops it on the safety shell (an addition to the paper, which
+    models first-order kinematics). |μ| stays within ``accel_max_m_s2``; the braking
+    component of the closest obstacle keeps priority over the rest of μ.
+
+    Parameters
+    ----------
+    accel_m_s2 : ndarray, [N, 3]
+        μ after the velocity-tracking law.
+    vel_m_s : ndarray, [N, 3]
+    avoidance : AvoidanceResult
+        Normals and clearances of this cycle.
+    params : AvoidanceParams
+    accel_max_m_s2 : float
+
+    Returns
+    -------
+    accel : ndarray, [N, 3]
+    braked : ndarray of bool, [N]
+        Where the braking raised the normal acceleration.
+    """
+    mu = accel_m_s2.copy()
+    n = mu.shape[0]
+    braked = np.zeros(n, dtype=bool)
+    m = avoidance.rho.shape[1]
+    if m == 0:
+        return mu, braked
+    for j in range(m):
+        normal = avoidance.normal[:, j]
+        v_n = np.einsum("ij,ij->i", vel_m_s, normal)
+        room = np.maximum(avoidance.clearance_m[:, j] - params.safety_m, _BRAKE_ROOM_MIN_M)
+        need = np.where((avoidance.rho[:, j] < 1.0) & (v_n < 0.0), v_n**2 / (2.0 * room), -np.inf)
+        a_n = np.einsum("ij,ij->i", mu, normal)
+        lift = need > a_n
+        mu = np.where(lift[:, None], mu + (need - a_n)[:, None] * normal, mu)
+        braked |= lift
+    if braked.any():
+        closest = np.argmin(avoidance.clearance_m, axis=1)
+        normal = avoidance.normal[np.arange(n), closest]
+        a_n = np.clip(np.einsum("ij,ij->i", mu, normal), -accel_max_m_s2, accel_max_m_s2)
+        tangential = mu - a_n[:, None] * normal
+        room = np.sqrt(np.maximum(accel_max_m_s2**2 - a_n**2, 0.0))
+        t_norm = np.linalg.norm(tangential, axis=1)
+        scale = np.minimum(1.0, room / np.maximum(t_norm, 1e-300))
+        capped = a_n[:, None] * normal + tangential * scale[:, None]
+        mu = np.where(braked[:, None], capped, mu)
+    return mu, braked
