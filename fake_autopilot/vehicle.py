@@ -34,7 +34,7 @@ API
 ``vehicle.command(state, airframe, now_s) -> AttitudeCommand``
     What the inner loop flies this step: the last setpoint in OFFBOARD, else the built-in
     guidance (`fake_autopilot.guidance`) for the mode; zero thrust when disarmed.
-``vehicle.set_mission(waypoints)``, ``vehicle.set_mission_current(seq) -> bool``,
+``vehicle.set_mission(waypoints, now_s)``, ``vehicle.set_mission_current(seq, now_s) -> bool``,
 ``vehicle.set_airspeed_target(m_s | None) -> bool``, ``vehicle.set_home_ned(n, e, d)``,
 ``vehicle.configure(config)``
     Mission (local NED waypoints, see :func:`waypoints_from_items`), DO_CHANGE_SPEED, DO_SET_HOME

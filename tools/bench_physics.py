@@ -60,27 +60,30 @@ def _fleet(n: int) -> tuple[list[PlaneState], list[AttitudeCommand]]:
     return states, cmds
 
 
-def _rate(run: Callable[[int], None], seconds: float, repeats: int) -> float:
-    """Median fleet steps per second of ``run(k)`` (k steps per call)."""
+def _calibrate(run: Callable[[int], None], seconds: float) -> int:
+    """Number of steps per call that makes ``run`` take about ``seconds``."""
     k = 1
-    while True:  # calibrate the batch size to about a tenth of the time budget
+    while True:
         start = time.perf_counter()
         run(k)
         elapsed = time.perf_counter() - start
         if elapsed > seconds / 10 or k > 1 << 20:
-            break
+            return max(1, int(k * seconds / max(elapsed, 1e-9)))
         k *= 2
-    k = max(1, int(k * seconds / max(elapsed, 1e-9)))
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run(k)
-        rates.append(k / (time.perf_counter() - start))
-    return statistics.median(rates)
 
 
-def measure(n: int, airframe: Airframe, seconds: float, repeats: int) -> tuple[float, float]:
-    """(scalar, batch) fleet steps per second for ``n`` aircraft."""
+def _timed_rate(run: Callable[[int], None], k: int) -> float:
+    start = time.perf_counter()
+    run(k)
+    return k / (time.perf_counter() - start)
+
+
+def measure(n: int, airframe: Airframe, seconds: float, repeats: int) -> tuple[float, float, float]:
+    """Median (scalar, batch) fleet steps per second for ``n`` aircraft, and the median ratio.
+
+    The two paths are timed alternately in each repeat, so a shared, busy host slows both alike
+    and the ratio stays meaningful even when the absolute rates swing.
+    """
     states, cmds = _fleet(n)
     batch_cmds = AttitudeCommands.from_commands(cmds)
 
@@ -94,7 +97,18 @@ def measure(n: int, airframe: Airframe, seconds: float, repeats: int) -> tuple[f
         for _ in range(k):
             fleet = step_batch(fleet, batch_cmds, airframe, DT_S)
 
-    return _rate(scalar, seconds, repeats), _rate(batch, seconds, repeats)
+    k_scalar = _calibrate(scalar, seconds)
+    k_batch = _calibrate(batch, seconds)
+    scalar_rates, batch_rates, ratios = [], [], []
+    for _ in range(repeats):
+        scalar_rates.append(_timed_rate(scalar, k_scalar))
+        batch_rates.append(_timed_rate(batch, k_batch))
+        ratios.append(batch_rates[-1] / scalar_rates[-1])
+    return (
+        statistics.median(scalar_rates),
+        statistics.median(batch_rates),
+        statistics.median(ratios),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -118,10 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("|---:|---:|---:|---:|---:|---:|")
     for n in args.sizes:
-        scalar, batch = measure(n, airframe, args.seconds, args.repeats)
+        scalar, batch, ratio = measure(n, airframe, args.seconds, args.repeats)
         print(
             f"| {n} | {scalar:,.0f} | {batch:,.0f} | {scalar * n:,.0f} | {batch * n:,.0f} "
-            f"| {batch / scalar:.2f} |"
+            f"| {ratio:.2f} |"
         )
     return 0
 
