@@ -217,7 +217,9 @@ def _longitudinal(
     target_v = min(max(target_v, af.airspeed_min_m_s), af.airspeed_max_m_s)
     qs = 0.5 * af.air_density_kg_m3 * af.wing_area_m2 * v * v
     lift_max = min(af.load_factor_max * m * g, gains.cl_margin * af.cl_max * qs)
-    cos_roll = math.cos(state.roll_rad)
+    # The lift is asked for at the current bank, never beyond the bank limit (the inner loop is
+    # bringing the bank back inside it), so the 1/cos φ below stays bounded.
+    cos_roll = max(math.cos(state.roll_rad), math.cos(af.bank_max_rad))
     # Climb limit from the thrust left after level-flight drag at this speed.
     level_cl = min(m * g / (cos_roll * qs), af.cl_max)
     level_drag = qs * (af.cd0 + af.cd_k * level_cl * level_cl)

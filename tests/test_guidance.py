@@ -164,7 +164,7 @@ def test_rtl_heads_home_and_circles_it() -> None:
     airspeed=st.floats(5.0, 40.0),
     gamma=st.floats(-0.6, 0.6),
     heading=st.floats(-math.pi, math.pi),
-    roll=st.floats(-0.8, 0.8),
+    roll=st.floats(-3.0, 3.0),
     altitude=st.floats(10, 400),
     kind=st.sampled_from(["loiter", "leg", "level"]),
 )
