@@ -8,6 +8,7 @@ envelope read from that airframe. Each test states what else it assumed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -25,7 +26,8 @@ from fake_autopilot.dynamics import (
     step,
 )
 from tools import fw_scenarios as fw
-from tools.sim import envelope_from_airframe, trimmed_states
+from tools import metrics
+from tools.sim import envelope_from_airframe, fly_scenario, trimmed_states
 
 PHYSICS_DT_S = 1.0 / 250.0
 CONTROL_DT_S = 1.0 / 50.0
@@ -164,3 +166,82 @@ def test_scenario_geometry_matches_the_suite_definition() -> None:
     ddy = np.gradient(dy, x)
     kappa = np.abs(ddy) / (1 + dy**2) ** 1.5
     assert 1.0 / kappa.max() == pytest.approx(fw.curved_path_min_radius_m(s), rel=1e-3)
+
+
+def _summary(scenario: fw.FwScenario):
+    """Fly a scenario with the suite's realistic airframe (lags on) and summarise it."""
+    rec = fly_scenario(scenario)
+    summary = metrics.summarize(
+        rec,
+        settle_after_s=scenario.criteria.rms_after_s,
+        settle_radius_fraction=scenario.criteria.settle_radius_fraction,
+        settle_spread=scenario.criteria.settle_spread,
+    )
+    return rec, summary
+
+
+@pytest.mark.slow
+def test_fw1_assembly_from_the_scaled_fig9_start() -> None:
+    """FW-1: e_R < 0.05 R* and e_S < 0.05 within 120 s and for good; d_ij ≥ 15 m; envelope.
+
+    Assumed: realistic inner loop (roll lag 0.15 s, pitch lag 0.20 s); leader straight and
+    level at 18 m/s toward a goal 8 km ahead; 150 s.
+    """
+    sc = fw.fw1()
+    rec, s = _summary(sc)
+    assert fw.failed_criteria(s, sc.criteria) == []
+    # The far wingman starts ~330 m from the leader: assembly takes a while, it is not instant.
+    assert s["settle_time_s"] > 30.0
+    assert rec.time_s[-1] == pytest.approx(sc.duration_s)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scale", fw.FW2_SCALES)
+def test_fw2_formation_keeps_its_shape_along_the_curved_leader_path(scale: float) -> None:
+    """FW-2: formation RMS ≤ 3 m and e_S ≤ 0.10 after 60 s; V ∈ [14, 24]; |φ| ≤ 45° + 1°.
+
+    Assumed: the virtual leader chases a carrot 60 m ahead (in x) on the path; its own turn
+    radius is bounded at 1.5 R_min = 50 m, so at s = 5 (crests of 32 m radius) it smooths the
+    path and the wingmen follow the smoothed one.
+    """
+    sc = fw.fw2(scale)
+    rec, s = _summary(sc)
+    assert fw.failed_criteria(s, sc.criteria) == []
+    assert s["airspeed_min_m_s"] >= fw.AIRSPEED_MIN_M_S
+    assert s["airspeed_max_m_s"] <= fw.AIRSPEED_MAX_M_S
+    # The path does curve: the leader's heading swings by tens of degrees.
+    leader_heading = np.degrees(np.arctan2(rec.leader_vel_m_s[:, 1], rec.leader_vel_m_s[:, 0]))
+    assert np.ptp(leader_heading) > 40.0
+
+
+@pytest.mark.slow
+def test_fw3a_individual_avoidance_of_a_head_on_tower() -> None:
+    """FW-3(a): clearance ≥ 10 m, d_ij ≥ 15 m, envelope, re-formation ≤ 30 s.
+
+    Assumed: the leader flies through the tower (it is virtual); each follower avoids on its
+    own with the law's reaction-sized influence region (A = 122 m, B = 208 m).
+    """
+    sc = fw.fw3(False)
+    rec, s = _summary(sc)
+    assert fw.failed_criteria(s, sc.criteria) == []
+    assert s["radius_error_max_m"] > 0.5 * rec.formation_radius_m  # the formation did split
+    assert np.any(rec.mode != 0)
+
+
+@pytest.mark.slow
+def test_fw3b_formation_level_avoidance_keeps_the_triangle() -> None:
+    """FW-3(b): as (a) plus e_R,max ≤ 0.3 R* and re-formation ≤ 10 s.
+
+    Assumed: the leader avoids the tower inflated by R*; influence regions sized by Eq. 21 ×
+    1.2 (``scenario_params``); the run is repeated to show that the choice made under the
+    exact tie (leader, tower centre and goal collinear) is deterministic.
+    """
+    sc = fw.fw3(True)
+    rec, s = _summary(sc)
+    assert fw.failed_criteria(s, sc.criteria) == []
+    # The leader itself went round: its track leaves the centre line by more than R*.
+    assert np.abs(rec.leader_pos_m[:, 1]).max() > rec.formation_radius_m
+    again = fly_scenario(dataclasses.replace(sc, duration_s=40.0))
+    n = again.time_s.size
+    np.testing.assert_array_equal(again.leader_pos_m, rec.leader_pos_m[:n])
+    np.testing.assert_array_equal(again.mode, rec.mode[:n])
