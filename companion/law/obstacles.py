@@ -580,7 +580,7 @@ def normal_braking(
         need = np.where((avoidance.rho[:, j] < 1.0) & (v_n < 0.0), v_n**2 / (2.0 * room), -np.inf)
         a_n = np.einsum("ij,ij->i", mu, normal)
         lift = need > a_n
-        mu = np.where(lift[:, None], mu + (need - a_n)[:, None] * normal, mu)
+        mu = mu + np.where(lift, need - a_n, 0.0)[:, None] * normal
         braked |= lift
     if braked.any():
         closest = np.argmin(avoidance.clearance_m, axis=1)

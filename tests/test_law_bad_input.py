@@ -1,0 +1,179 @@
+"""Bad input never crashes the law: it is sanitised, reported, and the commands stay finite."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.law import (
+    AvoidanceMode,
+    FollowerStates,
+    Obstacle,
+    control_cycle,
+    fixed_wing_scale,
+    initial_memory,
+    paper_scale,
+)
+from companion.law.params import Envelope
+
+FW = fixed_wing_scale()
+R = 29.0
+_ANG = np.radians([90.0, 210.0, 330.0])
+TRIANGLE = np.stack((R * np.cos(_ANG), R * np.sin(_ANG), np.full(3, 100.0)), axis=1)
+CRUISE = np.tile([18.0, 0.0, 0.0], (3, 1))
+LEADER = np.array([0.0, 0.0, 100.0])
+TARGET = np.array([1600.0, 0.0, 100.0])
+
+
+def run(pos, vel, *, target=TARGET, obstacles=(), dt=0.02, params=FW, memory=None):
+    if memory is None:
+        memory = initial_memory(LEADER, [18.0, 0.0, 0.0], pos.shape[0], len(obstacles), params)
+    return control_cycle(memory, FollowerStates(pos, vel), target, list(obstacles), params, dt)
+
+
+def assert_finite(out) -> None:
+    for arr in (
+        out.accel_cmd_m_s2,
+        out.vel_cmd_m_s,
+        out.thrust_n,
+        out.lift_n,
+        out.bank_rad,
+        out.setpoints.roll_ned_rad,
+        out.setpoints.pitch_rad,
+        out.setpoints.thrust_frac,
+        out.leader_pos_m,
+        out.diagnostics.accel_lost_m_s2,
+    ):
+        assert np.all(np.isfinite(arr))
+    env = FW.envelope
+    assert np.all(np.abs(out.bank_rad) <= env.bank_max_rad + 1e-12)
+    assert np.all((out.setpoints.thrust_frac >= 0.0) & (out.setpoints.thrust_frac <= 1.0))
+
+
+@pytest.mark.parametrize("field", ["pos", "vel"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e12])
+def test_non_finite_or_implausible_follower_state(field: str, value: float) -> None:
+    pos, vel = TRIANGLE.copy(), CRUISE.copy()
+    (pos if field == "pos" else vel)[1, 2] = value
+    out = run(pos, vel)
+    assert_finite(out)
+    assert out.diagnostics.invalid_state.tolist() == [False, True, False]
+    assert any("invalid state" in note for note in out.diagnostics.notes)
+    assert out.modes[1] == int(AvoidanceMode.NONE)
+    np.testing.assert_array_equal(out.accel_cmd_m_s2[1], 0.0)
+    # The others fly as if the bad one were not there (it is left out of the repulsion).
+    alone = run(TRIANGLE[[0, 2]], CRUISE[[0, 2]])
+    np.testing.assert_allclose(out.accel_cmd_m_s2[[0, 2]], alone.accel_cmd_m_s2, rtol=1e-12)
+
+
+def test_all_followers_invalid() -> None:
+    out = run(np.full((3, 3), math.nan), np.full((3, 3), math.nan))
+    assert_finite(out)
+    assert out.diagnostics.invalid_state.all()
+
+
+def test_no_followers() -> None:
+    out = run(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert out.accel_cmd_m_s2.shape == (0, 3)
+    assert out.setpoints.thrust_frac.shape == (0,)
+
+
+def test_follower_on_the_leader_and_at_rest() -> None:
+    """Zero distance to the leader and zero speed: finite, and the basis falls back."""
+    pos = TRIANGLE.copy()
+    pos[0] = LEADER
+    vel = CRUISE.copy()
+    vel[0] = 0.0
+    out = run(pos, vel)
+    assert_finite(out)
+
+
+def test_coincident_followers_are_separated_deterministically() -> None:
+    pos = TRIANGLE.copy()
+    pos[2] = pos[1]
+    out = run(pos, CRUISE, params=paper_scale())
+    assert_finite(out)
+    assert out.diagnostics.coincident_pairs == 1
+    assert any("coincident" in note for note in out.diagnostics.notes)
+    split = out.accel_cmd_m_s2[1] - out.accel_cmd_m_s2[2]
+    assert split[0] > 0.0  # the lower index is pushed toward +x
+    again = run(pos, CRUISE, params=paper_scale())
+    np.testing.assert_array_equal(again.accel_cmd_m_s2, out.accel_cmd_m_s2)
+
+
+def test_follower_inside_an_obstacle_is_reported_and_pushed_out() -> None:
+    tower = Obstacle(np.array([0.0, R, 100.0]), 5.0, 50.0)
+    pos = TRIANGLE.copy()
+    pos[0] = tower.center_m + np.array([-2.0, 0.0, 0.0])  # 2 m inside the wall
+    vel = CRUISE.copy()
+    out = run(pos, vel, obstacles=[tower])
+    assert_finite(out)
+    assert out.diagnostics.inside_obstacle.tolist() == [True, False, False]
+    assert any("inside an obstacle" in note for note in out.diagnostics.notes)
+    outward = pos[0] - tower.center_m
+    outward /= np.linalg.norm(outward)
+    assert out.vel_cmd_m_s[0] @ outward >= -1e-9
+
+
+def test_follower_at_the_obstacle_centre() -> None:
+    tower = Obstacle(np.array([0.0, R, 100.0]), 5.0, 50.0)
+    pos = TRIANGLE.copy()
+    pos[0] = tower.center_m
+    out = run(pos, CRUISE, obstacles=[tower])
+    assert_finite(out)
+    assert out.diagnostics.inside_obstacle[0]
+
+
+def test_non_finite_target_keeps_the_previous_one() -> None:
+    first = run(TRIANGLE, CRUISE)
+    out = run(TRIANGLE, CRUISE, target=[math.nan, 0.0, 0.0], memory=first.memory)
+    assert_finite(out)
+    assert out.diagnostics.target_replaced
+    np.testing.assert_array_equal(out.memory.target_m, TARGET)
+
+
+@pytest.mark.parametrize(
+    ("dt", "used"), [(math.nan, 0.0), (-0.1, 0.0), (math.inf, 0.0), (60.0, 0.5)]
+)
+def test_bad_dt_is_replaced(dt: float, used: float) -> None:
+    out = run(TRIANGLE, CRUISE, dt=dt)
+    assert_finite(out)
+    assert out.diagnostics.dt_replaced
+    assert out.diagnostics.dt_used_s == used
+
+
+def test_wrong_shapes_raise_a_clear_error() -> None:
+    with pytest.raises(ValueError, match=r"\(3, 3\)"):
+        run(TRIANGLE[:2], CRUISE[:2], memory=initial_memory(LEADER, [18, 0, 0], 3, 0, FW))
+    with pytest.raises(ValueError, match="target_m"):
+        run(TRIANGLE, CRUISE, target=[1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("center", "radius", "half", "match"),
+    [
+        ([0.0, math.nan, 0.0], 1.0, 1.0, "center_m"),
+        ([0.0, 0.0], 1.0, 1.0, "center_m"),
+        ([0.0, 0.0, 0.0], -1.0, 1.0, "radius_m"),
+        ([0.0, 0.0, 0.0], 1.0, math.inf, "half_height_m"),
+    ],
+)
+def test_bad_obstacles_are_rejected(center, radius: float, half: float, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        Obstacle(center, radius, half)
+
+
+def test_bad_initial_memory_is_rejected() -> None:
+    with pytest.raises(ValueError, match="finite"):
+        initial_memory([math.nan, 0.0, 0.0], [0.0, 0.0, 0.0], 3, 0, FW)
+    with pytest.raises(ValueError, match="≥ 0"):
+        initial_memory([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], -1, 0, FW)
+
+
+def test_bad_envelope_is_rejected() -> None:
+    with pytest.raises(ValueError, match="90°"):
+        Envelope(bank_max_rad=2.0).validate()
+    with pytest.raises(ValueError, match="load factors"):
+        Envelope(load_factor_min=3.0).validate()

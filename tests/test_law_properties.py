@@ -1,0 +1,263 @@
+"""Properties of the pure law: symmetry, monotonicity, tangency, envelope, the Lemma."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from companion.law import (
+    AvoidanceMode,
+    FollowerStates,
+    LeaderForce,
+    Obstacle,
+    control_cycle,
+    fixed_wing_scale,
+    initial_memory,
+    paper_scale,
+)
+from companion.law.formation import (
+    coulomb_repulsion,
+    equilibrium_radius_m,
+    formation_force,
+    neighbour_cutoff_m,
+    nominal_velocity,
+    sphere_attraction,
+)
+from companion.law.obstacles import (
+    avoid,
+    ellipsoid_level,
+    influence_field,
+    rotational_tangents,
+)
+from companion.law.params import AvoidanceParams, FormationParams
+from tests.law_strategies import follower_swarm, obstacle, vec3
+
+CONIC_PAPER = dataclasses.replace(
+    paper_scale(),
+    leader=dataclasses.replace(paper_scale().leader, force=LeaderForce.CONIC_TARGET),
+)
+
+
+def _cycle(params, pos, vel, leader_pos, leader_vel, target, obstacles, memory=None):
+    if memory is None:
+        memory = initial_memory(leader_pos, leader_vel, pos.shape[0], len(obstacles), params)
+    return control_cycle(memory, FollowerStates(pos, vel), target, obstacles, params, 0.02)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    swarm=follower_swarm(2, 7),
+    target=vec3(100.0),
+    obs=obstacle(40.0),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_permutation_equivariance(swarm, target, obs, seed) -> None:
+    """Relabelling the followers relabels the commands and nothing else."""
+    pos, vel = swarm
+    perm = np.random.default_rng(seed).permutation(pos.shape[0])
+    leader = np.array([5.0, -3.0, 20.0])
+    a = _cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
+    b = _cycle(CONIC_PAPER, pos[perm], vel[perm], leader, np.zeros(3), target, [obs])
+    np.testing.assert_allclose(b.accel_cmd_m_s2, a.accel_cmd_m_s2[perm], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(b.bank_rad, a.bank_rad[perm], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(b.modes, a.modes[perm])
+
+
+@settings(max_examples=60, deadline=None)
+@given(swarm=follower_swarm(1, 6), target=vec3(100.0), obs=obstacle(40.0), shift=vec3(500.0))
+def test_translation_invariance(swarm, target, obs, shift) -> None:
+    """Moving the whole scene (followers, leader, target, obstacles) changes no command."""
+    pos, vel = swarm
+    leader = np.array([5.0, -3.0, 20.0])
+    moved = Obstacle(obs.center_m + shift, obs.radius_m, obs.half_height_m)
+    a = _cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
+    b = _cycle(CONIC_PAPER, pos + shift, vel, leader + shift, np.zeros(3), target + shift, [moved])
+    np.testing.assert_allclose(b.accel_cmd_m_s2, a.accel_cmd_m_s2, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(b.leader_pos_m, a.leader_pos_m + shift, rtol=1e-9, atol=1e-6)
+    np.testing.assert_array_equal(b.modes, a.modes)
+
+
+@given(d1=st.floats(0.01, 100.0), factor=st.floats(1.01, 10.0), direction=vec3(1.0))
+def test_repulsion_grows_as_followers_approach(d1: float, factor: float, direction) -> None:
+    """|F_rep| = k_r q²/d² (Eq. 7 as a vector): strictly larger at the smaller distance."""
+    norm = np.linalg.norm(direction)
+    assume(norm > 1e-3)
+    e = direction / norm
+    k = 48.0
+    near, _ = coulomb_repulsion(np.stack((np.zeros(3), d1 * e)), k, 1e-3)
+    far, _ = coulomb_repulsion(np.stack((np.zeros(3), factor * d1 * e)), k, 1e-3)
+    assert np.linalg.norm(near[0]) > np.linalg.norm(far[0])
+    assert np.linalg.norm(near[0]) == pytest.approx(k / d1**2, rel=1e-12)
+    np.testing.assert_allclose(near[0], -near[1])  # action = reaction
+    assert near[1] @ e > 0.0  # like charges push apart
+
+
+def test_neighbour_cutoff_matches_a_brute_force_oracle() -> None:
+    """The cKDTree path sums the shifted force k q² (1/d² − 1/d_c²) over pairs within d_c."""
+    rng = np.random.default_rng(3)
+    params = FormationParams()
+    n = 80
+    pos = rng.normal(size=(n, 3)) * 6.0
+    cutoff = neighbour_cutoff_m(params, n)
+    got, _ = coulomb_repulsion(pos, params.k_r_q2, 1e-3, cutoff)
+    diff = pos[:, None, :] - pos[None, :, :]
+    d = np.linalg.norm(diff, axis=2)
+    np.fill_diagonal(d, np.inf)
+    mag = np.where(d < cutoff, params.k_r_q2 * (1 / d**2 - 1 / cutoff**2), 0.0)
+    expected = (diff * (mag / d)[:, :, None]).sum(axis=1)
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+    # And the formation force switches to that path from neighbour_min_n on.
+    many, _ = formation_force(pos[: params.neighbour_min_n], np.zeros(3), params)
+    assert np.all(np.isfinite(many))
+
+
+def test_equilateral_great_circle_at_r_star_is_an_equilibrium() -> None:
+    """Eq. 6 + Eq. 8 balance on the triangle of side √3 R* with R* from the radius law."""
+    params = paper_scale().formation
+    r_star = equilibrium_radius_m(params, 3)
+    ang = np.radians([0.0, 120.0, 240.0])
+    pos = r_star * np.stack((np.cos(ang), np.sin(ang), np.zeros(3)), axis=1)
+    force, _ = formation_force(pos, np.zeros(3), params)
+    assert np.abs(force).max() < 1e-9 * params.k_r_q2
+    bigger, _ = formation_force(1.05 * pos, np.zeros(3), params)
+    assert np.all(np.einsum("ij,ij->i", bigger, pos) < 0.0)  # pulled back in
+
+
+@given(d0=st.floats(1e-3, 5.0), direction=vec3(1.0), dt=st.floats(1e-4, 1.0))
+def test_lemma_w_never_increases(d0: float, direction, dt: float) -> None:
+    """P1 as a property: one Euler step of the Lemma's flow (Eq. 16 in the leader frame) with
+    dt·d(d + r_a) ≤ 1 never increases W = (d − r_a)² (Eq. 18–20)."""
+    norm = np.linalg.norm(direction)
+    assume(norm > 1e-3)
+    assume(dt * d0 * (d0 + 1.0) <= 1.0)
+    params = FormationParams(r_a_m=1.0, k_s=1.0, k_r_q2=0.0, attraction_max=math.inf, k_f_s=1.0)
+    p = (direction / norm * d0)[None]
+    v = nominal_velocity(np.zeros(3), sphere_attraction(p, 1.0, 1.0, math.inf), params)
+    d1 = np.linalg.norm(p + dt * v)
+    assert (d1 - 1.0) ** 2 <= (d0 - 1.0) ** 2 + 1e-15
+
+
+@settings(max_examples=200)
+@given(obs=obstacle(30.0), point=vec3(150.0), heading=st.floats(-math.pi, math.pi))
+def test_rotational_fields_are_tangent_to_the_level_sets(obs, point, heading: float) -> None:
+    """All four fields ⊥ ∇ρ_E; cw ∝ Eq. 31 (Δy, −Δx, 0); up ∝ corrected Eq. 34 with a = A/B."""
+    field = influence_field([obs], AvoidanceParams())
+    _, grad = ellipsoid_level(point[None], field)
+    delta = point - obs.center_m
+    assume(np.hypot(delta[0], delta[1]) > 1e-3)
+    e_h = np.array([[math.cos(heading), math.sin(heading), 0.0]])
+    t = rotational_tangents(grad[:, 0], e_h)[0]
+    g_hat = grad[0, 0] / np.linalg.norm(grad[0, 0])
+    np.testing.assert_allclose(t @ g_hat, 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1.0, atol=1e-12)
+    eq31 = np.array([delta[1], -delta[0], 0.0])
+    np.testing.assert_allclose(t[0], eq31 / np.linalg.norm(eq31), atol=1e-12)
+    a = field.semi_axis_h_m[0] / field.semi_axis_v_m[0]
+    s = delta[0] * math.cos(heading) + delta[1] * math.sin(heading)
+    eq34 = np.array([a * delta[2] * math.cos(heading), a * delta[2] * math.sin(heading), -s / a])
+    assume(np.linalg.norm(eq34) > 1e-6)
+    np.testing.assert_allclose(t[2], eq34 / np.linalg.norm(eq34), atol=1e-9)
+    np.testing.assert_allclose(t[1], -t[0])
+    np.testing.assert_allclose(t[3], -t[2])
+
+
+def test_flow_along_a_field_keeps_the_ellipsoid_level() -> None:
+    """Kinematic limit: following t̂_cw or t̂_up (RK4) keeps ρ_E constant (envelope following)."""
+    obs = Obstacle(np.array([0.0, 0.0, 0.0]), 3.0, 4.0)
+    field = influence_field([obs], AvoidanceParams())
+    e_h = np.array([[1.0, 0.0, 0.0]])
+
+    def tangent(p: np.ndarray, k: int) -> np.ndarray:
+        _, grad = ellipsoid_level(p[None], field)
+        return rotational_tangents(grad[:, 0], e_h)[0, k]
+
+    for k in (0, 2):
+        p = np.array([-5.0, 0.5, 1.0])
+        rho0 = ellipsoid_level(p[None], field)[0][0, 0]
+        h = 0.01
+        for _ in range(500):
+            k1 = tangent(p, k)
+            k2 = tangent(p + 0.5 * h * k1, k)
+            k3 = tangent(p + 0.5 * h * k2, k)
+            k4 = tangent(p + h * k3, k)
+            p = p + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        assert ellipsoid_level(p[None], field)[0][0, 0] == pytest.approx(rho0, abs=1e-8)
+
+
+@settings(max_examples=200)
+@given(obs=obstacle(30.0), point=vec3(120.0), v_nom=vec3(20.0), vel=vec3(20.0))
+def test_blend_and_modulation(obs, point, v_nom, vel) -> None:
+    """Outside every region the command is untouched (Eq. 30); inside the safety level no
+    inward component survives; between, the blend keeps |v_d0| unless the modulation cut it."""
+    params = AvoidanceParams()
+    field = influence_field([obs], params)
+    res = avoid(v_nom[None], point[None], vel[None], np.zeros(1, np.int8), field, params)
+    rho = res.rho[0, 0]
+    out = res.vel_cmd_m_s[0]
+    if rho >= 1.0:
+        np.testing.assert_array_equal(out, v_nom)
+        assert res.modes[0] == int(AvoidanceMode.NONE)
+        return
+    assert res.modes[0] != int(AvoidanceMode.NONE)
+    if rho <= field.rho_safe[0]:
+        assert out @ res.normal[0, 0] >= -1e-9 * max(1.0, np.linalg.norm(v_nom))
+    assert np.linalg.norm(out) <= np.linalg.norm(v_nom) * (1 + 1e-12) + 1e-12
+
+
+def test_mode_latches_until_exit_plus_hysteresis() -> None:
+    params = AvoidanceParams()
+    obs = Obstacle(np.zeros(3), 3.0, 4.0)
+    field = influence_field([obs], params)
+    a = field.semi_axis_h_m[0]
+    v = np.array([[0.0, -5.0, 0.0]])
+    res = avoid(v, np.array([[-0.9 * a, 0.0, 0.0]]), v, [int(AvoidanceMode.UP)], field, params)
+    assert res.modes[0] == int(AvoidanceMode.UP)  # already latched: kept
+    res = avoid(v, np.array([[-1.02 * a, 0.0, 0.0]]), v, [int(AvoidanceMode.UP)], field, params)
+    assert res.modes[0] == int(AvoidanceMode.UP)  # in the hysteresis band
+    res = avoid(v, np.array([[-1.1 * a, 0.0, 0.0]]), v, [int(AvoidanceMode.UP)], field, params)
+    assert res.modes[0] == int(AvoidanceMode.NONE)  # released
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    swarm=follower_swarm(1, 6, spread_m=400.0, speed_max_m_s=60.0, min_separation_m=0.0),
+    target=vec3(2000.0),
+    obs=obstacle(200.0),
+    dt=st.floats(0.0, 2.0),
+)
+def test_outputs_finite_and_inside_the_envelope(swarm, target, obs, dt: float) -> None:
+    """Any finite input: finite commands, |φ| ≤ φ_max, T ∈ [0, T_max], L within load and stall."""
+    params = fixed_wing_scale()
+    env = params.envelope
+    pos, vel = swarm
+    memory = initial_memory(
+        np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), pos.shape[0], 1, params
+    )
+    out = control_cycle(memory, FollowerStates(pos, vel), target, [obs], params, dt)
+    for arr in (
+        out.accel_cmd_m_s2,
+        out.thrust_n,
+        out.lift_n,
+        out.bank_rad,
+        out.setpoints.roll_ned_rad,
+        out.setpoints.pitch_rad,
+        out.setpoints.thrust_frac,
+        out.leader_pos_m,
+    ):
+        assert np.all(np.isfinite(arr))
+    speed = np.linalg.norm(vel, axis=1)
+    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
+    assert np.all(np.abs(out.bank_rad) <= env.bank_max_rad + 1e-12)
+    assert np.all((out.thrust_n >= 0.0) & (out.thrust_n <= env.thrust_max_n + 1e-9))
+    assert np.all(out.lift_n <= env.load_factor_max * env.mass_kg * env.g_m_s2 * (1 + 1e-12))
+    assert np.all(out.lift_n <= qs * env.cl_max * (1 + 1e-12) + 1e-9)
+    assert np.all((out.setpoints.thrust_frac >= 0.0) & (out.setpoints.thrust_frac <= 1.0))
+    assert np.all(
+        np.linalg.norm(out.accel_cmd_m_s2, axis=1) <= params.formation.accel_max_m_s2 * (1 + 1e-9)
+    )
+    assert set(out.modes.tolist()) <= {int(m) for m in AvoidanceMode}
