@@ -104,7 +104,7 @@ class GroundStation:
     ) -> None:
         """Upload ``items`` of one mission type to aircraft ``sysid``; raise unless ACCEPTED."""
         count = mavlink2.MAVLink_mission_count_message(
-            sysid, AUTOPILOT_COMPID, len(items), mission_type, 0
+            sysid, AUTOPILOT_COMPID, len(items), mission_type
         )
         self.send(sysid, count)
         deadline = time.monotonic() + timeout_s
