@@ -15,6 +15,7 @@ companion computer would, with the companion's ids 191/191. It checks, on the wi
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -124,8 +125,9 @@ class SetpointStream:
             self._stop.wait(self._period_s)  # pacing of the sender, not a wait for a result
 
 
-@pytest.fixture
-def link() -> Iterator[Any]:
+@contextlib.contextmanager
+def companion_link() -> Iterator[Any]:
+    """A fresh emulator and a pymavlink client on its API link's remote port, 191/191."""
     with running_emulator(n_aircraft=1, clock="realtime") as emu:
         conn = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{emu.remote_api_port(0)}",
@@ -139,6 +141,20 @@ def link() -> Iterator[Any]:
             yield conn
         finally:
             conn.close()
+
+
+@pytest.fixture
+def link() -> Iterator[Any]:
+    """For the offboard tests, which change the vehicle's mode: one emulator each."""
+    with companion_link() as conn:
+        yield conn
+
+
+@pytest.fixture(scope="module")
+def command_link() -> Iterator[Any]:
+    """For the command tests, which leave the vehicle as they found it: one shared emulator."""
+    with companion_link() as conn:
+        yield conn
 
 
 def test_offboard_refused_without_a_stream(link):
@@ -172,14 +188,26 @@ def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(link):
     finally:
         stream.stop()
     t_stop_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
-    hb = recv_until(link, ["HEARTBEAT"], lambda m: m.custom_mode != OFFBOARD)
-    t_left_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
-    assert hb.custom_mode == AUTO_LOITER
-    # Not before the loss timeout in simulated time (allowing two telemetry periods of stamp
-    # granularity on each side).
-    assert t_left_ms - t_stop_ms >= COM_OF_LOSS_T_S * 1000 - 100
-    failsafe = recv_until(link, ["STATUSTEXT"], lambda m: "ffboard" in m.text)
-    assert failsafe.severity <= mavlink.MAV_SEVERITY_WARNING
+    # Watch HEARTBEAT, STATUSTEXT and ATTITUDE together: the failsafe text and the new mode come
+    # close together and neither may be skipped while waiting for the other.
+    seen: dict[str, Any] = {}
+
+    def failsafe_seen(m: Any) -> bool:
+        kind = m.get_type()
+        if kind == "ATTITUDE":
+            seen["t_ms"] = m.time_boot_ms
+        elif kind == "STATUSTEXT" and "signal lost" in m.text:
+            seen["text"] = m
+        elif kind == "HEARTBEAT" and m.custom_mode != OFFBOARD and "mode" not in seen:
+            seen["mode"], seen["t_left_ms"] = m.custom_mode, seen.get("t_ms", t_stop_ms)
+        return "text" in seen and "mode" in seen
+
+    recv_until(link, ["HEARTBEAT", "STATUSTEXT", "ATTITUDE"], failsafe_seen)
+    assert seen["mode"] == AUTO_LOITER
+    # Not before the loss timeout in simulated time (less 0.1 s of telemetry stamp granularity).
+    assert seen["t_left_ms"] - t_stop_ms >= COM_OF_LOSS_T_S * 1000 - 100
+    assert seen["text"].severity <= mavlink.MAV_SEVERITY_WARNING
+    assert "Hold" in seen["text"].text
 
 
 def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(link):
@@ -206,7 +234,8 @@ def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(link):
         stream.stop()
 
 
-def test_command_acks_nan_params_duplicates_and_unknown(link):
+def test_command_acks_nan_params_duplicates_and_unknown(command_link):
+    link = command_link
     # MAVSDK-style arm: NaN in every unused param; the aircraft is already armed in the air.
     send_long(link, 400, 1.0)
     ack = command_ack(link, 400)
@@ -225,7 +254,8 @@ def test_command_acks_nan_params_duplicates_and_unknown(link):
     assert command_ack(link, 31_010).result == mavlink.MAV_RESULT_UNSUPPORTED
 
 
-def test_request_message_sends_ack_then_the_message(link):
+def test_request_message_sends_ack_then_the_message(command_link):
+    link = command_link
     send_long(link, 512, float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
     assert command_ack(link, 512).result == mavlink.MAV_RESULT_ACCEPTED
     version = recv_until(link, ["AUTOPILOT_VERSION"], lambda m: True)
@@ -236,7 +266,8 @@ def test_request_message_sends_ack_then_the_message(link):
     recv_until(link, ["HOME_POSITION"], lambda m: True)
 
 
-def test_commands_for_other_targets_are_not_answered(link):
+def test_commands_for_other_targets_are_not_answered(command_link):
+    link = command_link
     # Ordered on the loopback link: if the first were answered, its ACK would come first.
     send_long(link, 31_011, target=(SYSID + 7, 1))
     send_long(link, 31_012, target=(SYSID, 1))
