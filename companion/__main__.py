@@ -19,8 +19,11 @@ exit status:
   2    bad arguments or scenario file
   3    start-up failure: an aircraft missing, parameters unreadable, mission empty,
        no telemetry, or OFFBOARD refused
-  4    an autopilot's link was lost in flight (no HEARTBEAT for --link-timeout seconds)
-  130  stopped by SIGINT, 143 stopped by SIGTERM (aircraft put on hold first)
+  4    an autopilot's link was lost in flight (no HEARTBEAT for --link-timeout seconds);
+       the other aircraft were put on hold
+A start-up failure (3) leaves every aircraft in the mode it was in.
+  130  stopped by SIGINT (aircraft put on hold first)
+  143  stopped by SIGTERM (aircraft put on hold first)
 
 Aircraft i (0-based) is expected on UDP port API_PORT_BASE + i, where PX4 SITL's offboard
 API link of instance i sends (14540 + i). The companion answers each autopilot at the
@@ -113,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="M",
         help="waypoint acceptance radius (default: the item's own, else the autopilot's "
-        "NAV_ACC_RAD; never below 1.1 x the leader's minimum turn radius)",
+        "NAV_ACC_RAD; for intermediate waypoints never below 1.1 x the leader's minimum turn "
+        "radius)",
     )
     p.add_argument(
         "--max-sim-time",

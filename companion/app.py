@@ -20,7 +20,8 @@ the flight itself:
 
 Every failure of the start-up raises :class:`StartupError` with a message that names the
 aircraft and what was missing; losing an autopilot's HEARTBEAT in flight, like a signal, cancels
-the flight. Every ending puts each aircraft that can still be reached on hold.
+the flight. Once the flight has begun, every ending puts each aircraft that can still be reached
+on hold; a start-up failure leaves the aircraft in the mode they were in.
 """
 
 from __future__ import annotations
@@ -229,7 +230,8 @@ class Companion:
         except StartupError as exc:
             log.error("start-up failed: %s", exc)
             code = ExitCode.STARTUP_FAILED
-        await self._hold_all()
+        if self._in_flight:
+            await self._hold_all()
         return code
 
     async def _open_links(self) -> None:
@@ -378,17 +380,18 @@ class Companion:
     ) -> np.ndarray:
         """Acceptance radius per waypoint: the config's, else the item's, else NAV_ACC_RAD.
 
-        A fixed-wing leader cannot always close in on a point inside its turning circle, so the
-        radius is never below 1.1 × the leader's minimum turn radius.
+        A fixed-wing leader cannot always close in on a point inside its turning circle, so an
+        intermediate waypoint's radius is never below 1.1 × the leader's minimum turn radius.
+        The goal (last point) uses the goal radius as configured.
         """
         if self.config.accept_radius_m is not None:
             radii = np.full(len(path), self.config.accept_radius_m)
         else:
             fallback = float(values.get("NAV_ACC_RAD", self.config.goal_radius_m))
             radii = np.where(np.isnan(path.accept_radius_m), fallback, path.accept_radius_m)
-        radii[-1] = self.config.goal_radius_m
         if params.leader.model is LeaderModel.FIXED_WING:
             radii = np.maximum(radii, _WAYPOINT_TURN_MARGIN * params.leader.turn_radius_min_m)
+        radii[-1] = self.config.goal_radius_m
         return radii
 
     # ------------------------------------------------------------------ flight

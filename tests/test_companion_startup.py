@@ -1,0 +1,230 @@
+"""The companion program end to end: against the emulator in a separate process, over UDP.
+
+The emulator runs as its own process (``tests/emulator_harness.py``) on free loopback ports; a
+ground station (``tools/gcs.py``) uploads the plan the way a user would; then ``python -m
+companion`` runs as a third process. Everything is judged from outside: exit status, stderr,
+the emulator's event log and tlog, and the companion's cycle log. No wall-clock assertions: every
+wait is on a condition with a generous timeout.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from companion.__main__ import build_parser, main
+from companion.geo import Home, enu_to_lla
+from tests.emulator_harness import REPO_ROOT, running_emulator, wait_for
+from tools.gcs import GroundStation
+from tools.mission_io import PlanItem
+
+# The emulator's default scenario: home at PX4's default, aircraft 60 m apart along east at
+# 100 m, heading north at cruise speed.
+HOME = Home(47.397742, 8.545594, 488.0)
+N_AIRCRAFT = 3
+GOAL_ENU_M = (60.0, 450.0, 100.0)  # 450 m north of the formation's centroid
+TOWER_ENU_M = (900.0, -900.0)  # far off the path: exercises the fence download only
+TIMEOUT_S = 120.0
+
+
+def _item(seq: int, command: int, enu: tuple[float, float, float], mission_type: int, p1=0.0):
+    lat, lon, up = enu_to_lla(np.asarray(enu, dtype=float), HOME)
+    return PlanItem(seq, 3, command, int(seq == 0), 1, p1, 0.0, 0.0, math.nan, lat, lon, up,
+                    mission_type)  # fmt: skip
+
+
+def _upload_plan(emu, with_mission: bool = True) -> None:
+    with GroundStation(port=emu.remote_gcs_port()) as gcs:
+        gcs.wait_heartbeats(range(1, N_AIRCRAFT + 1), timeout_s=30.0)
+        mission = (_item(0, 16, GOAL_ENU_M, 0),) if with_mission else ()
+        fence = (_item(0, 5004, (*TOWER_ENU_M, 80.0), 1, p1=25.0),)
+        for sysid in range(1, N_AIRCRAFT + 1):
+            if mission:
+                gcs.upload(sysid, mission, 0)
+            gcs.upload(sysid, fence, 1)
+
+
+def _companion(emu, *args: str) -> subprocess.Popen[str]:
+    cmd = [
+        sys.executable, "-m", "companion",
+        "--api-port-base", str(emu.remote_api_port(0)),
+        "--connect-timeout", "10",
+        *args,
+    ]  # fmt: skip
+    return subprocess.Popen(
+        cmd, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def _finish(proc: subprocess.Popen[str]) -> tuple[int, str]:
+    _, err = proc.communicate(timeout=TIMEOUT_S)
+    return proc.returncode, err
+
+
+def _read_log(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines()
+    return [json.loads(line) for line in lines if line.endswith("}")]
+
+
+def _mode_events(emu) -> list[dict]:
+    return [e for e in emu.events() if e.get("event") == "mode"]
+
+
+# --------------------------------------------------------------------------- refusals
+
+
+def test_missing_aircraft_is_named_and_exits_3() -> None:
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
+        code, err = _finish(_companion(emu, "--aircraft", "4", "--connect-timeout", "3"))
+    assert code == 3, err
+    (failure,) = [line for line in err.splitlines() if "start-up failed" in line]
+    assert "aircraft 3: no HEARTBEAT" in failure
+    assert not any(f"aircraft {present}" in failure for present in range(N_AIRCRAFT))
+    assert "hold" not in err  # nothing was flown, so no aircraft is commanded
+
+
+def test_empty_mission_is_refused_with_exit_3_and_nothing_flown() -> None:
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="lockstep") as emu:
+        _upload_plan(emu, with_mission=False)
+        code, err = _finish(_companion(emu, "--aircraft", str(N_AIRCRAFT)))
+        modes = _mode_events(emu)
+    assert code == 3, err
+    assert "mission has no waypoint" in err
+    assert not any(e["new"] == "OFFBOARD" for e in modes)
+
+
+def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
+    assert main(["--aircraft", "0"]) == 2
+    assert "aircraft" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[formation]\nr_a_m = "wide"\n[emulator]\nanything = 1\n')
+    assert main(["--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "[formation].r_a_m" in err
+    bad.write_text("[companion]\nwarp_drive = true\n")
+    assert main(["--scenario", str(bad)]) == 2
+    assert "[companion].warp_drive" in capsys.readouterr().err
+    bad.write_text("[formation.avoidance]\nmethod = 'teleport'\n")
+    assert main(["--scenario", str(bad)]) == 2
+    assert "[formation.avoidance].method" in capsys.readouterr().err
+    assert main(["--scenario", str(tmp_path / "missing.toml")]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["--aircraft", "three"])
+    assert exc.value.code == 2
+
+
+def test_help_documents_every_option_and_exit_code() -> None:
+    text = build_parser().format_help()
+    for action in build_parser()._actions:
+        for flag in action.option_strings:
+            assert flag in text
+    for code in ("0 ", "2 ", "3 ", "4 ", "130", "143"):
+        assert f"\n  {code}" in text
+
+
+# --------------------------------------------------------------------------- flights
+
+
+def _setpoints_before_offboard_request(tlog: Path) -> tuple[list[int], bool]:
+    """Stamps of the companion's SET_ATTITUDE_TARGETs before its first DO_SET_MODE(OFFBOARD).
+
+    Returns the stamps and whether such a request was found at all.
+    """
+    log = mavutil.mavlink_connection(str(tlog))
+    stamps: list[int] = []
+    while (msg := log.recv_match(type=["SET_ATTITUDE_TARGET", "COMMAND_LONG"])) is not None:
+        if msg.get_srcSystem() != 191:
+            continue
+        if msg.get_type() == "SET_ATTITUDE_TARGET":
+            stamps.append(msg.time_boot_ms)
+        elif msg.command == 176 and int(msg.param2) == 6:
+            return stamps, True
+    return stamps, False
+
+
+@pytest.mark.slow
+def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) -> None:
+    log_path = tmp_path / "cycles.jsonl"
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="lockstep", tlog=True) as emu:
+        _upload_plan(emu)
+        args = ("--aircraft", str(N_AIRCRAFT), "--log", str(log_path), "--max-sim-time", "200")
+        code, err = _finish(_companion(emu, *args))
+        # The emulator applies (and logs) mode changes at its next step: wait for the holds.
+        wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)
+        emu.stop()
+        modes = _mode_events(emu)
+        stamps, requested = _setpoints_before_offboard_request(emu.tlog_path)
+    assert code == 0, err
+    assert "goal reached" in err
+    assert "downloaded" in err and "1 obstacle(s)" in err
+
+    # Streaming came first: at least 1.2 s of autopilot time of setpoints before the request.
+    assert requested
+    assert stamps and max(stamps) - min(stamps) >= 1200
+    # Each aircraft: OFFBOARD by command after ≥ 1.2 s of simulated time, hold at the end.
+    for i in range(N_AIRCRAFT):
+        own = [e for e in modes if e["aircraft"] == i]
+        entered = [e for e in own if e["new"] == "OFFBOARD"]
+        assert len(entered) == 1 and entered[0]["t_sim_s"] >= 1.2
+        assert own[-1]["old"] == "OFFBOARD" and own[-1]["new"] == "AUTO_LOITER"
+        assert own[-1]["reason"] == "command"
+
+    records = _read_log(log_path)
+    t = np.array([r["t_s"] for r in records])
+    # One cycle per lockstep frame: consecutive cycles are one control period apart.
+    assert np.allclose(np.diff(t), 0.02, atol=1e-9)
+    last = records[-1]
+    assert math.dist(last["leader"]["pos_m"], GOAL_ENU_M) <= 30.0 + 1e-6
+    assert all(a["mode"] == "OFFBOARD" for a in last["aircraft"])
+    assert all(0.0 <= a["thrust_frac"] <= 1.0 for r in records for a in r["aircraft"])
+
+
+def _wait_all_offboard(log_path: Path) -> None:
+    def all_offboard() -> bool:
+        records = _read_log(log_path)
+        return bool(records) and all(a["mode"] == "OFFBOARD" for a in records[-1]["aircraft"])
+
+    wait_for(all_offboard, timeout_s=TIMEOUT_S)
+
+
+@pytest.mark.slow
+def test_sigterm_in_flight_holds_every_aircraft_and_exits_143(tmp_path: Path) -> None:
+    log_path = tmp_path / "cycles.jsonl"
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
+        _upload_plan(emu)
+        proc = _companion(emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path))
+        _wait_all_offboard(log_path)
+        proc.send_signal(signal.SIGTERM)
+        code, err = _finish(proc)
+        wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)
+        modes = _mode_events(emu)
+    assert code == 143, err
+    for i in range(N_AIRCRAFT):
+        last = [e for e in modes if e["aircraft"] == i][-1]
+        assert (last["old"], last["new"], last["reason"]) == ("OFFBOARD", "AUTO_LOITER", "command")
+
+
+@pytest.mark.slow
+def test_autopilot_silence_in_flight_is_a_lost_link_exit_4(tmp_path: Path) -> None:
+    log_path = tmp_path / "cycles.jsonl"
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
+        _upload_plan(emu)
+        proc = _companion(
+            emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path), "--link-timeout", "1.5"
+        )
+        _wait_all_offboard(log_path)
+        emu.proc.kill()
+        code, err = _finish(proc)
+    assert code == 4, err
+    assert "no HEARTBEAT for" in err
