@@ -1,6 +1,19 @@
 """In-process simulation: the companion's law flying the emulator's aircraft, without the wire.
 
-RECORD_PART
+:func:`fly` runs the same code paths as a real flight except the sockets: the emulator's
+point-mass dynamics and inner loop (:mod:`fake_autopilot.dynamics`) at the physics rate, its
+collision judging (:mod:`fake_autopilot.world`) after every physics step, and the companion's
+control cycle (:mod:`companion.law.cycle`) at the control rate, fed the NED states through
+:mod:`companion.frames` and answering with the ``SET_ATTITUDE_TARGET`` fields (NED roll, pitch,
+thrust fraction), optionally rounded to float32 as on the wire. :func:`fly_scenario` flies a
+fixed-wing benchmark scenario of :mod:`tools.fw_scenarios`.
+
+Paper-scale runs (no flight envelope, as in the paper) integrate the law's own functions on
+point masses: :func:`fly_point_mass_formation` (double integrators through the control cycle,
+Figs. 9/12) and :func:`fly_single_uav` (first-order kinematics, Figs. 8/10/11).
+
+Every run returns a :class:`TrajectoryRecord` (ENU, sampled at the control rate) that
+:mod:`tools.metrics` summarises and :mod:`tools.plotting` draws.
 """
 
 from __future__ import annotations
@@ -16,10 +29,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion import frames
+from companion.law.baseline import khatib_repulsion
 from companion.law.cycle import CycleOutput, FollowerStates, control_cycle, initial_memory
-from companion.law.formation import equilibrium_radius_m
-from companion.law.obstacles import Obstacle, influence_field
-from companion.law.params import Envelope, LawParams, fixed_wing_scale
+from companion.law.formation import equilibrium_radius_m, saturate_norm
+from companion.law.leader import conic_attraction
+from companion.law.obstacles import Obstacle, avoid, influence_field
+from companion.law.params import AvoidanceParams, Envelope, LawParams, fixed_wing_scale
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
     AttitudeCommand,
@@ -303,12 +318,18 @@ def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
     return [Obstacle(np.asarray(t.center_m, float), t.radius_m, t.half_height_m) for t in towers]
 
 
-def law_towers(towers: Sequence[Tower], params: LawParams) -> tuple[Tower, ...]:
-    """The towers with the influence semi-axes the law actually uses (it sizes its own)."""
-    field = influence_field(law_obstacles(towers), params.avoidance)
+def law_towers(obstacles: Sequence[Obstacle], avoidance: AvoidanceParams) -> tuple[Tower, ...]:
+    """Towers carrying the influence semi-axes the law actually uses (it sizes its own)."""
+    field = influence_field(obstacles, avoidance)
     return tuple(
-        dataclasses.replace(t, semi_axis_h_m=float(a), semi_axis_v_m=float(b))
-        for t, a, b in zip(towers, field.semi_axis_h_m, field.semi_axis_v_m, strict=True)
+        Tower(
+            center_m=tuple(float(c) for c in o.center_m),  # type: ignore[arg-type]
+            radius_m=o.radius_m,
+            half_height_m=o.half_height_m,
+            semi_axis_h_m=float(a),
+            semi_axis_v_m=float(b),
+        )
+        for o, a, b in zip(obstacles, field.semi_axis_h_m, field.semi_axis_v_m, strict=True)
     )
 
 
@@ -463,7 +484,7 @@ def fly(
     return _build_record(
         cols,
         events,
-        towers=law_towers(towers, params),
+        towers=law_towers(obstacles, params.avoidance),
         goal_m=goal,
         goal_radius_m=goal_radius_m,
         formation_radius_m=equilibrium_radius_m(params.formation, n),
@@ -608,4 +629,152 @@ def fly_scenario(
         scenario.goal_m,
         scenario.goal_radius_m,
         config,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Paper scale: point masses without a flight envelope, as the paper simulated (PAPER_NOTES B).
+
+
+def fly_point_mass_formation(
+    follower_pos_m: FloatArray,
+    leader_pos_m: Sequence[float],
+    obstacles: Sequence[Obstacle],
+    params: LawParams,
+    duration_s: float,
+    dt_s: float = 0.01,
+    target_m: Sequence[float] = (0.0, 0.0, 0.0),
+) -> TrajectoryRecord:
+    """Followers as double integrators p̈ = μ driven by :func:`control_cycle` (Figs. 9/12).
+
+    Every term comes from the law; only the integration is here: semi-implicit Euler
+    (v += μ dt, then p += v dt), followers and leader starting at rest. The record's goal is the
+    target with a zero radius (time to goal is not meaningful for the Sec. VI leader).
+
+    Parameters
+    ----------
+    follower_pos_m : ndarray, [N, 3]
+        Initial follower positions, ENU.
+    leader_pos_m : sequence of 3 floats
+        Initial virtual leader.
+    obstacles : sequence of Obstacle
+    params : LawParams
+        Usually :func:`companion.law.params.paper_scale`.
+    duration_s, dt_s : float
+        Length and step (0.01 s: ≥ 50 steps per fastest time constant of the paper gains).
+    target_m : sequence of 3 floats
+        Target of the leader (unused by the Sec. VI forcing).
+    """
+    pos = np.array(follower_pos_m, dtype=float)
+    vel = np.zeros_like(pos)
+    n = pos.shape[0]
+    memory = initial_memory(leader_pos_m, np.zeros(3), n, len(obstacles), params)
+    steps = round(duration_s / dt_s)
+    cols: dict[str, list[Any]] = {k: [] for k in ("t", "lp", "lv", "p", "v", "mode")}
+    out = control_cycle(memory, FollowerStates(pos, vel), target_m, obstacles, params, 0.0)
+    for k in range(steps + 1):
+        cols["t"].append(k * dt_s)
+        cols["lp"].append(out.leader_pos_m)
+        cols["lv"].append(out.leader_vel_m_s)
+        cols["p"].append(pos.copy())
+        cols["v"].append(vel.copy())
+        cols["mode"].append(out.modes.astype(np.int64))
+        if k == steps:
+            break
+        vel = vel + out.accel_cmd_m_s2 * dt_s
+        pos = pos + vel * dt_s
+        out = control_cycle(out.memory, FollowerStates(pos, vel), target_m, obstacles, params, dt_s)
+    return kinematic_record(
+        np.array(cols["t"]),
+        np.array(cols["lp"]),
+        np.array(cols["lv"]),
+        np.array(cols["p"]),
+        np.array(cols["v"]),
+        towers=law_towers(obstacles, params.avoidance),
+        goal_m=target_m,
+        goal_radius_m=0.0,
+        formation_radius_m=equilibrium_radius_m(params.formation, n),
+        mode=np.array(cols["mode"]),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class SingleUavSetup:
+    """The Fig. 8 single-UAV set-up (PAPER_NOTES B defaults).
+
+    Attributes
+    ----------
+    k_t, r_t_m : float
+        Conic attraction to the goal (Eq. 12–13 corrected).
+    speed_max_m_s : float
+        ṗ = sat(F) bound.
+    dt_s : float
+        Explicit Euler step.
+    goal_radius_m : float
+        Goal reached within this distance.
+    """
+
+    k_t: float = 1.0
+    r_t_m: float = 5.0
+    speed_max_m_s: float = 10.0
+    dt_s: float = 0.005
+    goal_radius_m: float = 0.5
+
+
+def fly_single_uav(
+    start_m: Sequence[float],
+    goal_m: Sequence[float],
+    obstacles: Sequence[Obstacle],
+    avoidance: AvoidanceParams,
+    duration_s: float,
+    *,
+    baseline: bool = False,
+    planar: bool = False,
+    setup: SingleUavSetup = SingleUavSetup(),
+) -> TrajectoryRecord:
+    """One UAV with first-order kinematics ṗ = v (Fig. 8, Figs. 10/11).
+
+    v_nominal = sat(F_a) with F_a the goal attraction; ``baseline`` adds the general APF's
+    radial Khatib repulsion (the paper's comparison), otherwise the law's rotational-field
+    avoidance (blend + normal modulation, latched modes) shapes the velocity. ``planar`` zeroes
+    every vertical component (the horizontal-plane trap of P3b). The record holds the UAV as
+    its single follower and as its own leader (formation radius 0).
+    """
+    field = influence_field(obstacles, avoidance)
+    goal = np.asarray(goal_m, dtype=float)
+    p = np.asarray(start_m, dtype=float)[None, :].copy()
+    v = np.zeros((1, 3))
+    modes = np.zeros(1, np.int8)
+    steps = round(duration_s / setup.dt_s)
+    path, vels, mode_log = [p[0].copy()], [v[0].copy()], [0]
+    for _ in range(steps):
+        force = conic_attraction(p, goal, setup.k_t, setup.r_t_m)
+        if baseline:
+            force = force + khatib_repulsion(p, field, avoidance.khatib_eta)
+        if planar:
+            force[:, 2] = 0.0
+        v_cmd = saturate_norm(force, setup.speed_max_m_s)
+        if not baseline:
+            res = avoid(v_cmd, p, v if np.any(v) else v_cmd, modes, field, avoidance)
+            v_cmd, modes = res.vel_cmd_m_s, res.modes
+            if planar:
+                v_cmd[:, 2] = 0.0
+        p = p + v_cmd * setup.dt_s
+        v = v_cmd
+        path.append(p[0].copy())
+        vels.append(v[0].copy())
+        mode_log.append(int(modes[0]))
+    pos = np.array(path)
+    vel = np.array(vels)
+    return kinematic_record(
+        np.arange(steps + 1) * setup.dt_s,
+        pos,
+        vel,
+        pos[:, None, :],
+        vel[:, None, :],
+        towers=law_towers(obstacles, avoidance),
+        goal_m=goal,
+        goal_radius_m=setup.goal_radius_m,
+        formation_radius_m=0.0,
+        mode=np.array(mode_log)[:, None],
     )
