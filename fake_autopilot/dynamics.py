@@ -77,6 +77,7 @@ class _ScalarMath:
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     floor = staticmethod(math.floor)
+    any = staticmethod(bool)
 
     @staticmethod
     def clip(x: float, lo: float, hi: float) -> float:
@@ -99,6 +100,7 @@ class _ArrayMath:
     floor = staticmethod(np.floor)
     maximum = staticmethod(np.maximum)
     where = staticmethod(np.where)
+    any = staticmethod(np.any)
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
@@ -294,7 +296,7 @@ def _lag_rate(xp: Any, error: Any, tau_s: float, rate_max: float) -> Any:
     return xp.clip(error / tau_s, -rate_max, rate_max)
 
 
-def _rhs(xp: Any, af: Airframe, y: tuple[Any, ...], u: tuple[Any, ...]) -> tuple[Any, ...]:
+def _rhs(xp: Any, af: Airframe, y: Sequence[Any], u: tuple[Any, ...]) -> tuple[Any, ...]:
     """Right-hand side of Eq. 1 plus the inner loop, for y = (n, e, d, V, γ, ψ, φ, θ).
 
     ``u`` = (φ_cmd, θ_cmd, T) with the commands already clamped and T in newtons.
@@ -340,25 +342,26 @@ def _rk4_step(
     y0, u = _prepare(xp, af, y, cmd)
     half = 0.5 * dt
     k1 = _rhs(xp, af, y0, u)
-    k2 = _rhs(xp, af, tuple(a + half * b for a, b in zip(y0, k1, strict=True)), u)
-    k3 = _rhs(xp, af, tuple(a + half * b for a, b in zip(y0, k2, strict=True)), u)
-    k4 = _rhs(xp, af, tuple(a + dt * b for a, b in zip(y0, k3, strict=True)), u)
+    k2 = _rhs(xp, af, [a + half * b for a, b in zip(y0, k1, strict=True)], u)
+    k3 = _rhs(xp, af, [a + half * b for a, b in zip(y0, k2, strict=True)], u)
+    k4 = _rhs(xp, af, [a + dt * b for a, b in zip(y0, k3, strict=True)], u)
     sixth = dt / 6.0
-    n, e, d, v, gamma, heading, roll, pitch = (
+    n, e, d, v, gamma, heading, roll, pitch = [
         a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
         for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4, strict=True)
-    )
+    ]
     gamma = xp.clip(gamma, -GAMMA_GUARD_RAD, GAMMA_GUARD_RAD)
     v = xp.maximum(v, 0.0)
     heading = wrap_angle_rad(heading)
     hit = d >= 0.0
-    # On contact the aircraft is put on the ground and stops; the rest stays as it was hit.
-    d = xp.where(hit, 0.0 * d, d)
-    v = xp.where(hit, 0.0 * v, v)
-    new = (n, e, d, v, gamma, heading, roll, pitch)
-    # A state that was already crashed does not move at all.
-    new = tuple(xp.where(crashed, old, cur) for old, cur in zip(y, new, strict=True))
-    return new, xp.where(crashed, crashed, hit)
+    new: Sequence[Any] = (n, e, d, v, gamma, heading, roll, pitch)
+    if xp.any(hit):
+        # On contact the aircraft is put on the ground and stops; the rest stays as it was hit.
+        new = (n, e, xp.where(hit, 0.0 * d, d), xp.where(hit, 0.0 * v, v), *new[4:])
+    if xp.any(crashed):
+        # A state that was already crashed does not move at all.
+        new = [xp.where(crashed, old, cur) for old, cur in zip(y, new, strict=True)]
+    return tuple(new), xp.where(crashed, crashed, hit)
 
 
 def _check_dt(dt_s: float) -> None:
