@@ -15,11 +15,12 @@ _EPILOG = """\
 exit status:
   0    mission complete: the leader reached the goal (or --max-sim-time ended the flight);
        every aircraft was put on hold (AUTO.LOITER)
-  1    internal error (a bug: please report the log)
+  1    internal error (a bug: please report the log); aircraft put on hold if flying
   2    bad arguments or scenario file
   3    start-up failure: an aircraft missing, parameters unreadable, mission empty,
        no telemetry, or OFFBOARD refused
-  4    an autopilot's link was lost in flight (no HEARTBEAT for --link-timeout seconds);
+  4    a link was lost in flight (no HEARTBEAT, or no telemetry frame, for --link-timeout
+       seconds);
        the other aircraft were put on hold
 A start-up failure (3) leaves every aircraft in the mode it was in.
   130  stopped by SIGINT (aircraft put on hold first)

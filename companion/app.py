@@ -90,12 +90,14 @@ class ExitCode(enum.IntEnum):
 
     MISSION_COMPLETE = 0
     """The leader reached the goal (or the time limit ended the flight); aircraft on hold."""
+    INTERNAL_ERROR = 1
+    """A bug; aircraft put on hold if the flight had begun."""
     BAD_CONFIG = 2
     """Bad arguments or scenario file."""
     STARTUP_FAILED = 3
     """Aircraft missing, parameters unreadable, mission empty, OFFBOARD refused, no telemetry."""
     LINK_LOST = 4
-    """An autopilot's HEARTBEAT stopped during the flight."""
+    """An autopilot's HEARTBEAT, or the telemetry frames, stopped during the flight."""
     SIGINT = 130
     SIGTERM = 143
 
@@ -157,6 +159,8 @@ class Companion:
         self._stop: tuple[ExitCode, str] | None = None
         self._main: asyncio.Task[Any] | None = None
         self._in_flight = False
+        self._finishing = False
+        self._last_cycle_s = 0.0
         self._log_file: IO[str] | None = None
         self._loop = asyncio.get_running_loop()
         self._streamer = Streamer(
@@ -209,8 +213,11 @@ class Companion:
         self._abort(code, f"signal {signal.Signals(signum).name}")
 
     def _abort(self, code: ExitCode, reason: str) -> None:
-        """End the flight from outside it (signal, lost link): cancel it, then hold."""
-        if self._stop is None and self._main is not None:
+        """End the flight from outside it (signal, lost link): cancel it, then hold.
+
+        Ignored once the flight is ending anyway (the hold must not be interrupted).
+        """
+        if self._stop is None and not self._finishing and self._main is not None:
             self._stop = (code, reason)
             self._main.cancel()
 
@@ -226,10 +233,14 @@ class Companion:
             task.uncancel()
             code, reason = self._stop
             level = logging.ERROR if code == ExitCode.LINK_LOST else logging.WARNING
-            log.log(level, "%s: putting every aircraft on hold", reason)
+            log.log(level, "%s: ending the flight", reason)
         except StartupError as exc:
             log.error("start-up failed: %s", exc)
             code = ExitCode.STARTUP_FAILED
+        except Exception:
+            log.exception("internal error")
+            code = ExitCode.INTERNAL_ERROR
+        self._finishing = True
         if self._in_flight:
             await self._hold_all()
         return code
@@ -285,7 +296,10 @@ class Companion:
         assert home is not None
         mission = await self._download(lead, mavlink.MAV_MISSION_TYPE_MISSION)
         fence = await self._download(lead, mavlink.MAV_MISSION_TYPE_FENCE)
-        path = mission_path(mission, home)
+        try:
+            path = mission_path(mission, home)
+        except ValueError as exc:
+            raise StartupError(f"{lead.name}: bad mission: {exc}") from exc
         if len(path) == 0:
             raise StartupError(
                 f"{lead.name}: the mission has no waypoint to fly "
@@ -403,12 +417,14 @@ class Companion:
             ac.offboard = OffboardEntry(cfg.sysid, ac.link.target_system, policy)
             self._exchange(ac, ac.offboard)
         self._in_flight = True
+        self._last_cycle_s = self._now()
         memory: LawMemory | None = None
         waypoint = 0
         start_ms: int | None = None
         last_ms: int | None = None
         while True:
             await self._wait_cycle()
+            self._last_cycle_s = self._now()
             tele = [ac.telemetry for ac in self._aircraft]
             assert all(t is not None for t in tele)
             for ac in self._aircraft:
@@ -563,10 +579,17 @@ class Companion:
             await asyncio.sleep(_POLL_INTERVAL_S)
 
     async def _heartbeat_loop(self) -> None:
-        """Own HEARTBEAT at 1 Hz; in flight, a silent autopilot is a lost link."""
+        """Own HEARTBEAT at 1 Hz; in flight, a silent autopilot or a stalled frame is a lost link.
+
+        Without new frames the keep-alive would go on resending a stale setpoint, so a flight
+        whose telemetry stops for ``link_timeout_s`` ends like one whose HEARTBEAT stops.
+        """
         beat = companion_heartbeat()
         while True:
             now = self._now()
+            stalled_s = now - self._last_cycle_s
+            if self._in_flight and stalled_s > self.config.link_timeout_s:
+                self._abort(ExitCode.LINK_LOST, f"no telemetry frame for {stalled_s:.1f} s")
             for ac in self._aircraft:
                 ac.link.send(beat)
                 if (

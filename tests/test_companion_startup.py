@@ -21,7 +21,9 @@ import pytest
 from pymavlink import mavutil
 
 from companion.__main__ import build_parser, main
+from companion.config import CompanionConfig
 from companion.geo import Home, enu_to_lla
+from companion.law.params import AvoidanceMethod, Envelope, fixed_wing_scale
 from tests.emulator_harness import REPO_ROOT, running_emulator, wait_for
 from tools.gcs import GroundStation
 from tools.mission_io import PlanItem
@@ -122,6 +124,30 @@ def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["--aircraft", "three"])
     assert exc.value.code == 2
+
+
+def test_scenario_tables_override_the_preset_and_the_command_line_wins(tmp_path: Path) -> None:
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text(
+        "[home]\nlat_deg = 1.0\n"  # the emulator's table: ignored here
+        "[formation]\nr_a_m = 30\nk_v_per_s = 0.8\n"
+        "[formation.leader]\nturn_radius_min_m = 70.0\n"
+        "[formation.avoidance]\nmethod = 'general_apf'\n"
+        "[companion]\ngoal_radius_m = 40.0\nobstacle_height_m = 90.0\n"
+    )
+    config = CompanionConfig.build(scenario, {"goal_radius_m": 55.0, "aircraft": None})
+    assert config.goal_radius_m == 55.0  # command line over file
+    assert config.obstacle_height_m == 90.0  # file over default
+    assert config.aircraft == CompanionConfig().aircraft
+    envelope = Envelope(airspeed_cruise_m_s=20.0)
+    params = config.law_params(envelope)
+    preset = fixed_wing_scale(envelope)
+    assert params.formation.r_a_m == 30.0 and params.formation.k_v_per_s == 0.8
+    assert params.formation.k_s == preset.formation.k_s  # untouched fields keep the preset
+    assert params.leader.turn_radius_min_m == 70.0
+    assert params.leader.speed_m_s == 20.0  # the preset was built for the envelope
+    assert params.avoidance.method is AvoidanceMethod.GENERAL_APF
+    assert params.envelope == envelope
 
 
 def test_help_documents_every_option_and_exit_code() -> None:
@@ -227,4 +253,6 @@ def test_autopilot_silence_in_flight_is_a_lost_link_exit_4(tmp_path: Path) -> No
         emu.proc.kill()
         code, err = _finish(proc)
     assert code == 4, err
-    assert "no HEARTBEAT for" in err
+    # Frames and heartbeats stop together; whichever watchdog fires first names the loss.
+    assert "no HEARTBEAT for" in err or "no telemetry frame for" in err
+    assert "hold refused: NO_ACK" in err  # nobody is left to acknowledge the hold
