@@ -188,7 +188,7 @@ def fly(
     speedup: float = 1.0,
     max_sim_time_s: float | None = None,
     companion_args: tuple[str, ...] = (),
-    progress: Callable[[dict[str, Any]], None] | None = None,
+    progress: Callable[[dict[str, Any], GroundStation], None] | None = None,
     progress_interval_s: float = 0.5,
     timeout_s: float = 1800.0,
 ) -> FlightResult:
@@ -205,7 +205,8 @@ def fly(
     max_sim_time_s : float, optional
         Passed to the companion: end the flight after this much simulated time.
     progress : callable, optional
-        Called every ``progress_interval_s`` of wall time with the latest companion log record.
+        Called every ``progress_interval_s`` of wall time with the latest companion log record
+        and the ground station (whose ``latest`` holds each aircraft's newest telemetry).
     timeout_s : float
         Wall-clock limit of the whole flight; the programs are stopped when it passes.
     """
@@ -287,7 +288,7 @@ def _watch(
     companion: subprocess.Popen[bytes],
     gcs: GroundStation,
     log_path: Path,
-    progress: Callable[[dict[str, Any]], None] | None,
+    progress: Callable[[dict[str, Any], GroundStation], None] | None,
     interval_s: float,
     deadline: float,
 ) -> None:
@@ -301,7 +302,7 @@ def _watch(
         if progress is not None and time.monotonic() >= next_report:
             latest = tail.latest()
             if latest is not None:
-                progress(latest)
+                progress(latest, gcs)
             next_report = time.monotonic() + interval_s
 
 

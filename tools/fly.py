@@ -1,0 +1,263 @@
+"""One-command formation flight on localhost: ``python -m tools.fly [SCENARIO]``.
+
+Starts the autopilot emulator and the companion computer as separate processes on free loopback
+ports, acts as the ground station (uploads the scenario's mission and exclusion fences), shows a
+live progress line while the formation flies, and ends with a summary as text and JSON and PNG
+plots. The collisions in the summary are the emulator's world truth, not the companion's belief.
+
+Exit status: 0 the formation reached the goal with no collision and no envelope violation;
+1 a collision (judged by the emulator); 2 bad arguments or scenario; 3 the goal was not reached
+or the companion failed (see ``companion.stderr.txt``); 4 the flight could not be set up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.config import ConfigError
+from companion.law.formation import equilibrium_radius_m
+from fake_autopilot.scenario import ScenarioError, load_scenario
+from tools.gcs import GroundStation
+from tools.hil import FlightResult, FlightSetupError, fly
+from tools.hil_record import companion_law_params, hil_record
+from tools.mission_io import MissionFileError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SCENARIO = REPO_ROOT / "mission_files" / "fw3_tower.toml"
+
+EXIT_OK, EXIT_COLLISION, EXIT_USAGE, EXIT_NOT_REACHED, EXIT_SETUP = 0, 1, 2, 3, 4
+
+_EPILOG = """\
+exit status:
+  0  the formation reached the goal: no collision, no envelope violation
+  1  a collision (aircraft-obstacle, aircraft-aircraft or ground), judged by the emulator
+  2  bad arguments or scenario file
+  3  the goal was not reached, or the companion exited with an error
+  4  the flight could not be set up (a program did not start, an upload failed)
+
+outputs (in --out): summary.txt, summary.json, plots/*.png, emulator.tlog (MAVLink log),
+events.jsonl and truth.csv (emulator world truth), companion.jsonl (every control cycle),
+and both programs' stderr.
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m tools.fly",
+        description=(
+            "Fly a fixed-wing formation on localhost: the autopilot emulator and the companion "
+            "computer as two processes talking MAVLink 2 over UDP, this launcher as their "
+            "ground station."
+        ),
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO,
+        help="scenario TOML with a [mission] plan (default: mission_files/fw3_tower.toml, "
+        "three followers avoiding a tower)",
+    )
+    p.add_argument(
+        "--clock", choices=("lockstep", "realtime"), default="lockstep",
+        help="emulator clock: lockstep (deterministic, as fast as the machine allows; default) "
+        "or realtime (wall clock × --speedup)",
+    )
+    p.add_argument("--speedup", type=float, default=1.0, metavar="K",
+                   help="realtime clock: simulated seconds per wall second (default 1)")
+    p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
+                   help="end the flight after S simulated seconds (default: fly to the goal)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default: runs/<scenario>-<date-time>)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress line, only the summary")
+    return p
+
+
+class _Progress:
+    """A live status line on stderr: simulated time, distance to goal, formation error."""
+
+    def __init__(self, gcs_positions: Any, formation_radius_m: float, quiet: bool) -> None:
+        self._quiet = quiet
+        self._tty = sys.stderr.isatty()
+        self._start = time.monotonic()
+        self._last_line = 0.0
+        self._radius = formation_radius_m
+        self._positions = gcs_positions
+
+    def __call__(self, record: dict[str, Any]) -> None:
+        if self._quiet:
+            return
+        leader = np.asarray(record["leader"]["pos_m"])
+        goal = np.asarray(record["target_m"])
+        wall = time.monotonic() - self._start
+        line = (
+            f"t {record['t_s']:7.1f} s sim | goal {np.linalg.norm(goal - leader):6.0f} m | "
+            f"formation error {self._formation_error(record)} | "
+            f"modes {''.join(str(a.get('avoidance', 0)) for a in record['aircraft'])} | "
+            f"x{record['t_s'] / max(wall, 1e-9):5.1f} real time"
+        )
+        if self._tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif wall - self._last_line >= 5.0:
+            print(line, file=sys.stderr, flush=True)
+            self._last_line = wall
+
+    def _formation_error(self, record: dict[str, Any]) -> str:
+        samples = self._positions()
+        if not samples:
+            return "   - m"
+        leader = np.asarray(record["leader"]["pos_m"])
+        leader_vel = np.asarray(record["leader"]["vel_m_s"])
+        # The ground station's positions are older than the companion's latest cycle: compare
+        # each with the leader moved back to that sample's time.
+        dist = [
+            np.linalg.norm(p - (leader - leader_vel * (record["t_s"] - t_s)))
+            for t_s, p in samples
+        ]
+        return f"{math.sqrt(np.mean([(d - self._radius) ** 2 for d in dist])):5.1f} m"
+
+    def done(self) -> None:
+        if self._tty and not self._quiet:
+            print(file=sys.stderr)
+
+
+def _summary_text(name: str, summary: dict[str, Any]) -> str:
+    def num(key: str, unit: str, fmt: str = ".1f") -> str:
+        value = summary.get(key)
+        if value is None or (isinstance(value, float) and not math.isfinite(value)):
+            return "never" if key.startswith("time") else "-"
+        return f"{value:{fmt}} {unit}".rstrip()
+
+    lines = [
+        f"Formation flight: {name}",
+        f"  result                 {'SUCCESS' if summary['success'] else 'FAILED'}"
+        f" ({summary['verdict']})",
+        f"  time to goal           {num('time_to_goal_s', 's')}",
+        f"  formation RMS (e_R)    {num('formation_rms_m', 'm', '.2f')}"
+        f"   max {num('radius_error_max_m', 'm')}   final {num('radius_error_final_m', 'm', '.2f')}"
+        f"   (R* {summary['formation_radius_m']:.1f} m)",
+        f"  re-formation time      {num('reformation_time_s', 's')}",
+        f"  min separation         {num('min_pairwise_m', 'm')}",
+        f"  min obstacle clearance {num('min_clearance_m', 'm')}",
+        f"  collisions (world)     {summary['collisions']}",
+        f"  envelope violations    V<Vmin {summary['airspeed_below_min_s']:.1f} s, "
+        f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {summary['load_over_max_s']:.1f} s",
+        f"  airspeed               {num('airspeed_min_m_s', 'm/s')} .. "
+        f"{num('airspeed_max_m_s', 'm/s')}   max bank {num('bank_abs_max_deg', 'deg')}",
+        f"  setpoints rejected     {summary['rejected_setpoints']}"
+        f"   lockstep timeouts {summary['lockstep_timeouts']}"
+        f"   offboard losses {summary['offboard_losses']}",
+        f"  simulated / wall time  {summary['sim_time_s']:.1f} s / {summary['wall_time_s']:.1f} s"
+        f"   (x{summary['x_realtime']:.1f} real time)",
+    ]
+    return "\n".join(lines)
+
+
+def _offboard_losses(events_path: Path) -> int:
+    if not events_path.exists():
+        return 0
+    count = 0
+    with events_path.open() as f:
+        for line in f:
+            event = json.loads(line)
+            if event.get("event") == "mode" and event.get("reason") == "offboard_loss":
+                count += 1
+    return count
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    scenario_path: Path = args.scenario.resolve()
+    try:
+        scenario = load_scenario(scenario_path)
+    except ScenarioError as exc:
+        print(f"fly: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = args.out or REPO_ROOT / "runs" / f"{scenario_path.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+    try:
+        _, params = companion_law_params(scenario, scenario_path)
+    except ConfigError as exc:
+        print(f"fly: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    radius = equilibrium_radius_m(params.formation, len(scenario.aircraft))
+    positions: list[tuple[float, np.ndarray]] = []
+    progress = _Progress(lambda: positions, formation_radius_m=radius, quiet=args.quiet)
+
+    def on_progress(record: dict[str, Any], gcs: GroundStation) -> None:
+        positions[:] = [
+            (lpn.time_boot_ms / 1000.0, np.array([lpn.y, lpn.x, -lpn.z]))
+            for lpn in (m["LOCAL_POSITION_NED"] for m in gcs.latest.values()
+                        if "LOCAL_POSITION_NED" in m)
+        ]
+        progress(record)
+
+    try:
+        result: FlightResult = fly(
+            scenario_path, out, clock=args.clock, speedup=args.speedup,
+            max_sim_time_s=args.max_sim_time, progress=on_progress,
+        )
+    except (FlightSetupError, MissionFileError) as exc:
+        progress.done()
+        print(f"fly: {exc}", file=sys.stderr)
+        return EXIT_USAGE if isinstance(exc, MissionFileError) else EXIT_SETUP
+    progress.done()
+
+    files = result.files
+    try:
+        record = hil_record(scenario, scenario_path, files.truth, files.companion_log, files.events)
+    except (OSError, ValueError) as exc:
+        print(f"fly: the flight left no usable record ({exc}); see {files.companion_stderr}",
+              file=sys.stderr)
+        return EXIT_NOT_REACHED
+    from tools.metrics import summarize
+
+    summary = summarize(record)
+    emu = result.emulator_summary
+    sim_time = float(emu.get("sim_time_s", record.time_s[-1]))
+    summary.update(
+        scenario=str(scenario_path),
+        companion_exit=result.companion_returncode,
+        emulator_exit=result.emulator_returncode,
+        rejected_setpoints=int(emu.get("rejected_setpoints", 0)),
+        lockstep_timeouts=int(emu.get("lockstep_timeouts", 0)),
+        offboard_losses=_offboard_losses(files.events),
+        collisions=max(summary["collisions"], int(emu.get("collisions", 0))),
+        sim_time_s=sim_time,
+        wall_time_s=result.wall_time_s,
+        x_realtime=sim_time / result.wall_time_s,
+    )
+    if summary["collisions"]:
+        code, verdict = EXIT_COLLISION, "collision"
+    elif result.companion_returncode != 0 or not math.isfinite(summary["time_to_goal_s"]):
+        code, verdict = EXIT_NOT_REACHED, "goal not reached"
+    elif not summary["success"]:
+        code, verdict = EXIT_NOT_REACHED, "envelope violated"
+    else:
+        code, verdict = EXIT_OK, "goal reached"
+    summary["success"] = code == EXIT_OK
+    summary["verdict"] = verdict
+
+    if not args.no_plots:
+        from tools.plotting import plot_all
+
+        summary["plots"] = [str(p) for p in plot_all(record, files.directory / "plots",
+                                                     scenario_path.stem)]
+    text = _summary_text(scenario_path.stem, summary)
+    (files.directory / "summary.txt").write_text(text + "\n")
+    (files.directory / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    print(text)
+    print(f"  records and plots in   {files.directory}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""The records of a HIL flight as the :class:`tools.sim.TrajectoryRecord` of an in-process run.
+
+A flight over UDP leaves three records:
+
+- the emulator's ``--truth`` CSV: the true state of every aircraft at every control period
+  (NED, the world as it really was, not the companion's belief);
+- the emulator's ``--events`` JSON lines: collisions judged by the world, mode changes, …;
+- the companion's ``--log`` JSON lines: the virtual leader and every setpoint, per cycle.
+
+Joined on simulated time (the truth row of period *k* and the companion cycle that answered the
+frame of period *k*), they give the same record type the in-process simulation returns, so one
+set of metrics (:mod:`tools.metrics`) and plots (:mod:`tools.plotting`) serves both, and the two
+runs can be compared sample by sample.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion import frames
+from companion.config import CompanionConfig
+from companion.law.formation import equilibrium_radius_m
+from companion.law.obstacles import Obstacle
+from companion.law.params import LawParams
+from fake_autopilot.scenario import Scenario
+from tools.sim import TrajectoryRecord, envelope_from_airframe, law_towers
+
+_COLLISION_EVENTS = {"collision"}
+
+
+def _truth_rows(path: Path, n: int) -> dict[int, list[dict[str, str]]]:
+    """Truth rows grouped by time in ms, keeping only complete periods (all n aircraft)."""
+    by_ms: dict[int, list[dict[str, str]]] = {}
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            by_ms.setdefault(round(float(row["t_s"]) * 1000.0), []).append(row)
+    return {ms: sorted(rows, key=lambda r: int(r["aircraft"]))
+            for ms, rows in by_ms.items() if len(rows) == n}
+
+
+def _companion_cycles(path: Path) -> dict[int, dict[str, Any]]:
+    """Companion log records by the answered frame's time in ms (complete lines only)."""
+    cycles: dict[int, dict[str, Any]] = {}
+    with path.open() as f:
+        for line in f:
+            if not line.endswith("\n"):
+                break  # a line cut short by a killed process
+            record = json.loads(line)
+            if "leader" in record:
+                cycles[round(record["t_s"] * 1000.0)] = record
+    return cycles
+
+
+def _events(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [json.loads(line) for line in f if line.endswith("\n")]
+
+
+def companion_law_params(
+    scenario: Scenario, scenario_path: Path
+) -> tuple[CompanionConfig, LawParams]:
+    """The configuration and law parameters the companion flies ``scenario_path`` with.
+
+    The companion builds them from the same file and from the airframe it reads through the
+    parameter protocol, which equals the scenario's airframe.
+    """
+    config = CompanionConfig.build(scenario_path, {})
+    return config, config.law_params(envelope_from_airframe(scenario.airframe))
+
+
+def hil_record(
+    scenario: Scenario,
+    scenario_path: Path,
+    truth_path: Path,
+    companion_log_path: Path,
+    events_path: Path,
+    *,
+    offboard_only: bool = True,
+) -> TrajectoryRecord:
+    """Build the trajectory record of a HIL flight.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The emulator's scenario (airframe, obstacles, home).
+    scenario_path : Path
+        The same file, for the companion's ``[formation]``/``[companion]`` tables (R*, goal).
+    truth_path, companion_log_path, events_path : Path
+        The emulator's truth CSV, the companion's log and the emulator's events.
+    offboard_only : bool
+        Keep only the samples where every aircraft flew OFFBOARD (the formation law in control),
+        dropping the start-up seconds in AUTO.LOITER.
+    """
+    n = len(scenario.aircraft)
+    truth = _truth_rows(truth_path, n)
+    cycles = _companion_cycles(companion_log_path)
+    # Truth row at t_k is the state the frame of period k carried; the companion cycle stamped
+    # t_k answered it. Both exist for every period the companion flew.
+    times_ms = sorted(
+        ms for ms in truth.keys() & cycles.keys()
+        if not offboard_only or all(r["mode"] == "OFFBOARD" for r in truth[ms])
+    )
+    if not times_ms:
+        raise ValueError(f"{truth_path}: no control period shared with {companion_log_path}")
+
+    shape = (len(times_ms), n)
+    pos = np.empty((*shape, 3))
+    vel = np.empty((*shape, 3))
+    cols = {k: np.empty(shape) for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd",
+                                         "pitch_cmd", "thrust_cmd")}
+    mode = np.zeros(shape, dtype=np.int64)
+    leader_pos = np.empty((len(times_ms), 3))
+    leader_vel = np.empty((len(times_ms), 3))
+    for k, ms in enumerate(times_ms):
+        cycle = cycles[ms]
+        leader_pos[k] = cycle["leader"]["pos_m"]
+        leader_vel[k] = cycle["leader"]["vel_m_s"]
+        for i, row in enumerate(truth[ms]):
+            ned = np.array([float(row["north_m"]), float(row["east_m"]), float(row["down_m"])])
+            v, gamma, psi = (float(row[c]) for c in ("airspeed_m_s", "gamma_rad", "heading_rad"))
+            vel_ned = v * np.array([math.cos(gamma) * math.cos(psi),
+                                    math.cos(gamma) * math.sin(psi), -math.sin(gamma)])
+            pos[k, i] = frames.vec_enu_from_ned(ned)
+            vel[k, i] = frames.vec_enu_from_ned(vel_ned)
+            cols["airspeed"][k, i] = v
+            cols["gamma"][k, i] = gamma
+            cols["heading"][k, i] = frames.heading_enu_from_heading_ned(psi)
+            cols["bank"][k, i] = frames.bank_enu_from_roll_ned(float(row["roll_rad"]))
+            sp = cycle["aircraft"][i]
+            cols["roll_cmd"][k, i] = sp["roll_ned_rad"]
+            cols["pitch_cmd"][k, i] = sp["pitch_rad"]
+            cols["thrust_cmd"][k, i] = sp["thrust_frac"]
+            mode[k, i] = int(sp.get("avoidance", 0))
+
+    airframe = scenario.airframe
+    config, params = companion_law_params(scenario, scenario_path)
+    obstacles = [
+        Obstacle(frames.vec_enu_from_ned(np.array([c.north_m, c.east_m, -c.height_m / 2.0])),
+                 c.radius_m, c.height_m / 2.0)
+        for c in scenario.world.obstacles
+    ]
+    towers = law_towers(obstacles, params.avoidance)
+    goal = np.asarray(cycles[times_ms[-1]]["target_m"], dtype=float)
+    # Load factor from the true state is not in the truth file; the emulator enforces n_max.
+    load = np.full(shape, math.nan)
+
+    events = [e for e in _events(events_path) if e.get("event") in _COLLISION_EVENTS]
+    return TrajectoryRecord(
+        time_s=np.array(times_ms, dtype=float) / 1000.0,
+        leader_pos_m=leader_pos,
+        leader_vel_m_s=leader_vel,
+        pos_m=pos,
+        vel_m_s=vel,
+        airspeed_m_s=cols["airspeed"],
+        heading_rad=cols["heading"],
+        gamma_rad=cols["gamma"],
+        bank_rad=cols["bank"],
+        load_factor=load,
+        roll_cmd_ned_rad=cols["roll_cmd"],
+        pitch_cmd_rad=cols["pitch_cmd"],
+        thrust_frac_cmd=cols["thrust_cmd"],
+        mode=mode,
+        obstacle_center_m=np.array([t.center_m for t in towers], dtype=float).reshape(-1, 3),
+        obstacle_radius_m=np.array([t.radius_m for t in towers], dtype=float),
+        obstacle_half_height_m=np.array([t.half_height_m for t in towers], dtype=float),
+        obstacle_semi_axes_m=np.array(
+            [(t.semi_axis_h_m, t.semi_axis_v_m) for t in towers], dtype=float
+        ).reshape(-1, 2),
+        goal_m=goal,
+        goal_radius_m=config.goal_radius_m,
+        formation_radius_m=equilibrium_radius_m(params.formation, n),
+        airspeed_min_m_s=airframe.airspeed_min_m_s,
+        bank_max_rad=airframe.bank_max_rad,
+        load_factor_max=airframe.load_factor_max,
+        event_time_s=np.array([e["t_sim_s"] for e in events], dtype=float),
+        event_kind=np.array([e.get("kind", "collision") for e in events], dtype="<U16"),
+        event_aircraft=np.array([e["aircraft"][0] for e in events], dtype=np.int64),
+        event_other=np.array(
+            [e["aircraft"][1] if len(e["aircraft"]) > 1 else -1 for e in events], dtype=np.int64
+        ),
+    )
