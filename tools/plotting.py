@@ -39,7 +39,7 @@ def follower_color(n: int) -> str:
     return FOLLOWER_COLORS[n % len(FOLLOWER_COLORS)]
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def save(fig: Figure, path: str | Path) -> Path:
     """Write a figure to PNG and release it."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -244,7 +244,7 @@ def plot_plan_view(record: TrajectoryRecord, path: str | Path, title: str = "") 
     draw_plan(ax, record)
     ax.set_title(title or "Plan view")
     ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_3d(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -254,7 +254,7 @@ def plot_3d(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path
     draw_3d(ax, record)
     ax.set_title(title or "Trajectories (3-D)")
     ax.legend(fontsize=8, loc="upper left")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_formation_error(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -265,7 +265,7 @@ def plot_formation_error(record: TrajectoryRecord, path: str | Path, title: str 
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_distances(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -275,7 +275,7 @@ def plot_distances(record: TrajectoryRecord, path: str | Path, title: str = "") 
     ax.set_title(title or "Distances between UAVs and to the obstacle surface")
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -286,7 +286,7 @@ def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "
     top.set_title(title or "Heading and bank")
     top.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_airspeed(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -296,7 +296,7 @@ def plot_airspeed(record: TrajectoryRecord, path: str | Path, title: str = "") -
     ax.set_title(title or "Airspeed")
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_all(record: TrajectoryRecord, directory: str | Path, stem: str) -> list[Path]:

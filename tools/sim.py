@@ -128,6 +128,19 @@ class TrajectoryRecord:
         """Number of followers N."""
         return int(self.pos_m.shape[1])
 
+    def window(self, start_s: float, end_s: float) -> TrajectoryRecord:
+        """The samples with start_s ≤ t ≤ end_s (events likewise); everything else is kept."""
+        keep = (self.time_s >= start_s) & (self.time_s <= end_s)
+        ev = (self.event_time_s >= start_s) & (self.event_time_s <= end_s)
+        sliced: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _SAMPLED:
+                sliced[f.name] = value[keep]
+            elif f.name.startswith("event_"):
+                sliced[f.name] = value[ev]
+        return dataclasses.replace(self, **sliced)
+
     def save_npz(self, path: str | Path) -> None:
         """Write every field to a compressed ``.npz`` (no pickled objects)."""
         np.savez_compressed(
