@@ -161,7 +161,7 @@ def test_mavproxy_params_and_waypoints(session, tmp_path):
     assert float(shown.group(1)) == pytest.approx(trim)
 
     assert read_param(emu.gcs_port(0), "NAV_LOITER_RAD") != pytest.approx(120.0)
-    console.expect(r"NAV_LOITER_RAD", console.send("param set NAV_LOITER_RAD 120"))
+    console.send("param set NAV_LOITER_RAD 120")  # MAVProxy prints nothing on success
     deadline = time.monotonic() + TIMEOUT_S
     while read_param(emu.gcs_port(0), "NAV_LOITER_RAD") != pytest.approx(120.0):
         assert time.monotonic() < deadline, "NAV_LOITER_RAD never became 120 on the emulator"
@@ -170,6 +170,7 @@ def test_mavproxy_params_and_waypoints(session, tmp_path):
     start = console.send(f"wp load {wpl}")
     console.expect(rf"Loaded {len(WAYPOINTS)} waypoints", start)
     console.expect(rf"Sent all {len(WAYPOINTS)} waypoints", start)
+    console.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", start)
 
     start = console.send("wp list")
     item = r"(\d+) (\d+) (-?[\d.]+) (-?[\d.]+) (-?[\d.]+) p1=(-?[\d.]+) .* cur=\d auto=(\d)"
