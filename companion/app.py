@@ -33,6 +33,7 @@ import json
 import logging
 import math
 import signal
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -42,9 +43,14 @@ from companion.codec import Codec, mavlink
 from companion.config import CompanionConfig
 from companion.frames import heading_enu_rad, heading_ned_from_heading_enu, vec_enu_from_ned
 from companion.geo import Home
-from companion.law.cycle import FollowerStates, LawMemory, control_cycle, initial_memory
+from companion.law.cycle import (
+    CycleOutput,
+    FollowerStates,
+    control_cycle,
+    initial_memory,
+)
 from companion.law.obstacles import Obstacle
-from companion.law.params import LawParams, LeaderModel
+from companion.law.params import Envelope, LawParams, LeaderModel
 from companion.link import Link, open_link
 from companion.services import Exchange
 from companion.services.command import CommandRetry, CommandSender, result_name
@@ -57,6 +63,7 @@ from companion.services.heartbeat import (
 )
 from companion.services.mission import (
     MissionDownload,
+    MissionItem,
     TargetPath,
     fence_obstacles,
     mission_path,
@@ -166,8 +173,6 @@ class Companion:
         self._streamer = Streamer(
             KeepAlive(config.aircraft, 1.0 / config.keepalive_hz), self._send_setpoint, self._now
         )
-        self.bound_ports: list[int] = []
-        """UDP ports actually bound (one per aircraft), once :meth:`run` has opened the links."""
 
     def _now(self) -> float:
         return self._loop.time()
@@ -259,12 +264,9 @@ class Companion:
                     f"aircraft {i}: cannot bind {cfg.bind_address}:{port}: {exc.strerror}"
                 ) from exc
             self._aircraft.append(_Aircraft(index=i, link=link))
-            self.bound_ports.append(link.local_port)
+        ports = ", ".join(str(ac.link.local_port) for ac in self._aircraft)
         log.info(
-            "listening for %d autopilot(s) on %s ports %s",
-            cfg.aircraft,
-            cfg.bind_address,
-            ", ".join(map(str, self.bound_ports)),
+            "listening for %d autopilot(s) on %s ports %s", cfg.aircraft, cfg.bind_address, ports
         )
 
     # ------------------------------------------------------------------ start-up
@@ -323,7 +325,12 @@ class Companion:
         )
         return _Plan(params=params, path=path, accept_radius_m=accept, obstacles=obstacles)
 
-    async def _wait_all(self, ready, timeout_s: float, what) -> None:
+    async def _wait_all(
+        self,
+        ready: Callable[[_Aircraft], bool],
+        timeout_s: float,
+        what: Callable[[_Aircraft], str],
+    ) -> None:
         """Wait until ``ready(ac)`` for every aircraft, else StartupError naming the missing."""
         deadline = self._now() + timeout_s
         while not all(ready(ac) for ac in self._aircraft):
@@ -368,19 +375,28 @@ class Companion:
             log.warning("%s: parameter %s unreadable; using the companion's default", ac.name, name)
         return reader.values
 
-    def _envelope(self, values: list[dict[str, float | int]]):
+    def _envelope(self, values: list[dict[str, float | int]]) -> Envelope:
         try:
             envelopes = [envelope_from_params(v) for v in values]
         except (KeyError, ValueError) as exc:
             raise StartupError(f"airframe parameters unusable: {exc}") from exc
         for ac, env in zip(self._aircraft[1:], envelopes[1:], strict=True):
             if env != envelopes[0]:
+                log.warning("%s: airframe differs from aircraft 0's, which the law uses", ac.name)
+        interval_s = 1.0 / self.config.keepalive_hz
+        for ac, v in zip(self._aircraft, values, strict=True):
+            loss_s = float(v.get("COM_OF_LOSS_T", math.inf))
+            if 0.0 < loss_s < 4.0 * interval_s:
                 log.warning(
-                    "%s: airframe differs from aircraft 0; the law uses aircraft 0's", ac.name
+                    "%s: keep-alive interval %.3f s is not well inside the offboard loss "
+                    "timeout COM_OF_LOSS_T = %.3f s; raise --keepalive-hz",
+                    ac.name,
+                    interval_s,
+                    loss_s,
                 )
         return envelopes[0]
 
-    async def _download(self, ac: _Aircraft, mission_type: int):
+    async def _download(self, ac: _Aircraft, mission_type: int) -> list[MissionItem]:
         download = MissionDownload(ac.link.target_system, 1, mission_type)
         await self._exchange(ac, download)
         kind = "mission" if mission_type == mavlink.MAV_MISSION_TYPE_MISSION else "geofence"
@@ -412,62 +428,61 @@ class Companion:
 
     async def _fly(self, plan: _Plan) -> ExitCode:
         cfg = self.config
-        policy = OffboardPolicy()
         for ac in self._aircraft:
-            ac.offboard = OffboardEntry(cfg.sysid, ac.link.target_system, policy)
+            ac.offboard = OffboardEntry(cfg.sysid, ac.link.target_system, OffboardPolicy())
             self._exchange(ac, ac.offboard)
         self._in_flight = True
         self._last_cycle_s = self._now()
-        memory: LawMemory | None = None
+        tele, followers = await self._next_frame()
+        # The virtual leader starts at the formation's centroid with its mean velocity.
+        memory = initial_memory(
+            followers.pos_m.mean(axis=0),
+            followers.vel_m_s.mean(axis=0),
+            len(self._aircraft),
+            len(plan.obstacles),
+            plan.params,
+        )
+        start_ms = last_ms = tele[0].time_boot_ms
         waypoint = 0
-        start_ms: int | None = None
-        last_ms: int | None = None
         while True:
-            await self._wait_cycle()
-            self._last_cycle_s = self._now()
-            tele = [ac.telemetry for ac in self._aircraft]
-            assert all(t is not None for t in tele)
-            for ac in self._aircraft:
-                ac.fresh = False
-            now_ms = tele[0].time_boot_ms
-            followers = FollowerStates.from_ned(
-                np.array([t.pos_ned_m for t in tele]), np.array([t.vel_ned_m_s for t in tele])
-            )
-            if memory is None:
-                memory = initial_memory(
-                    followers.pos_m.mean(axis=0),
-                    followers.vel_m_s.mean(axis=0),
-                    len(self._aircraft),
-                    len(plan.obstacles),
-                    plan.params,
-                )
-                start_ms = now_ms
-            dt_s = 0.0 if last_ms is None else max(0, now_ms - last_ms) / 1e3
+            now_ms = tele[0].time_boot_ms  # dt from aircraft 0's clock, never from ours
+            dt_s = max(0, now_ms - last_ms) / 1e3
             last_ms = now_ms
             target = plan.path.points_m[waypoint]
             out = control_cycle(memory, followers, target, plan.obstacles, plan.params, dt_s)
             memory = out.memory
             self._publish(out, tele)
             self._check_offboard()
-            distance = float(np.linalg.norm(out.leader_pos_m - target))
             self._write_log(now_ms, start_ms, out, waypoint, target)
+            distance = float(np.linalg.norm(out.leader_pos_m - target))
             if distance <= plan.accept_radius_m[waypoint]:
                 if waypoint == len(plan.path) - 1:
                     log.info("goal reached (leader %.1f m from it): mission complete", distance)
                     return ExitCode.MISSION_COMPLETE
                 waypoint += 1
                 log.info("waypoint %d reached; next %d", waypoint - 1, waypoint)
-            assert start_ms is not None
             if cfg.max_sim_time_s is not None and (now_ms - start_ms) / 1e3 >= cfg.max_sim_time_s:
                 log.info("time limit of %g s reached: ending the flight", cfg.max_sim_time_s)
                 return ExitCode.MISSION_COMPLETE
+            tele, followers = await self._next_frame()
 
-    async def _wait_cycle(self) -> None:
+    async def _next_frame(self) -> tuple[list[_Telemetry], FollowerStates]:
+        """Wait until every aircraft delivered a new LOCAL_POSITION_NED; take that frame."""
         self._cycle_ready.clear()
         if not all(ac.fresh for ac in self._aircraft):
             await self._cycle_ready.wait()
+        self._last_cycle_s = self._now()
+        tele = []
+        for ac in self._aircraft:
+            assert ac.telemetry is not None
+            tele.append(ac.telemetry)
+            ac.fresh = False
+        followers = FollowerStates.from_ned(
+            np.array([t.pos_ned_m for t in tele]), np.array([t.vel_ned_m_s for t in tele])
+        )
+        return tele, followers
 
-    def _publish(self, out, tele: list[_Telemetry]) -> None:
+    def _publish(self, out: CycleOutput, tele: list[_Telemetry]) -> None:
         sp = out.setpoints
         for ac, t in zip(self._aircraft, tele, strict=True):
             i = ac.index
@@ -498,7 +513,9 @@ class Companion:
         if ac.link.target_system is not None:
             ac.link.send(attitude_target_message(setpoint, ac.link.target_system))
 
-    def _write_log(self, now_ms: int, start_ms, out, waypoint: int, target) -> None:
+    def _write_log(
+        self, now_ms: int, start_ms: int, out: CycleOutput, waypoint: int, target: np.ndarray
+    ) -> None:
         if self.config.log_path is None:
             return
         if self._log_file is None:
