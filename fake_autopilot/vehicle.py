@@ -47,6 +47,7 @@ fixed from the state at the first ``tick`` or ``command`` after the mode change.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -452,9 +453,11 @@ class Vehicle:
 
     # ----------------------------------------------------------------- configuration
     def configure(self, config: VehicleConfig) -> None:
-        """Swap in new parameters (takes effect at once; a loiter in progress keeps its radius
-        until the next mode change)."""
+        """Swap in new parameters; they take effect at once (a loiter or RTL circle in progress
+        keeps its centre and takes the new radius)."""
         self.config = config
+        if isinstance(self._target, LoiterTarget):
+            self._target = dataclasses.replace(self._target, radius_m=config.loiter_radius_m)
 
     def set_home_ned(self, north_m: float, east_m: float, down_m: float) -> None:
         """Move home (DO_SET_HOME), the point AUTO.RTL returns to."""
@@ -462,8 +465,10 @@ class Vehicle:
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"home position must be finite, got {values!r}")
         self.home_ned_m = (float(north_m), float(east_m), float(down_m))
-        if self.mode is FlightMode.AUTO_RTL:
-            self._needs_latch = True
+        if self.mode is FlightMode.AUTO_RTL and isinstance(self._target, LoiterTarget):
+            self._target = dataclasses.replace(
+                self._target, center_north_m=self.home_ned_m[0], center_east_m=self.home_ned_m[1]
+            )
 
     def set_airspeed_target(self, airspeed_m_s: float | None) -> bool:
         """Airspeed the auto modes hold (DO_CHANGE_SPEED); None returns to cruise.
@@ -474,8 +479,8 @@ class Vehicle:
         if airspeed_m_s is not None and not (math.isfinite(airspeed_m_s) and airspeed_m_s > 0):
             return False
         self.airspeed_target_m_s = airspeed_m_s
-        if self._target is not None and not isinstance(self._target, LegTarget):
-            self._needs_latch = True
+        if self._target is not None:
+            self._target = dataclasses.replace(self._target, airspeed_m_s=airspeed_m_s)
         return True
 
     # ----------------------------------------------------------------- mission

@@ -223,23 +223,33 @@ def test_climb_rate_is_airspeed_times_sin_gamma() -> None:
 
 
 # --------------------------------------------------------------------------- inner loop
-def test_roll_lag_respects_rate_limit_and_converges_first_order() -> None:
+@pytest.mark.parametrize("axis", ["roll", "pitch"])
+def test_attitude_lag_respects_rate_limit_and_converges_first_order(axis: str) -> None:
     af = DEFAULT
     state = PlaneState(0.0, 0.0, -300.0, 18.0, 0.0, 0.0, 0.0, 0.05)
-    target = math.radians(40.0)
-    cmd = AttitudeCommand(target, 0.05, 0.3)
-    previous = state.roll_rad
+    target = math.radians(40.0 if axis == "roll" else 25.0)
+    cmd = (
+        AttitudeCommand(target, 0.05, 0.3) if axis == "roll" else AttitudeCommand(0.0, target, 0.3)
+    )
+    tau = af.roll_tau_s if axis == "roll" else af.pitch_tau_s
+    rate_max = af.roll_rate_max_rad_s if axis == "roll" else af.pitch_rate_max_rad_s
+    previous = getattr(state, f"{axis}_rad")
     history = []
+    limited = 0
     for _ in range(500):
         state = step(state, cmd, af, DT)
-        assert (state.roll_rad - previous) / DT <= af.roll_rate_max_rad_s * (1 + 1e-9)
-        previous = state.roll_rad
-        history.append(state.roll_rad)
+        value = getattr(state, f"{axis}_rad")
+        rate = (value - previous) / DT
+        assert rate <= rate_max * (1 + 1e-9)
+        limited += rate > rate_max * (1 - 1e-9)
+        previous = value
+        history.append(value)
+    assert limited > 10  # the command step was big enough to hit the rate limit
     assert history[-1] == pytest.approx(target, abs=1e-4)
     # Once inside the linear region the error decays as exp(−t/τ) per step.
     errors = np.abs(target - np.array(history[250:300]))
     ratio = errors[1:] / errors[:-1]
-    np.testing.assert_allclose(ratio, math.exp(-DT / af.roll_tau_s), rtol=1e-3)
+    np.testing.assert_allclose(ratio, math.exp(-DT / tau), rtol=1e-3)
 
 
 def test_bank_command_is_clamped() -> None:

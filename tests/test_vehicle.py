@@ -339,3 +339,39 @@ def test_any_sequence_of_inputs_keeps_the_vehicle_consistent(
         if vehicle.mode is FlightMode.OFFBOARD:
             assert vehicle.last_setpoint is not None
         assert vehicle.mode not in (FlightMode.AUTO_LAND, FlightMode.AUTO_TAKEOFF)
+
+
+# --------------------------------------------------------------------------- setters in flight
+def fly(vehicle: Vehicle, state: PlaneState, t0: float, seconds: float) -> PlaneState:
+    for k in range(round(seconds / 0.01)):
+        t = t0 + 0.01 * k
+        vehicle.tick(state, t)
+        state = step(state, vehicle.command(state, AF, t), AF, 0.01)
+    return state
+
+
+def test_speed_change_keeps_the_loiter_centre() -> None:
+    vehicle = Vehicle.initial()
+    state = fly(vehicle, STATE, 0.0, 30.0)
+    centre = (0.0, 80.0)  # entered heading north at (0, 0): centre 80 m to the east
+    assert vehicle.set_airspeed_target(22.0)
+    assert not vehicle.set_airspeed_target(float("nan"))
+    state = fly(vehicle, state, 30.0, 60.0)
+    assert state.airspeed_m_s == pytest.approx(22.0, abs=0.1)
+    radius = math.hypot(state.north_m - centre[0], state.east_m - centre[1])
+    assert radius == pytest.approx(80.0, abs=2.0)
+
+
+def test_new_loiter_radius_and_new_home_take_effect_in_flight() -> None:
+    vehicle = Vehicle.initial()
+    state = fly(vehicle, STATE, 0.0, 10.0)
+    vehicle.configure(VehicleConfig(loiter_radius_m=120.0))
+    state = fly(vehicle, state, 10.0, 90.0)
+    assert math.hypot(state.north_m, state.east_m - 80.0) == pytest.approx(120.0, abs=2.5)
+    assert vehicle.request_mode(FlightMode.AUTO_RTL, 100.0).accepted
+    state = fly(vehicle, state, 100.0, 5.0)
+    vehicle.set_home_ned(-600.0, 300.0, 0.0)
+    state = fly(vehicle, state, 105.0, 120.0)
+    assert math.hypot(state.north_m + 600.0, state.east_m - 300.0) == pytest.approx(120.0, abs=2.5)
+    with pytest.raises(ValueError, match="finite"):
+        vehicle.set_home_ned(float("nan"), 0.0, 0.0)
