@@ -351,24 +351,24 @@ def control_cycle(
             (target - memory.target_m) / dt, params.leader.target_speed_max_m_s
         )
 
-    invalid = ~(
-        np.all(np.isfinite(pos), axis=1)
-        & np.all(np.isfinite(vel), axis=1)
-        & np.all(np.abs(pos) <= POSITION_ABS_MAX_M, axis=1)
-        & np.all(np.abs(vel) <= VELOCITY_ABS_MAX_M_S, axis=1)
+    # NaN compares False, so one bound check also catches NaN and ±inf.
+    invalid = ~((np.abs(pos) <= POSITION_ABS_MAX_M) & (np.abs(vel) <= VELOCITY_ABS_MAX_M_S)).all(
+        axis=1
     )
+    any_invalid = bool(invalid.any())
 
     leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
-    if invalid.any():
+    if any_invalid:
         notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
         pos[invalid] = leader.pos_m
         vel[invalid] = leader.vel_m_s
-    valid = ~invalid
-
-    force = np.zeros((n, 3))
-    n_close = 0
-    if valid.any():
-        force[valid], n_close = formation_force(pos[valid], leader.pos_m, fp)
+        valid = ~invalid
+        force = np.zeros((n, 3))
+        n_close = 0
+        if valid.any():
+            force[valid], n_close = formation_force(pos[valid], leader.pos_m, fp)
+    else:
+        force, n_close = formation_force(pos, leader.pos_m, fp)
     if n_close:
         notes.append(f"{n_close} coincident follower pair(s)")
     field = influence_field(obstacles, ap)
@@ -391,36 +391,34 @@ def control_cycle(
 
     mu_raw = fp.k_v_per_s * (vel_cmd - vel) + leader.accel_m_s2
     mu = saturate_norm(mu_raw, fp.accel_max_m_s2)
-    accel_saturated = np.any(mu != mu_raw, axis=1)
+    accel_saturated = (mu != mu_raw).any(axis=1)
     if ap.method is AvoidanceMethod.ROTATIONAL:
         mu, braked = normal_braking(mu, vel, res, ap, fp.accel_max_m_s2)
         accel_saturated &= ~braked
-    mu[invalid] = 0.0
-    vel_cmd[invalid] = vel[invalid]
-    modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)
+    if any_invalid:
+        mu[invalid] = 0.0
+        vel_cmd = np.where(invalid[:, None], vel, vel_cmd)
+        modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)
 
-    leader_dir = leader.vel_m_s if np.any(leader.vel_m_s) else np.array([1.0, 0.0, 0.0])
+    leader_dir = leader.vel_m_s if leader.vel_m_s.any() else np.array([1.0, 0.0, 0.0])
     inv = invert_within_envelope(mu, vel, env, fallback_dir=leader_dir)
     sp = attitude_setpoints(
         inv.thrust_n, inv.lift_n, inv.bank_rad, inv.basis.speed_m_s, inv.basis.gamma_rad, env
     )
 
-    outputs = (
-        mu,
-        vel_cmd,
-        inv.thrust_n,
-        inv.lift_n,
-        inv.bank_rad,
-        sp.roll_ned_rad,
-        sp.pitch_rad,
-        sp.thrust_frac,
+    # One sum per follower is non-finite iff one of its outputs is (or, harmlessly, overflows).
+    row_sum = (
+        mu.sum(axis=1)
+        + vel_cmd.sum(axis=1)
+        + inv.thrust_n
+        + inv.lift_n
+        + inv.bank_rad
+        + sp.pitch_rad
     )
-    bad_rows = np.zeros(n, dtype=bool)
-    for arr in outputs:
-        finite = np.isfinite(arr)
-        bad_rows |= ~(finite.all(axis=1) if arr.ndim == 2 else finite)
+    bad_rows = ~np.isfinite(row_sum)
     nonfinite = bool(bad_rows.any())
     if nonfinite:
+        vel_cmd = vel_cmd.copy()
         notes.append(f"followers {np.flatnonzero(bad_rows).tolist()}: non-finite output replaced")
         safe = _level_flight(params)
         mu[bad_rows] = 0.0
@@ -432,6 +430,9 @@ def control_cycle(
         ):
             arr[bad_rows] = value
 
+    achieved = inv.accel_achieved_m_s2
+    if nonfinite:
+        achieved = np.where(bad_rows[:, None], 0.0, achieved)
     diagnostics = Diagnostics(
         invalid_state=invalid,
         target_replaced=bool(target_replaced),
@@ -441,7 +442,7 @@ def control_cycle(
         in_region=in_region,
         inside_obstacle=inside,
         accel_saturated=accel_saturated,
-        accel_lost_m_s2=np.where(bad_rows[:, None], 0.0, mu - inv.accel_achieved_m_s2),
+        accel_lost_m_s2=mu - achieved,
         speed_limited=inv.speed_limited,
         gamma_limited=inv.gamma_limited,
         lift_limited=inv.lift_limited,
@@ -461,7 +462,7 @@ def control_cycle(
         memory=new_memory,
         setpoints=sp,
         accel_cmd_m_s2=mu,
-        accel_achieved_m_s2=np.where(bad_rows[:, None], 0.0, inv.accel_achieved_m_s2),
+        accel_achieved_m_s2=achieved,
         vel_cmd_m_s=vel_cmd,
         thrust_n=inv.thrust_n,
         lift_n=inv.lift_n,

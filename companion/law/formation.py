@@ -20,6 +20,7 @@ shifted, k_r q² (1/d² − 1/d_c²), so it goes to zero continuously at the cut
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,7 +61,7 @@ def saturate_norm(vec: FloatArray, max_norm: float) -> FloatArray:
     """
     if math.isinf(max_norm):
         return vec
-    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))[..., None]
+    norm = np.sqrt((vec * vec).sum(axis=-1))[..., None]
     return vec * np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
 
 
@@ -80,7 +81,7 @@ def sphere_attraction(rel_m: FloatArray, k_s: float, r_a_m: float, max_norm: flo
     ndarray, [N, 3]
         −k_s Δ (|Δ|² − r_a²), attracting from outside and repelling from inside.
     """
-    d2 = np.einsum("ij,ij->i", rel_m, rel_m)
+    d2 = (rel_m * rel_m).sum(axis=1)
     return saturate_norm(-k_s * rel_m * (d2 - r_a_m**2)[:, None], max_norm)
 
 
@@ -117,15 +118,16 @@ def coulomb_repulsion(
     n = pos_m.shape[0]
     if n < 2:
         return np.zeros_like(pos_m), 0
+    incidence = None
     if cutoff_m is None:
-        i, j = np.triu_indices(n, 1)
+        i, j, incidence = _all_pairs(n)
     else:
         pairs = cKDTree(pos_m).query_pairs(cutoff_m, output_type="ndarray")
         if pairs.shape[0] == 0:
             return np.zeros_like(pos_m), 0
         i, j = pairs[:, 0], pairs[:, 1]
     diff = pos_m[i] - pos_m[j]
-    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    dist = np.sqrt((diff * diff).sum(axis=1))
     close = dist < floor_m
     n_close = int(np.count_nonzero(close))
     if n_close:
@@ -140,12 +142,27 @@ def coulomb_repulsion(
     if cutoff_m is not None:
         mag = np.maximum(mag - k_r_q2 / cutoff_m**2, 0.0)
     f_pair = diff * (mag / dist)[:, None]
+    if incidence is not None:
+        return incidence @ f_pair, n_close
     force = np.empty_like(pos_m)
     for axis in range(3):
         force[:, axis] = np.bincount(i, f_pair[:, axis], minlength=n) - np.bincount(
             j, f_pair[:, axis], minlength=n
         )
     return force, n_close
+
+
+@lru_cache(maxsize=16)
+def _all_pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+    """Pairs i < j of n followers and the [n, P] incidence (+1 at i, −1 at j) that sums them."""
+    i, j = np.triu_indices(n, 1)
+    incidence = np.zeros((n, i.size))
+    cols = np.arange(i.size)
+    incidence[i, cols] = 1.0
+    incidence[j, cols] = -1.0
+    for arr in (i, j, incidence):
+        arr.setflags(write=False)
+    return i, j, incidence
 
 
 def planarity_force(rel_m: FloatArray, k_plane: float) -> FloatArray:
@@ -207,11 +224,14 @@ def nominal_velocity(
     v = leader_vel_m_s + rel_vel
     if params.speed_min_m_s <= 0.0 and math.isinf(params.speed_max_m_s):
         return v
-    speed = np.sqrt(np.einsum("ij,ij->i", v, v))
-    fallback = leader_vel_m_s if np.any(leader_vel_m_s) else np.array([1.0, 0.0, 0.0])
-    fallback = fallback / np.linalg.norm(fallback)
-    direction = np.where(speed[:, None] > 0.0, v / np.maximum(speed, 1e-300)[:, None], fallback)
-    clipped = np.clip(speed, params.speed_min_m_s, params.speed_max_m_s)
+    speed = np.sqrt((v * v).sum(axis=1))
+    clipped = np.minimum(np.maximum(speed, params.speed_min_m_s), params.speed_max_m_s)
+    moving = speed > 0.0
+    if moving.all():
+        return v * (clipped / speed)[:, None]
+    fallback = leader_vel_m_s if leader_vel_m_s.any() else np.array([1.0, 0.0, 0.0])
+    fallback = fallback / math.sqrt(float(fallback @ fallback))
+    direction = np.where(moving[:, None], v / np.where(moving, speed, 1.0)[:, None], fallback)
     return direction * clipped[:, None]
 
 

@@ -60,31 +60,48 @@ _SPEED_EPS_M_S = 1e-6
 
 @dataclass(frozen=True, slots=True)
 class FlightPathBasis:
-    """Speed, angles and the orthonormal basis (ê_V, ê_γ, ê_ψ) of N velocities (ENU).
+    """Speed, flight-path angle and the orthonormal basis (ê_V, ê_γ, ê_ψ) of N velocities (ENU).
 
     Attributes
     ----------
     speed_m_s : ndarray, [N]
-    gamma_rad, psi_rad : ndarray, [N]
-        Flight-path angle and course (paper α_n, β_n; PAPER_NOTES A.1).
-    e_v, e_gamma, e_psi : ndarray, [N, 3]
+    gamma_rad : ndarray, [N]
+        Flight-path angle (the paper's α_n; PAPER_NOTES A.1).
+    frame : ndarray, [N, 3, 3]
+        Rows ê_V, ê_γ, ê_ψ of each aircraft; ``frame @ a`` gives the three projections of
+        Eq. 3 in one product.
     degenerate : ndarray of bool, [N]
         Speed below 1e-6 m/s: the basis was taken from the fallback direction.
     """
 
     speed_m_s: FloatArray
     gamma_rad: FloatArray
-    psi_rad: FloatArray
-    e_v: FloatArray
-    e_gamma: FloatArray
-    e_psi: FloatArray
+    frame: FloatArray
     degenerate: BoolArray
+
+    @property
+    def e_v(self) -> FloatArray:
+        """ê_V, [N, 3]."""
+        return self.frame[:, 0]
+
+    @property
+    def e_gamma(self) -> FloatArray:
+        """ê_γ, [N, 3]."""
+        return self.frame[:, 1]
+
+    @property
+    def e_psi(self) -> FloatArray:
+        """ê_ψ, [N, 3]."""
+        return self.frame[:, 2]
 
 
 def flight_path_basis(
     vel_m_s: FloatArray, fallback_dir: FloatArray | None = None
 ) -> FlightPathBasis:
     """Flight-path basis of ENU velocities.
+
+    cos γ = v_h/V, sin γ = v_z/V, cos ψ = v_x/v_h, sin ψ = v_y/v_h (v_h the horizontal speed);
+    a vertical velocity takes ψ = 0.
 
     Parameters
     ----------
@@ -98,21 +115,33 @@ def flight_path_basis(
     FlightPathBasis
     """
     vel = np.asarray(vel_m_s, dtype=np.float64)
-    speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
+    speed = np.sqrt((vel * vel).sum(axis=1))
     degenerate = speed < _SPEED_EPS_M_S
     direction = vel
+    norm = speed
     if degenerate.any():
         fb = np.array([1.0, 0.0, 0.0]) if fallback_dir is None else np.asarray(fallback_dir, float)
-        fb = np.broadcast_to(fb, vel.shape)
+        fb = np.broadcast_to(fb / np.linalg.norm(fb, axis=-1, keepdims=True), vel.shape)
         direction = np.where(degenerate[:, None], fb, vel)
+        norm = np.where(degenerate, 1.0, speed)
     horiz = np.hypot(direction[:, 0], direction[:, 1])
-    psi = np.arctan2(direction[:, 1], direction[:, 0])
-    gamma = np.arctan2(direction[:, 2], horiz)
-    cg, sg, cp, sp = np.cos(gamma), np.sin(gamma), np.cos(psi), np.sin(psi)
-    e_v = np.stack((cg * cp, cg * sp, sg), axis=1)
-    e_gamma = np.stack((-sg * cp, -sg * sp, cg), axis=1)
-    e_psi = np.stack((-sp, cp, np.zeros_like(sp)), axis=1)
-    return FlightPathBasis(speed, gamma, psi, e_v, e_gamma, e_psi, degenerate)
+    flat = horiz > 0.0
+    safe_h = np.where(flat, horiz, 1.0)
+    cp = np.where(flat, direction[:, 0] / safe_h, 1.0)
+    sp = np.where(flat, direction[:, 1] / safe_h, 0.0)
+    cg = horiz / norm
+    sg = direction[:, 2] / norm
+    frame = np.empty((vel.shape[0], 3, 3))
+    frame[:, 0, 0] = cg * cp
+    frame[:, 0, 1] = cg * sp
+    frame[:, 0, 2] = sg
+    frame[:, 1, 0] = -sg * cp
+    frame[:, 1, 1] = -sg * sp
+    frame[:, 1, 2] = cg
+    frame[:, 2, 0] = -sp
+    frame[:, 2, 1] = cp
+    frame[:, 2, 2] = 0.0
+    return FlightPathBasis(speed, np.arctan2(direction[:, 2], horiz), frame, degenerate)
 
 
 def eq3_controls(
@@ -140,14 +169,19 @@ def eq3_controls(
     thrust_n, lift_n, bank_rad : ndarray, [N]
         T, L ≥ 0 and φ ∈ (−π, π].
     """
-    basis = flight_path_basis(vel_m_s)
-    a = np.asarray(accel_m_s2, dtype=np.float64).copy()
-    a[:, 2] += g_m_s2
-    along = np.einsum("ij,ij->i", a, basis.e_v)
-    den = np.einsum("ij,ij->i", a, basis.e_gamma)
-    num = np.einsum("ij,ij->i", a, basis.e_psi)
+    along, den, num = _projections(accel_m_s2, flight_path_basis(vel_m_s), g_m_s2)
     thrust = mass_kg * along + drag_force_n
     return thrust, mass_kg * np.hypot(num, den), np.arctan2(num, den)
+
+
+def _projections(
+    accel_m_s2: FloatArray, basis: FlightPathBasis, g_m_s2: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(a·ê_V, a·ê_γ, a·ê_ψ) with a = μ + g ẑ: the three lines of Eq. 3 before m and D."""
+    a = np.array(accel_m_s2, dtype=np.float64)
+    a[:, 2] += g_m_s2
+    proj = np.matmul(basis.frame, a[:, :, None])
+    return proj[:, 0, 0], proj[:, 1, 0], proj[:, 2, 0]
 
 
 def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArray:
@@ -226,19 +260,16 @@ def invert_within_envelope(
     b = flight_path_basis(vel_m_s, fallback_dir)
     g, m = env.g_m_s2, env.mass_kg
     speed = b.speed_m_s
-    cg, sg = np.cos(b.gamma_rad), np.sin(b.gamma_rad)
+    cg, sg = b.frame[:, 1, 2], b.frame[:, 0, 2]
 
-    a = mu.copy()
-    a[:, 2] += g
-    along_req = np.einsum("ij,ij->i", a, b.e_v)  # (T − D)/m
-    den_req = np.einsum("ij,ij->i", a, b.e_gamma)  # L cos φ / m
-    num_req = np.einsum("ij,ij->i", a, b.e_psi)  # L sin φ / m
+    # (T − D)/m, L cos φ / m, L sin φ / m as requested.
+    along_req, den_req, num_req = _projections(mu, b, g)
 
     # Flight-path barrier on V γ̇ = den − g cos γ.
     kg = env.gamma_gain_per_s
     den_lo = g * cg - kg * (env.gamma_max_rad + b.gamma_rad) * speed
     den_hi = g * cg + kg * (env.gamma_max_rad - b.gamma_rad) * speed
-    den = np.clip(den_req, den_lo, den_hi)
+    den = np.minimum(np.maximum(den_req, den_lo), den_hi)
     gamma_limited = den != den_req
 
     # Lift: n_min g ≤ den ≤ ℓ_max, then |num| within the bank cone and the lift disc.
@@ -249,9 +280,9 @@ def invert_within_envelope(
     den = den_clamped
     num_cap_bank = den * np.tan(env.bank_max_rad)
     num_cap_lift = np.sqrt(np.maximum(lift_max_per_kg**2 - den**2, 0.0))
-    num = np.clip(num_req, -num_cap_bank, num_cap_bank)
+    num = np.minimum(np.maximum(num_req, -num_cap_bank), num_cap_bank)
     bank_limited = num != num_req
-    num_lift = np.clip(num, -num_cap_lift, num_cap_lift)
+    num_lift = np.minimum(np.maximum(num, -num_cap_lift), num_cap_lift)
     lift_limited |= num_lift != num
     num = num_lift
 
@@ -261,14 +292,13 @@ def invert_within_envelope(
     # Speed barrier on V̇ = along − g sin γ, then the thrust range (physical, so it wins).
     kv = env.speed_gain_per_s
     vdot_req = along_req - g * sg
-    vdot = np.clip(
-        vdot_req,
-        -kv * (speed - env.speed_floor_m_s),
+    vdot = np.minimum(
+        np.maximum(vdot_req, -kv * (speed - env.speed_floor_m_s)),
         kv * (env.airspeed_max_m_s - speed),
     )
     speed_limited = vdot != vdot_req
     thrust_req = m * (vdot + g * sg) + drag
-    thrust = np.clip(thrust_req, 0.0, env.thrust_max_n)
+    thrust = np.minimum(np.maximum(thrust_req, 0.0), env.thrust_max_n)
     thrust_limited = thrust != thrust_req
     along = (thrust - drag) / m
 
@@ -339,5 +369,5 @@ def attitude_setpoints(
     return AttitudeSetpoints(
         roll_ned_rad=roll_ned_from_bank_enu(bank_rad),
         pitch_rad=np.asarray(gamma_rad) + alpha,
-        thrust_frac=np.clip(np.asarray(thrust_n) / env.thrust_max_n, 0.0, 1.0),
+        thrust_frac=np.minimum(np.maximum(np.asarray(thrust_n) / env.thrust_max_n, 0.0), 1.0),
     )

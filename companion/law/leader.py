@@ -17,12 +17,12 @@ of at most V_c / R_l,min and a bounded flight-path angle.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.frames import wrap_pi
 from companion.law.params import LeaderForce, LeaderParams
 
 FloatArray = NDArray[np.float64]
@@ -74,7 +74,7 @@ def conic_attraction(
     ndarray, [..., 3]
     """
     delta = np.asarray(pos_m, dtype=np.float64) - np.asarray(target_m, dtype=np.float64)
-    dist = np.linalg.norm(delta, axis=-1, keepdims=True)
+    dist = np.sqrt((delta * delta).sum(axis=-1, keepdims=True))
     scale = np.where(dist <= r_t_m, 1.0, r_t_m / np.maximum(dist, 1e-300))
     return -k_t * scale * delta
 
@@ -180,25 +180,27 @@ def step_fixed_wing(
     """
     speed = params.speed_m_s
     vel = state.vel_m_s
-    psi = np.arctan2(vel[1], vel[0])
-    gamma = np.arctan2(vel[2], np.hypot(vel[0], vel[1]))
-    d = np.asarray(desired_dir, dtype=np.float64)
-    if np.hypot(d[0], d[1]) > 0.0:
-        psi_d = np.arctan2(d[1], d[0])
-        gamma_d = np.clip(
-            np.arctan2(d[2], np.hypot(d[0], d[1])), -params.gamma_max_rad, params.gamma_max_rad
-        )
+    vx, vy, vz = float(vel[0]), float(vel[1]), float(vel[2])
+    psi = math.atan2(vy, vx)
+    gamma = math.atan2(vz, math.hypot(vx, vy))
+    dx, dy, dz = (float(c) for c in desired_dir)
+    g_max = params.gamma_max_rad
+    if math.hypot(dx, dy) > 0.0:
+        psi_d = math.atan2(dy, dx)
+        gamma_d = min(max(math.atan2(dz, math.hypot(dx, dy)), -g_max), g_max)
     else:
-        psi_d, gamma_d = psi, np.clip(gamma, -params.gamma_max_rad, params.gamma_max_rad)
+        psi_d, gamma_d = psi, min(max(gamma, -g_max), g_max)
     max_turn = speed / params.turn_radius_min_m * dt_s
-    psi_new = psi + np.clip(wrap_pi(psi_d - psi), -max_turn, max_turn)
-    gamma_new = gamma + np.clip(gamma_d - gamma, -max_turn, max_turn)
-    vel_new = speed * np.array(
-        [
-            np.cos(gamma_new) * np.cos(psi_new),
-            np.cos(gamma_new) * np.sin(psi_new),
-            np.sin(gamma_new),
-        ]
+    turn = math.remainder(psi_d - psi, 2.0 * math.pi)
+    psi_new = psi + min(max(turn, -max_turn), max_turn)
+    gamma_new = gamma + min(max(gamma_d - gamma, -max_turn), max_turn)
+    cg = math.cos(gamma_new)
+    vel_new = np.array(
+        (
+            speed * cg * math.cos(psi_new),
+            speed * cg * math.sin(psi_new),
+            speed * math.sin(gamma_new),
+        )
     )
     accel = (vel_new - vel) / dt_s if dt_s > 0.0 else np.zeros(3)
     return LeaderState(

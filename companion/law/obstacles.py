@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -126,6 +127,8 @@ class ObstacleField:
         A and B of the influence ellipsoid.
     rho_safe : ndarray, [M]
         Ellipsoid level of the rim of the cylinder inflated by d_s.
+    inv_axes2 : ndarray, [M, 3]
+        Diagonal of the ellipsoid matrix, (1/A², 1/A², 1/B²).
     """
 
     center_m: FloatArray
@@ -134,6 +137,7 @@ class ObstacleField:
     semi_axis_h_m: FloatArray
     semi_axis_v_m: FloatArray
     rho_safe: FloatArray
+    inv_axes2: FloatArray
 
     @property
     def count(self) -> int:
@@ -211,16 +215,31 @@ def influence_field(
     Returns
     -------
     ObstacleField
+        Built once per distinct (obstacles, params, inflation) and then reused: the law calls
+        this every cycle with an obstacle list that rarely changes.
     """
-    m = len(obstacles)
-    centers = np.array([o.center_m for o in obstacles], dtype=np.float64).reshape(m, 3)
-    radius = np.array([o.radius_m + inflate_m for o in obstacles], dtype=np.float64)
-    half = np.array([o.half_height_m + inflate_m for o in obstacles], dtype=np.float64)
+    key = tuple((tuple(o.center_m.tolist()), o.radius_m, o.half_height_m) for o in obstacles)
+    return _packed_field(key, params, float(inflate_m))
+
+
+@lru_cache(maxsize=64)
+def _packed_field(
+    key: tuple[tuple[tuple[float, ...], float, float], ...],
+    params: AvoidanceParams,
+    inflate_m: float,
+) -> ObstacleField:
+    m = len(key)
+    centers = np.array([c for c, _, _ in key], dtype=np.float64).reshape(m, 3)
+    radius = np.array([r + inflate_m for _, r, _ in key], dtype=np.float64)
+    half = np.array([h + inflate_m for _, _, h in key], dtype=np.float64)
     axes = [influence_semi_axes(r, h, params) for r, h in zip(radius, half, strict=True)]
     a = np.array([ab[0] for ab in axes], dtype=np.float64)
     b = np.array([ab[1] for ab in axes], dtype=np.float64)
     rho_safe = np.sqrt(((radius + params.safety_m) / a) ** 2 + ((half + params.safety_m) / b) ** 2)
-    return ObstacleField(centers, radius, half, a, b, rho_safe)
+    inv2 = np.stack((a**-2, a**-2, b**-2), axis=1).reshape(m, 3)
+    for arr in (centers, radius, half, a, b, rho_safe, inv2):
+        arr.setflags(write=False)
+    return ObstacleField(centers, radius, half, a, b, rho_safe, inv2)
 
 
 def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray, FloatArray]:
@@ -239,11 +258,8 @@ def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray
         ∇ρ_E = M Δ / ρ_E (outward). At the exact centre, where it is undefined, (1/A, 0, 0).
     """
     delta = pos_m[:, None, :] - field.center_m[None, :, :]
-    inv2 = np.stack(
-        (field.semi_axis_h_m**-2, field.semi_axis_h_m**-2, field.semi_axis_v_m**-2), axis=1
-    )  # [M, 3]
-    scaled = delta * inv2[None, :, :]
-    rho = np.sqrt(np.einsum("nmi,nmi->nm", delta, scaled))
+    scaled = delta * field.inv_axes2[None, :, :]
+    rho = np.sqrt((delta * scaled).sum(axis=2))
     at_centre = rho < 1e-12
     grad = scaled / np.maximum(rho, 1e-12)[:, :, None]
     if at_centre.any():
@@ -274,7 +290,7 @@ def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
 
 
 def _unit(vec: FloatArray, fallback: FloatArray) -> FloatArray:
-    norm = np.sqrt(np.einsum("...i,...i->...", vec, vec))[..., None]
+    norm = np.sqrt((vec * vec).sum(axis=-1))[..., None]
     return np.where(norm > 1e-12, vec / np.maximum(norm, 1e-300), fallback)
 
 
@@ -392,7 +408,7 @@ def blend_direction(v_nominal: FloatArray, tangent: FloatArray, weight: FloatArr
     ndarray, [N, 3]
         Same speed as v_d0, direction turned toward t̂.
     """
-    speed = np.sqrt(np.einsum("ij,ij->i", v_nominal, v_nominal))
+    speed = np.sqrt((v_nominal * v_nominal).sum(axis=1))
     v_hat = v_nominal / np.maximum(speed, 1e-300)[:, None]
     mixed = _unit(v_hat + weight[:, None] * tangent, tangent)
     return speed[:, None] * mixed
@@ -413,7 +429,7 @@ def modulate_normal(vel: FloatArray, normal: FloatArray, strength: FloatArray) -
     -------
     ndarray, [N, 3]
     """
-    inward = np.minimum(np.einsum("ij,ij->i", vel, normal), 0.0)
+    inward = np.minimum((vel * normal).sum(axis=1), 0.0)
     return vel - (strength * inward)[:, None] * normal
 
 
@@ -493,42 +509,52 @@ def avoid(
         )
     rho, grad = ellipsoid_level(pos_m, field)
     rho_min = rho.min(axis=1)
-    clearance = cylinder_clearance_m(pos_m, field)
-    inside_obstacle = (clearance < 0.0).any(axis=1)
-    n_hat = grad / np.maximum(np.linalg.norm(grad, axis=2, keepdims=True), 1e-300)
     in_region = rho_min < 1.0
     released = rho_min > 1.0 + params.exit_hysteresis
     modes[released] = int(AvoidanceMode.NONE)
-    vel_cmd = v_nominal
-    if in_region.any():
-        active = rho < 1.0
-        rho_safe = np.maximum(rho, 1e-12)
-        phi = np.where(active, 1.0 / rho_safe - 1.0, 0.0).sum(axis=1)
-        outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
-        nearest = np.argmin(rho, axis=1)
-        fallback_out = grad[np.arange(n), nearest]
-        outward = _unit(outward, _unit(fallback_out, np.broadcast_to(_Z, fallback_out.shape)))
-        vel_dir = _unit(vel_m_s, _unit(v_nominal, -outward))
-        heading = vel_dir.copy()
-        heading[:, 2] = 0.0
-        toward = -outward.copy()
-        toward[:, 2] = 0.0
-        heading = _unit(
-            heading, _unit(toward, np.broadcast_to(np.array([1.0, 0.0, 0.0]), heading.shape))
+    n_hat = grad / np.sqrt((grad * grad).sum(axis=2))[:, :, None]
+    if not in_region.any():
+        # Far from every obstacle: nothing to blend; the cylinders lie inside the regions.
+        return AvoidanceResult(
+            v_nominal,
+            modes,
+            rho_min,
+            in_region,
+            in_region.copy(),
+            rho,
+            n_hat,
+            np.full(rho.shape, np.inf),
         )
-        tangents = rotational_tangents(outward, heading)
-        entering = in_region & (modes == int(AvoidanceMode.NONE))
-        if entering.any():
-            chosen = choose_modes(vel_dir, tangents, pos_m, field.center_m[nearest], params)
-            modes = np.where(entering, chosen, modes).astype(np.int8)
-        use = in_region & (modes != int(AvoidanceMode.NONE))
-        idx = np.clip(modes.astype(np.intp) - 1, 0, 3)
-        t_hat = tangents[np.arange(n), idx]
-        weight = np.where(use, params.k_w * phi, 0.0)
-        vel_cmd = blend_direction(v_nominal, t_hat, weight)
-        lam = np.clip((1.0 - rho) / (1.0 - field.rho_safe[None, :]), 0.0, 1.0)
-        for j in range(field.count):
-            vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
+    clearance = cylinder_clearance_m(pos_m, field)
+    inside_obstacle = (clearance < 0.0).any(axis=1)
+    active = rho < 1.0
+    rho_safe = np.maximum(rho, 1e-12)
+    phi = np.where(active, 1.0 / rho_safe - 1.0, 0.0).sum(axis=1)
+    outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
+    nearest = np.argmin(rho, axis=1)
+    fallback_out = grad[np.arange(n), nearest]
+    outward = _unit(outward, _unit(fallback_out, np.broadcast_to(_Z, fallback_out.shape)))
+    vel_dir = _unit(vel_m_s, _unit(v_nominal, -outward))
+    heading = vel_dir.copy()
+    heading[:, 2] = 0.0
+    toward = -outward.copy()
+    toward[:, 2] = 0.0
+    heading = _unit(
+        heading, _unit(toward, np.broadcast_to(np.array([1.0, 0.0, 0.0]), heading.shape))
+    )
+    tangents = rotational_tangents(outward, heading)
+    entering = in_region & (modes == int(AvoidanceMode.NONE))
+    if entering.any():
+        chosen = choose_modes(vel_dir, tangents, pos_m, field.center_m[nearest], params)
+        modes = np.where(entering, chosen, modes).astype(np.int8)
+    use = in_region & (modes != int(AvoidanceMode.NONE))
+    idx = np.maximum(modes.astype(np.intp) - 1, 0)
+    t_hat = tangents[np.arange(n), idx]
+    weight = np.where(use, params.k_w * phi, 0.0)
+    vel_cmd = blend_direction(v_nominal, t_hat, weight)
+    lam = np.minimum(np.maximum((1.0 - rho) / (1.0 - field.rho_safe[None, :]), 0.0), 1.0)
+    for j in range(field.count):
+        vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
     return AvoidanceResult(
         vel_cmd, modes, rho_min, in_region, inside_obstacle, rho, n_hat, clearance
     )
@@ -571,24 +597,24 @@ def normal_braking(
     n = mu.shape[0]
     braked = np.zeros(n, dtype=bool)
     m = avoidance.rho.shape[1]
-    if m == 0:
+    if m == 0 or not avoidance.in_region.any():
         return mu, braked
     for j in range(m):
         normal = avoidance.normal[:, j]
-        v_n = np.einsum("ij,ij->i", vel_m_s, normal)
+        v_n = (vel_m_s * normal).sum(axis=1)
         room = np.maximum(avoidance.clearance_m[:, j] - params.safety_m, _BRAKE_ROOM_MIN_M)
         need = np.where((avoidance.rho[:, j] < 1.0) & (v_n < 0.0), v_n**2 / (2.0 * room), -np.inf)
-        a_n = np.einsum("ij,ij->i", mu, normal)
+        a_n = (mu * normal).sum(axis=1)
         lift = need > a_n
         mu = mu + np.where(lift, need - a_n, 0.0)[:, None] * normal
         braked |= lift
     if braked.any():
         closest = np.argmin(avoidance.clearance_m, axis=1)
         normal = avoidance.normal[np.arange(n), closest]
-        a_n = np.clip(np.einsum("ij,ij->i", mu, normal), -accel_max_m_s2, accel_max_m_s2)
+        a_n = np.minimum(np.maximum((mu * normal).sum(axis=1), -accel_max_m_s2), accel_max_m_s2)
         tangential = mu - a_n[:, None] * normal
         room = np.sqrt(np.maximum(accel_max_m_s2**2 - a_n**2, 0.0))
-        t_norm = np.linalg.norm(tangential, axis=1)
+        t_norm = np.sqrt((tangential * tangential).sum(axis=1))
         scale = np.minimum(1.0, room / np.maximum(t_norm, 1e-300))
         capped = a_n[:, None] * normal + tangential * scale[:, None]
         mu = np.where(braked[:, None], capped, mu)
