@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from tests.emulator_harness import running_emulator
+from tests.emulator_harness import running_emulator, wait_for
 
 pytestmark = [pytest.mark.slow, pytest.mark.interop]
 
@@ -126,34 +126,40 @@ class SetpointStream:
 
 
 @contextlib.contextmanager
-def companion_link() -> Iterator[Any]:
-    """A fresh emulator and a pymavlink client on its API link's remote port, 191/191."""
-    with running_emulator(n_aircraft=1, clock="realtime") as emu:
-        conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{emu.remote_api_port(0)}",
-            source_system=191,
-            source_component=191,
-        )
-        try:
-            hb = conn.wait_heartbeat(timeout=TIMEOUT_S)
-            assert hb is not None, "no HEARTBEAT from the emulator"
-            assert conn.WIRE_PROTOCOL_VERSION == "2.0"
-            yield conn
-        finally:
-            conn.close()
+def companion_link(emu: Any) -> Iterator[Any]:
+    """A pymavlink client on ``emu``'s API link remote port, with the companion's ids 191/191."""
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{emu.remote_api_port(0)}", source_system=191, source_component=191
+    )
+    try:
+        hb = conn.wait_heartbeat(timeout=TIMEOUT_S)
+        assert hb is not None, "no HEARTBEAT from the emulator"
+        assert conn.WIRE_PROTOCOL_VERSION == "2.0"
+        yield conn
+    finally:
+        conn.close()
 
 
 @pytest.fixture
-def link() -> Iterator[Any]:
+def emu() -> Iterator[Any]:
     """For the offboard tests, which change the vehicle's mode: one emulator each."""
-    with companion_link() as conn:
+    with running_emulator(n_aircraft=1, clock="realtime") as emulator:
+        yield emulator
+
+
+@pytest.fixture
+def link(emu: Any) -> Iterator[Any]:
+    with companion_link(emu) as conn:
         yield conn
 
 
 @pytest.fixture(scope="module")
 def command_link() -> Iterator[Any]:
     """For the command tests, which leave the vehicle as they found it: one shared emulator."""
-    with companion_link() as conn:
+    with (
+        running_emulator(n_aircraft=1, clock="realtime") as emulator,
+        companion_link(emulator) as conn,
+    ):
         yield conn
 
 
@@ -166,7 +172,7 @@ def test_offboard_refused_without_a_stream(link):
     assert "not available" in text.text
 
 
-def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(link):
+def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(emu, link):
     stream = SetpointStream(link, math.radians(15.0), 0.6).start()
     try:
         # Try until the gate opens: > 2 Hz for >= 1 s of simulated time.
@@ -209,8 +215,18 @@ def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(link):
     assert seen["text"].severity <= mavlink.MAV_SEVERITY_WARNING
     assert "Hold" in seen["text"].text
 
+    # The emulator's event log agrees, in simulated time.
+    def mode_events() -> list[dict[str, Any]]:
+        return [e for e in emu.events() if e["event"] == "mode"]
 
-def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(link):
+    modes = wait_for(lambda: (m := mode_events()) and m[-1]["reason"] == "failsafe" and m)
+    entered, left = modes[-2:]
+    assert (entered["new"], left["old"], left["new"]) == ("OFFBOARD", "OFFBOARD", "AUTO_LOITER")
+    assert left["reason"] == "failsafe"
+    assert left["t_sim_s"] - entered["t_sim_s"] > COM_OF_LOSS_T_S
+
+
+def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):
     roll_deg = 20.0
     stream = SetpointStream(link, math.radians(roll_deg), 0.6).start()
     try:
@@ -230,6 +246,8 @@ def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(link):
             rolls.append((att.time_boot_ms, math.degrees(att.roll)))
         assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
         custom_mode_is(link, OFFBOARD)
+        rejected = [e for e in emu.events() if e["event"] == "setpoint_rejected"]
+        assert [e["reason"] for e in rejected] == ["attitude not finite"] * 6
     finally:
         stream.stop()
 
