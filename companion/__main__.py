@@ -127,6 +127,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="end the flight after S seconds of autopilot time (default: fly to the goal)",
     )
+    p.add_argument(
+        "--leader-start",
+        dest="leader_start_m",
+        type=float,
+        nargs=3,
+        metavar=("EAST", "NORTH", "UP"),
+        help="where the virtual leader starts, metres about home (default: the aircraft's "
+        "centroid)",
+    )
     p.add_argument("--log", dest="log_path", metavar="PATH", help="JSON-lines log of every cycle")
     p.add_argument(
         "--scenario",

@@ -434,9 +434,11 @@ class Companion:
         self._in_flight = True
         self._last_cycle_s = self._now()
         tele, followers = await self._next_frame()
-        # The virtual leader starts at the formation's centroid with its mean velocity.
+        # The virtual leader starts where configured (else at the aircraft's centroid), with
+        # their mean velocity.
+        leader_start = cfg.leader_start_m
         memory = initial_memory(
-            followers.pos_m.mean(axis=0),
+            followers.pos_m.mean(axis=0) if leader_start is None else np.array(leader_start),
             followers.vel_m_s.mean(axis=0),
             len(self._aircraft),
             len(plan.obstacles),

@@ -18,6 +18,7 @@ emulator and the launcher)::
     aircraft = 3
     obstacle_height_m = 150.0
     goal_radius_m = 30.0
+    leader_start_m = [200.0, 100.0, 200.0]
 
 Command-line options win over the ``[companion]`` table, which wins over the defaults. Every
 error (:class:`ConfigError`) names the file and the field. The airframe envelope is never taken
@@ -83,6 +84,8 @@ class CompanionConfig:
         Waypoint acceptance radius; None takes the item's own or the autopilot's NAV_ACC_RAD.
     max_sim_time_s : float or None
         End the flight after this much autopilot time (None: fly until the goal or a signal).
+    leader_start_m : tuple of 3 float or None
+        Where the virtual leader starts, ENU metres about home (None: the aircraft's centroid).
     log_path : str or None
         JSON-lines cycle log.
     preset : str
@@ -104,6 +107,7 @@ class CompanionConfig:
     goal_radius_m: float = 30.0
     accept_radius_m: float | None = None
     max_sim_time_s: float | None = None
+    leader_start_m: tuple[float, float, float] | None = None
     log_path: str | None = None
     preset: str = "fixed_wing"
     formation: Mapping[str, Any] = field(default_factory=dict)
@@ -122,6 +126,15 @@ class CompanionConfig:
         for name in ("accept_radius_m", "max_sim_time_s"):
             if getattr(self, name) is not None:
                 _check_positive(name, getattr(self, name))
+        if self.leader_start_m is not None:
+            start = self.leader_start_m
+            if (
+                not isinstance(start, list | tuple)
+                or len(start) != 3
+                or not all(_is_number(v) and math.isfinite(v) for v in start)
+            ):
+                raise ConfigError(f"leader_start_m must be 3 finite numbers, got {start!r}")
+            object.__setattr__(self, "leader_start_m", tuple(float(v) for v in start))
         if not self.bind_address:
             raise ConfigError("bind_address must not be empty")
         if self.sysid <= self.aircraft:
@@ -212,8 +225,8 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
             raise ConfigError(f"{path}: [formation.{sub}] must be a table")
         out[sub] = table
     out["formation"] = formation
-    for key, value in out.items():
-        if key in known and isinstance(value, dict):
+    for key, value in companion.items():
+        if isinstance(value, dict):
             raise ConfigError(f"{path}: [companion].{key} must be a value, not a table")
     return out
 
@@ -255,11 +268,10 @@ def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
         raise ConfigError(f"{name} must be an integer in {lo}..{hi}, got {value!r}")
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _check_positive(name: str, value: Any) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not math.isfinite(value)
-        or value <= 0
-    ):
+    if not _is_number(value) or not math.isfinite(value) or value <= 0:
         raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")

@@ -119,6 +119,9 @@ def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     bad.write_text("[formation.avoidance]\nmethod = 'teleport'\n")
     assert main(["--scenario", str(bad)]) == 2
     assert "[formation.avoidance].method" in capsys.readouterr().err
+    bad.write_text("[companion]\nleader_start_m = [1.0, 2.0]\n")
+    assert main(["--scenario", str(bad)]) == 2
+    assert "leader_start_m must be 3 finite numbers" in capsys.readouterr().err
     assert main(["--scenario", str(tmp_path / "missing.toml")]) == 2
     assert "missing.toml" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -134,11 +137,13 @@ def test_scenario_tables_override_the_preset_and_the_command_line_wins(tmp_path:
         "[formation.leader]\nturn_radius_min_m = 70.0\n"
         "[formation.avoidance]\nmethod = 'general_apf'\n"
         "[companion]\ngoal_radius_m = 40.0\nobstacle_height_m = 90.0\n"
+        "leader_start_m = [200, 100.5, 200]\n"
     )
     config = CompanionConfig.build(scenario, {"goal_radius_m": 55.0, "aircraft": None})
     assert config.goal_radius_m == 55.0  # command line over file
     assert config.obstacle_height_m == 90.0  # file over default
     assert config.aircraft == CompanionConfig().aircraft
+    assert config.leader_start_m == (200.0, 100.5, 200.0)
     envelope = Envelope(airspeed_cruise_m_s=20.0)
     params = config.law_params(envelope)
     preset = fixed_wing_scale(envelope)
