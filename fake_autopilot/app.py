@@ -353,6 +353,8 @@ class Aircraft:
         self.links: list[LinkServices] = []
         self._mission_peers: dict[tuple[int, int], LinkServices] = {}
         self._pending_airframe = False
+        self._sample_key: tuple[int, float] | None = None
+        self._sample: VehicleSample | None = None
 
     # -- wiring -----------------------------------------------------------------------------
     def add_link(
@@ -391,6 +393,7 @@ class Aircraft:
     def on_messages(self, services: LinkServices, messages: list[mavlink.MAVLink_message]) -> None:
         """Route one datagram's messages to the services; answer on the same link."""
         t_sim, wall = self.emulator.t_sim_s, self.emulator.wall_s()
+        self._sample_key = None  # what a message changes shows in the next sample
         replies: list[mavlink.MAVLink_message] = []
         for msg in messages:
             msg_id = msg.get_msgId()
@@ -547,7 +550,15 @@ class Aircraft:
                 log.write("armed", t, aircraft=self.index, armed=ev.armed, forced=ev.forced)
 
     def sample(self, now_s: float) -> VehicleSample:
-        """The true state as telemetry reports it."""
+        """The true state as telemetry reports it (built at most once per physics step)."""
+        key = (self.emulator.steps, now_s)
+        if self._sample_key != key:
+            self._sample = self._build_sample()
+            self._sample_key = key
+        assert self._sample is not None
+        return self._sample
+
+    def _build_sample(self) -> VehicleSample:
         s, v = self.state, self.vehicle
         vn, ve, vd = velocity_ned_m_s(s)
         lat, lon, alt = ned_to_lla(s.north_m, s.east_m, s.down_m, self.emulator.world.home)

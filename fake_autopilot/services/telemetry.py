@@ -13,7 +13,7 @@ The service never reads a clock: :meth:`poll` gets ``now_s`` (= ``t_sim``) and a
 time with absolute deadlines, so rates do not drift and two runs emit identical streams.
 
 Message contents (PROTOCOL.md §1.2, §1.3, §1.6): SYS_STATUS with every sensor of the health rule
-present, enabled and healthy (GYRO, ACCEL, MAG, ABS_PRESSURE, DIFF_PRESSURE, GPS, AHRS,
+present, enabled and healthy (GYRO, ACCEL, MAG, ABS_PRESSURE, DIFF_PRESSURE, GPS, AHRS, GEOFENCE,
 PREARM_CHECK); GPS_RAW_INT with a 3D fix and 12 satellites; ATTITUDE and ATTITUDE_QUATERNION of
 the same attitude; LOCAL_POSITION_NED relative to home; GLOBAL_POSITION_INT (alt mm AMSL,
 relative_alt mm above home, velocity cm/s NED, heading cdeg); VFR_HUD; HOME_POSITION (0.5 Hz and
@@ -47,7 +47,8 @@ CAPABILITIES = (
 )
 #: PX4 1.14.0 release: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL.
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255
-#: Sensors of MAVSDK's health rule (PROTOCOL.md §1.3), all present, enabled and healthy.
+#: Sensors of MAVSDK's health rule (PROTOCOL.md §1.3), all present, enabled and healthy, plus
+#: the geofence (a client such as MAVProxy reports a fence without its health bit as breached).
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -56,6 +57,7 @@ SENSORS = (
     | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
     | M.MAV_SYS_STATUS_SENSOR_GPS
     | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_GEOFENCE
     | M.MAV_SYS_STATUS_PREARM_CHECK
 )
 GPS_SATELLITES = 12
