@@ -10,7 +10,8 @@ What is proven (PROTOCOL.md C3, C4, C10, C11, C14, C16, C18, C19): discovery and
 refused by the autopilot's gate (COMMAND_DENIED) right after the first setpoint, accepted once
 the 20 Hz stream has run; the commanded 20° roll is reached and held for several seconds of
 simulated time (``telemetry.attitude_euler`` timestamps); ``offboard.stop()`` goes to Hold; a
-``mission_raw`` upload downloads back unchanged.
+``mission_raw`` upload downloads back unchanged; ``info.get_version()`` and
+``telemetry.set_rate_position()`` succeed (REQUEST_MESSAGE and SET_MESSAGE_INTERVAL, C6–C8).
 """
 
 from __future__ import annotations
@@ -129,7 +130,12 @@ async def start_offboard_when_allowed(drone: Any) -> int:
             except OffboardError as err:
                 assert err._result.result == err._result.Result.COMMAND_DENIED, str(err)
                 refusals += 1
-                await first(drone.telemetry.attitude_euler(), bool)  # next telemetry frame
+                # Try again 0.1 s of simulated time later.
+                now = await first(drone.telemetry.attitude_euler(), bool)
+                await first(
+                    drone.telemetry.attitude_euler(),
+                    lambda a, t0=now.timestamp_us: a.timestamp_us >= t0 + 100_000,
+                )
 
     await asyncio.wait_for(attempt(), TIMEOUT_S)
     return refusals
@@ -182,6 +188,10 @@ def test_mission_raw_upload_download_round_trip(emulator):
 
     async def scenario() -> list[Any]:
         async with connected(emulator) as drone:
+            # AUTOPILOT_VERSION on request, SET_MESSAGE_INTERVAL acknowledged (each raises on
+            # failure or timeout).
+            await drone.info.get_version()
+            await drone.telemetry.set_rate_position(10.0)
             await drone.mission_raw.upload_mission(plan)
             return await drone.mission_raw.download_mission()
 
