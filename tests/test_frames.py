@@ -20,6 +20,7 @@ from companion.frames import (
     vec_ned_from_enu,
     wrap_pi,
 )
+from companion.law import FollowerStates
 from tests.law_strategies import vec3
 
 
@@ -118,3 +119,11 @@ def test_wrap_pi_range_and_equivalence(angle: float) -> None:
 def test_wrap_pi_edges() -> None:
     assert float(wrap_pi(-math.pi)) == pytest.approx(math.pi)
     assert float(wrap_pi(math.pi)) == pytest.approx(math.pi)
+
+
+def test_follower_states_from_ned() -> None:
+    """LOCAL_POSITION_NED (x north, y east, z down) becomes the law's ENU state."""
+    states = FollowerStates.from_ned([[10.0, 20.0, -100.0]], [[0.0, 18.0, -1.0]])
+    np.testing.assert_array_equal(states.pos_m, [[20.0, 10.0, 100.0]])
+    np.testing.assert_array_equal(states.vel_m_s, [[18.0, 0.0, 1.0]])
+    assert float(heading_enu_rad(states.vel_m_s)[0]) == pytest.approx(0.0)

@@ -11,6 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from companion.law import (
+    AvoidanceMethod,
     AvoidanceMode,
     FollowerStates,
     LeaderForce,
@@ -30,6 +31,7 @@ from companion.law.formation import (
 )
 from companion.law.obstacles import (
     avoid,
+    cylinder_clearance_m,
     ellipsoid_level,
     influence_field,
     rotational_tangents,
@@ -261,3 +263,66 @@ def test_outputs_finite_and_inside_the_envelope(swarm, target, obs, dt: float) -
         np.linalg.norm(out.accel_cmd_m_s2, axis=1) <= params.formation.accel_max_m_s2 * (1 + 1e-9)
     )
     assert set(out.modes.tolist()) <= {int(m) for m in AvoidanceMode}
+
+
+def test_fixed_wing_leader_flies_cruise_with_bounded_turns_and_avoids_inflated_tower() -> None:
+    """Fixed-wing leader (A.6): constant V_c, |ψ̇| ≤ V_c/R_l,min; with formation-level avoidance
+    it clears the tower by at least R* + d_s (FW-3(b) geometry), then reaches the goal area."""
+    base = fixed_wing_scale()
+    params = dataclasses.replace(
+        base, leader=dataclasses.replace(base.leader, avoid_obstacles=True)
+    )
+    r_star = equilibrium_radius_m(params.formation, 3)
+    tower = Obstacle(np.array([700.0, 0.0, 100.0]), 30.0, 100.0)
+    goal = np.array([1600.0, 0.0, 100.0])
+    memory = initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), 3, 1, params)
+    offsets = np.array([[0.0, 29.0, 0.0], [-25.0, -14.0, 0.0], [25.0, -14.0, 0.0]])
+    dt = 0.05
+    track, vel = [], []
+    for _ in range(round(100.0 / dt)):
+        followers = FollowerStates(
+            memory.leader.pos_m + offsets, np.tile(memory.leader.vel_m_s, (3, 1))
+        )
+        memory = control_cycle(memory, followers, goal, [tower], params, dt).memory
+        track.append(memory.leader.pos_m)
+        vel.append(memory.leader.vel_m_s)
+    track_arr, vel_arr = np.array(track), np.array(vel)
+    np.testing.assert_allclose(np.linalg.norm(vel_arr, axis=1), params.leader.speed_m_s, rtol=1e-12)
+    heading = np.unwrap(np.arctan2(vel_arr[:, 1], vel_arr[:, 0]))
+    max_rate = params.leader.speed_m_s / params.leader.turn_radius_min_m
+    assert np.abs(np.diff(heading)).max() / dt <= max_rate * (1 + 1e-9)
+    field = influence_field([tower], params.avoidance)
+    assert cylinder_clearance_m(track_arr, field).min() >= r_star + params.avoidance.safety_m
+    assert np.linalg.norm(track_arr[-1] - goal) < 100.0
+
+
+def test_general_apf_method_pushes_radially() -> None:
+    """GENERAL_APF adds the Khatib repulsion to F_n (no rotation, no modes)."""
+    base = paper_scale()
+    tower = Obstacle(np.array([6.0, 0.0, 0.0]), 3.0, 4.0)
+    pos = np.array([[0.0, 0.5, 0.0]])
+    vel = np.zeros((1, 3))
+    outs = {}
+    for method in (AvoidanceMethod.NONE, AvoidanceMethod.GENERAL_APF):
+        params = dataclasses.replace(
+            base, avoidance=dataclasses.replace(base.avoidance, method=method)
+        )
+        memory = initial_memory(np.array([-4.0, 0.0, 0.0]), np.zeros(3), 1, 1, params)
+        outs[method] = control_cycle(
+            memory, FollowerStates(pos, vel), np.zeros(3), [tower], params, 0.0
+        )
+    push = (
+        outs[AvoidanceMethod.GENERAL_APF].vel_cmd_m_s[0] - outs[AvoidanceMethod.NONE].vel_cmd_m_s[0]
+    )
+    away = pos[0] - tower.center_m
+    assert push @ away > 0.0
+    np.testing.assert_allclose(np.cross(push, away), 0.0, atol=1e-9 * np.linalg.norm(push))
+    assert np.all(outs[AvoidanceMethod.GENERAL_APF].modes == 0)
+
+
+def test_planarity_term_levels_the_formation() -> None:
+    params = FormationParams(k_plane=0.5)
+    pos = np.array([[4.0, 0.0, 3.0], [-4.0, 0.0, -3.0]])
+    with_plane, _ = formation_force(pos, np.zeros(3), params)
+    without, _ = formation_force(pos, np.zeros(3), dataclasses.replace(params, k_plane=0.0))
+    np.testing.assert_allclose(with_plane - without, [[0.0, 0.0, -1.5], [0.0, 0.0, 1.5]])
