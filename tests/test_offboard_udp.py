@@ -253,42 +253,41 @@ def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):
 
 
 def test_command_acks_nan_params_duplicates_and_unknown(command_link):
-    link = command_link
     # MAVSDK-style arm: NaN in every unused param; the aircraft is already armed in the air.
-    send_long(link, 400, 1.0)
-    ack = command_ack(link, 400)
+    send_long(command_link, 400, 1.0)
+    ack = command_ack(command_link, 400)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     assert (ack.target_system, ack.target_component) == (191, 191)
     # NaN in a used param.
-    send_long(link, 400, NAN)
-    assert command_ack(link, 400).result == mavlink.MAV_RESULT_DENIED
+    send_long(command_link, 400, NAN)
+    assert command_ack(command_link, 400).result == mavlink.MAV_RESULT_DENIED
     # A retry with confirmation incremented, and a byte-identical one: each gets its ACK.
     for confirmation in (0, 1, 1):
-        send_long(link, 176, 1.0, 4.0, 3.0, confirmation=confirmation)
-        assert command_ack(link, 176).result == mavlink.MAV_RESULT_ACCEPTED
-    custom_mode_is(link, AUTO_LOITER)
+        send_long(command_link, 176, 1.0, 4.0, 3.0, confirmation=confirmation)
+        assert command_ack(command_link, 176).result == mavlink.MAV_RESULT_ACCEPTED
+    custom_mode_is(command_link, AUTO_LOITER)
     # Unknown command.
-    send_long(link, 31_010, 1.0)
-    assert command_ack(link, 31_010).result == mavlink.MAV_RESULT_UNSUPPORTED
+    send_long(command_link, 31_010, 1.0)
+    assert command_ack(command_link, 31_010).result == mavlink.MAV_RESULT_UNSUPPORTED
 
 
 def test_request_message_sends_ack_then_the_message(command_link):
-    link = command_link
-    send_long(link, 512, float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
-    assert command_ack(link, 512).result == mavlink.MAV_RESULT_ACCEPTED
-    version = recv_until(link, ["AUTOPILOT_VERSION"], lambda m: True)
+    send_long(command_link, 512, float(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
+    assert command_ack(command_link, 512).result == mavlink.MAV_RESULT_ACCEPTED
+    version = recv_until(command_link, ["AUTOPILOT_VERSION"], lambda m: True)
     assert version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
-    send_long(link, 410)
-    assert command_ack(link, 410).result == mavlink.MAV_RESULT_ACCEPTED
-    recv_until(link, ["HOME_POSITION"], lambda m: True)
+    send_long(command_link, 410)
+    assert command_ack(command_link, 410).result == mavlink.MAV_RESULT_ACCEPTED
+    recv_until(command_link, ["HOME_POSITION"], lambda m: True)
 
 
 def test_commands_for_other_targets_are_not_answered(command_link):
-    link = command_link
-    # Ordered on the loopback link: if the first were answered, its ACK would come first.
-    send_long(link, 31_011, target=(SYSID + 7, 1))
-    send_long(link, 31_012, target=(SYSID, 1))
+    # Ordered on the loopback command_link: if the first were answered, its ACK would come first.
+    send_long(command_link, 31_011, target=(SYSID + 7, 1))
+    send_long(command_link, 31_012, target=(SYSID, 1))
     seen = []
-    recv_until(link, ["COMMAND_ACK"], lambda m: seen.append(m.command) or m.command == 31_012)
+    recv_until(
+        command_link, ["COMMAND_ACK"], lambda m: seen.append(m.command) or m.command == 31_012
+    )
     assert 31_011 not in seen
