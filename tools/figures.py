@@ -407,19 +407,23 @@ def figure_fw3(out: Path) -> Path:
         sc = fw.fw3(formation_level)
         rec = fly_scenario(sc)
         ax = axes[0, col]
-        plotting.draw_obstacles_plan(ax, rec)
-        plotting.draw_plan(ax, rec)
-        ax.set_xlim(300.0, 1200.0)
+        x = rec.leader_pos_m[:, 0]
+        near = rec.window(
+            float(rec.time_s[np.argmax(x > 300.0)]), float(rec.time_s[np.argmax(x > 1200.0)])
+        )
+        plotting.draw_obstacles_plan(ax, near)
+        plotting.draw_plan(ax, near)
         title = (
             "leader flies through, followers avoid"
             if col == 0
             else "leader avoids R*-inflated tower"
         )
-        ax.set_title(f"({'ab'[col]}) {title} (dashed: influence region)", fontsize=10)
+        ax.set_title(f"({'ab'[col]}) {title} (dashed: followers' influence region)", fontsize=10)
         ax.legend(fontsize=8, loc="lower right")
         ax = axes[1, col]
         plotting.draw_distances(ax, rec)
         ax.axhline(fw.SAFETY_MARGIN_M, color="red", ls="--", lw=0.8, label="required clearance")
+        ax.set_ylim(0.0, 250.0)
         ax.set_title(f"({'ab'[col]}) pair distances and clearance to the tower", fontsize=10)
         ax.legend(fontsize=7, ncol=2)
         _fw_report(sc.name, rec, sc)

@@ -1,0 +1,131 @@
+"""Benchmark of the in-process simulation: FW-3 (3 followers), physics 250 Hz, control 50 Hz.
+
+Usage::
+
+    python -m tools.bench_sim [--repeat 3] [--scenario fw3a|fw3b|fw1] [--top 15]
+
+Pins itself to one CPU, flies the scenario ``--repeat`` times without a profiler (median
+wall time → × real time), then once under cProfile and reports where the time goes: the share
+of the emulator's physics (``fake_autopilot.dynamics.step``), its collision judging
+(``fake_autopilot.world.judge``), the law (``companion.law.cycle.control_cycle``) and the rest
+(recording, frame conversion), plus the top entries by own time. A benchmark, not a test:
+nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import os
+import platform
+import pstats
+import statistics
+import time
+from collections.abc import Sequence
+
+from tools import fw_scenarios as fw
+from tools.sim import SimConfig, fly_scenario
+
+SCENARIOS = {
+    "fw3a": lambda: fw.fw3(False),
+    "fw3b": lambda: fw.fw3(True),
+    "fw1": fw.fw1,
+}
+COMPONENTS = {
+    "physics (dynamics.step)": ("fake_autopilot/dynamics.py", "step"),
+    "collision judging (world.judge)": ("fake_autopilot/world.py", "judge"),
+    "law (cycle.control_cycle)": ("companion/law/cycle.py", "control_cycle"),
+}
+
+
+def _pin_to_one_cpu() -> str:
+    """Run on a single CPU (the first allowed one) where the platform supports it."""
+    if not hasattr(os, "sched_setaffinity"):
+        return "not pinned (no sched_setaffinity)"
+    cpu = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpu})
+    return f"pinned to CPU {cpu}"
+
+
+def _cumulative_s(stats: pstats.Stats, file_suffix: str, name: str) -> float:
+    """Cumulative time of the function ``name`` defined in a file ending with ``file_suffix``."""
+    total = 0.0
+    for (filename, _line, func), row in stats.stats.items():  # type: ignore[attr-defined]
+        if func == name and filename.replace(os.sep, "/").endswith(file_suffix):
+            total += row[3]
+    return total
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark and print a Markdown report."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="fw3a")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--top", type=int, default=15)
+    parser.add_argument("--physics-rate-hz", type=float, default=250.0)
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error("--repeat must be ≥ 1")
+    pinned = _pin_to_one_cpu()
+    scenario = SCENARIOS[args.scenario]()
+    config = SimConfig(physics_rate_hz=args.physics_rate_hz)
+
+    walls = []
+    sim_s = 0.0
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        rec = fly_scenario(scenario, config=config)
+        walls.append(time.perf_counter() - t0)
+        sim_s = float(rec.time_s[-1])
+    wall = statistics.median(walls)
+    cycles = round(sim_s * config.control_rate_hz)
+
+    profiler = cProfile.Profile()
+    profiler.enable()
+    fly_scenario(scenario, config=config)
+    profiler.disable()
+    stats = pstats.Stats(profiler)
+    total = stats.total_tt  # type: ignore[attr-defined]
+
+    print(f"# In-process simulation benchmark: {scenario.name}")
+    print()
+    print(
+        f"Python {platform.python_version()}, {platform.machine()}, {pinned}; "
+        f"{scenario.n_followers} followers, physics {config.physics_rate_hz:g} Hz, "
+        f"control {config.control_rate_hz:g} Hz, {sim_s:.1f} s simulated ({cycles} cycles)."
+    )
+    print()
+    print("| quantity | value |")
+    print("|---|---|")
+    print(f"| wall time, median of {args.repeat} | {wall:.2f} s |")
+    print(f"| × real time | {sim_s / wall:.1f} |")
+    print(f"| per control cycle | {1e6 * wall / cycles:.0f} µs |")
+    print()
+    print(
+        "Where the time goes (cProfile, cumulative; the profiler itself inflates call-heavy code):"
+    )
+    print()
+    print("| component | share |")
+    print("|---|---|")
+    accounted = 0.0
+    for label, (suffix, name) in COMPONENTS.items():
+        part = _cumulative_s(stats, suffix, name)
+        accounted += part
+        print(f"| {label} | {100.0 * part / total:.0f} % |")
+    print(f"| rest (recording, frames, loop) | {100.0 * (total - accounted) / total:.0f} % |")
+    print()
+    print(f"Top {args.top} by own time:")
+    print()
+    buffer = io.StringIO()
+    pstats.Stats(profiler, stream=buffer).sort_stats("tottime").print_stats(args.top)
+    lines = [ln for ln in buffer.getvalue().splitlines() if ln.strip()]
+    start = next(i for i, ln in enumerate(lines) if ln.lstrip().startswith("ncalls"))
+    print("```")
+    print("\n".join(lines[start : start + args.top + 1]))
+    print("```")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
