@@ -35,9 +35,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from fake_autopilot.airframe import Airframe
 from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, RealtimeClock
 from fake_autopilot.codec import Codec, mavlink
-from fake_autopilot.dynamics import PlaneState, derivatives, step, velocity_ned_m_s
+from fake_autopilot.dynamics import (
+    AttitudeCommand,
+    AttitudeCommands,
+    PlaneState,
+    PlaneStates,
+    derivatives,
+    step,
+    step_batch,
+    velocity_ned_m_s,
+)
 from fake_autopilot.link import Address, Link, bind_link, is_loopback
 from fake_autopilot.param_table import ParamStore
 from fake_autopilot.scenario import Scenario
@@ -301,6 +311,65 @@ class Summary:
         }
 
 
+# --------------------------------------------------------------------------- true states
+#: From this many aircraft on, physics runs as one numpy batch (when they share an airframe);
+#: below it the scalar path is faster (docs/benchmarks.md, "Physics").
+BATCH_MIN_AIRCRAFT = 10
+
+
+class Fleet:
+    """The true states of every aircraft and the commands they fly, stepped together.
+
+    States live either as one :class:`PlaneState` per aircraft (scalar path) or, from
+    ``BATCH_MIN_AIRCRAFT`` aircraft sharing one airframe on, as :class:`PlaneStates` arrays
+    stepped by :func:`step_batch`; the per-aircraft view is then unpacked only when something
+    reads it in that step.
+    """
+
+    def __init__(self, states: list[PlaneState], commands: list[AttitudeCommand]) -> None:
+        self._states = list(states)
+        self._commands = list(commands)
+        self._arrays: PlaneStates | None = None
+        self._command_arrays: AttitudeCommands | None = None
+        self._unpacked = True
+
+    def state(self, index: int) -> PlaneState:
+        """Current true state of aircraft ``index``."""
+        if not self._unpacked:
+            assert self._arrays is not None
+            self._states = self._arrays.to_states()
+            self._unpacked = True
+        return self._states[index]
+
+    def set_command(self, index: int, command: AttitudeCommand) -> None:
+        """The command aircraft ``index`` flies from the next step on."""
+        if command != self._commands[index]:
+            self._commands[index] = command
+            self._command_arrays = None
+
+    def step(self, airframes: list[Airframe], shared: Airframe | None, dt_s: float) -> None:
+        """Advance every aircraft one physics step (``shared``: the common airframe, if any)."""
+        if shared is not None and len(self._commands) >= BATCH_MIN_AIRCRAFT:
+            if self._unpacked or self._arrays is None:
+                self._arrays = PlaneStates.from_states(self._states)
+            if self._command_arrays is None:
+                self._command_arrays = AttitudeCommands.from_commands(self._commands)
+            self._arrays = step_batch(self._arrays, self._command_arrays, shared, dt_s)
+            self._unpacked = False
+            return
+        states = [self.state(i) for i in range(len(self._commands))]
+        self._states = [
+            step(s, c, a, dt_s) for s, c, a in zip(states, self._commands, airframes, strict=True)
+        ]
+        self._arrays = None
+
+    def positions_ned_m(self) -> Any:
+        """(N, 3) positions, from whichever form is current."""
+        if not self._unpacked and self._arrays is not None:
+            return self._arrays.positions_ned_m()
+        return [(s.north_m, s.east_m, s.down_m) for s in self._states]
+
+
 # --------------------------------------------------------------------------- one aircraft
 Handler = Callable[[mavlink.MAVLink_message, tuple[int, int], float], list[Any]]
 
@@ -330,7 +399,7 @@ class Aircraft:
         self.emulator = emulator
         self.index = index
         self.sysid = index + 1
-        self.state = initial_state
+        self.initial_state = initial_state
         self.vehicle = vehicle
         self.bank = ParamBank(
             ParamStore.from_airframe(emulator.base_airframe, self.sysid), emulator.base_airframe
@@ -339,6 +408,9 @@ class Aircraft:
         vehicle.configure(vehicle_config(self.bank, vehicle.config))
         self.home = emulator.world.home
         self.last_command = vehicle.command(initial_state, self.airframe, 0.0)
+        #: Something (a message, a parameter) may have changed what the vehicle flies: run its
+        #: logic at the next physics step instead of waiting for the control-period boundary.
+        self.dirty = True
         self.heartbeat = HeartbeatService()
         self.timesync = TimesyncService()
         self.mission = MissionService(self.sysid, COMPID)
@@ -355,6 +427,11 @@ class Aircraft:
         self._pending_airframe = False
         self._sample_key: tuple[int, float] | None = None
         self._sample: VehicleSample | None = None
+
+    @property
+    def state(self) -> PlaneState:
+        """The aircraft's true state now."""
+        return self.emulator.fleet.state(self.index)
 
     # -- wiring -----------------------------------------------------------------------------
     def add_link(
@@ -394,6 +471,7 @@ class Aircraft:
         """Route one datagram's messages to the services; answer on the same link."""
         t_sim, wall = self.emulator.t_sim_s, self.emulator.wall_s()
         self._sample_key = None  # what a message changes shows in the next sample
+        self.dirty = True
         replies: list[mavlink.MAVLink_message] = []
         for msg in messages:
             msg_id = msg.get_msgId()
@@ -524,6 +602,7 @@ class Aircraft:
             self._pending_airframe = False
             self.airframe = self.bank.airframe
             self.vehicle.configure(vehicle_config(self.bank, self.vehicle.config))
+            self.emulator.airframes_changed()
 
     def on_vehicle_events(self, events: list[VehicleEvent], t: float) -> None:
         """Announce what the vehicle reported this step (STATUSTEXT, events, mission)."""
@@ -698,6 +777,8 @@ class Emulator:
             else None
         )
         self.aircraft: list[Aircraft] = []
+        self.fleet = Fleet([], [])
+        self._shared_airframe: Airframe | None = None
         self.collisions = 0
         self._ongoing: frozenset[Any] = frozenset()
         self._stop: asyncio.Event | None = None
@@ -720,9 +801,9 @@ class Emulator:
             mavlink.MAVLINK_MSG_ID_ATTITUDE: period_hz,
         }
         described = []
-        for i in range(cfg.n_aircraft):
-            ac = self._build_aircraft(i)
-            self.aircraft.append(ac)
+        self.aircraft = [self._build_aircraft(i) for i in range(cfg.n_aircraft)]
+        self._build_fleet()
+        for i, ac in enumerate(self.aircraft):
             for kind, local, remote, profile, overrides in (
                 ("gcs", ports.gcs_local(i), ports.gcs_remote(), "normal", {}),
                 ("api", ports.api_local(i), ports.api_remote(i), "onboard", onboard_overrides),
@@ -769,6 +850,12 @@ class Emulator:
         spec = self.scenario.aircraft[i]
         return Aircraft(self, i, spec.state, Vehicle.initial(spec.mode))
 
+    def _build_fleet(self) -> None:
+        self.fleet = Fleet(
+            [ac.initial_state for ac in self.aircraft], [ac.last_command for ac in self.aircraft]
+        )
+        self.airframes_changed()
+
     # -- clock hooks ------------------------------------------------------------------------
     def on_setpoint(self, index: int, time_boot_ms: int) -> None:
         """A valid setpoint of aircraft ``index`` arrived (lockstep: maybe open the gate)."""
@@ -807,15 +894,30 @@ class Emulator:
         return self._stop is not None and self._stop.is_set()
 
     # -- physics ----------------------------------------------------------------------------
+    def airframes_changed(self) -> None:
+        """Recompute whether every aircraft flies the same airframe (the batch path needs it)."""
+        first = self.aircraft[0].airframe
+        self._shared_airframe = first if all(ac.airframe == first for ac in self.aircraft) else None
+
     def physics_step(self, stream_api: bool) -> None:
-        """One fixed step for every aircraft, then world truth and sim-time streams."""
+        """One fixed step for every aircraft, then world truth and sim-time streams.
+
+        The vehicle logic (failsafe timers, mission progress, the command it flies) runs at
+        each control-period boundary, like an autopilot's navigation loop, and at once after
+        anything reached the aircraft; the physics integrates the held command every step.
+        """
         dt = self.config.clock.physics_dt_s
         t = self.t_sim_s
+        boundary = self.steps % self.config.clock.steps_per_period == 0
         for ac in self.aircraft:
             ac.swap_airframe_if_changed()
-            ac.on_vehicle_events(ac.vehicle.tick(ac.state, t), t)
-            ac.last_command = ac.vehicle.command(ac.state, ac.airframe, t)
-            ac.state = step(ac.state, ac.last_command, ac.airframe, dt)
+            if boundary or ac.dirty:
+                ac.dirty = False
+                state = ac.state
+                ac.on_vehicle_events(ac.vehicle.tick(state, t), t)
+                ac.last_command = ac.vehicle.command(state, ac.airframe, t)
+                self.fleet.set_command(ac.index, ac.last_command)
+        self.fleet.step([ac.airframe for ac in self.aircraft], self._shared_airframe, dt)
         self.steps += 1
         self.t_sim_s = t = self.steps * dt
         self._judge_world(t)
@@ -832,8 +934,7 @@ class Emulator:
             self.stop()
 
     def _judge_world(self, t: float) -> None:
-        positions = [(a.state.north_m, a.state.east_m, a.state.down_m) for a in self.aircraft]
-        judgement = judge(positions, self.world, t, self._ongoing)
+        judgement = judge(self.fleet.positions_ned_m(), self.world, t, self._ongoing)
         self._ongoing = judgement.ongoing
         for ev in judgement.events:
             self.collisions += 1
