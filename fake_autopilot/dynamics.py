@@ -369,8 +369,11 @@ def _check_dt(dt_s: float) -> None:
         raise ValueError(f"dt_s must be a finite number > 0, got {dt_s!r}")
 
 
-def _as_tuple(state: PlaneState | PlaneStates) -> tuple[Any, ...]:
-    return tuple(getattr(state, name) for name in _FLOAT_STATE_FIELDS)
+def _as_tuple(s: PlaneState | PlaneStates) -> tuple[Any, ...]:
+    return (
+        s.north_m, s.east_m, s.down_m, s.airspeed_m_s, s.gamma_rad, s.heading_rad, s.roll_rad,
+        s.pitch_rad,
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- public API
