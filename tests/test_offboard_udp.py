@@ -6,7 +6,8 @@ companion computer would, with the companion's ids 191/191. It checks, on the wi
 - the offboard gate (PROTOCOL.md §2.3, C14): DO_SET_MODE(OFFBOARD) is TEMPORARILY_REJECTED with a
   STATUSTEXT without a setpoint stream, and ACCEPTED after > 1 s of a 20 Hz stream;
 - the loss failsafe (C15): when the stream stops, HEARTBEAT leaves OFFBOARD for AUTO.LOITER, and
-  not before COM_OF_LOSS_T of simulated time;
+  not before COM_OF_LOSS_T of simulated time; with COM_OF_LOSS_T and COM_OBL_RC_ACT set over
+  PARAM_SET, later and to AUTO.RTL;
 - setpoint checks (C16): a burst of NaN setpoints is rejected with a STATUSTEXT while the aircraft
   keeps flying the last good setpoint;
 - command handling (C7, C9, C10): ACK addressing, duplicates re-ACKed, NaN in unused params
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -34,6 +36,7 @@ NAN = math.nan
 SYSID = 1
 OFFBOARD = 0x00060000
 AUTO_LOITER = 0x03040000
+AUTO_RTL = 0x05040000
 COM_OF_LOSS_T_S = 1.0  # PX4 default, the emulator's parameter default
 TIMEOUT_S = 20.0  # generous: the machine is shared
 
@@ -172,31 +175,29 @@ def test_offboard_refused_without_a_stream(link):
     assert "not available" in text.text
 
 
-def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(emu, link):
-    stream = SetpointStream(link, math.radians(15.0), 0.6).start()
-    try:
-        # Try until the gate opens: > 2 Hz for >= 1 s of simulated time.
-        first_attitude = recv_until(link, ["ATTITUDE"], lambda m: True)
-        t_open_ms = None
-        while t_open_ms is None:
-            send_long(link, 176, 1.0, 6.0, 0.0)
-            ack = command_ack(link, 176)
-            att = recv_until(link, ["ATTITUDE"], lambda m: True)
-            if ack.result == mavlink.MAV_RESULT_ACCEPTED:
-                t_open_ms = att.time_boot_ms
-            else:
-                assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        # The gate needs a second of stream: it cannot have opened earlier than that.
-        assert t_open_ms - first_attitude.time_boot_ms >= 900
-        custom_mode_is(link, OFFBOARD)
-        roll = recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - 15.0) < 1.0)
-        assert roll is not None
-    finally:
-        stream.stop()
-    t_stop_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
-    # Watch HEARTBEAT, STATUSTEXT and ATTITUDE together: the failsafe text and the new mode come
-    # close together and neither may be skipped while waiting for the other.
-    seen: dict[str, Any] = {}
+def enter_offboard(link: Any) -> tuple[int, int]:
+    """Ask for OFFBOARD until the gate opens; (first, accepted) ATTITUDE stamps in ms.
+
+    A setpoint stream must already be running. Every refusal must be TEMPORARILY_REJECTED.
+    """
+    first_ms = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+    while True:
+        send_long(link, 176, 1.0, 6.0, 0.0)
+        ack = command_ack(link, 176)
+        att = recv_until(link, ["ATTITUDE"], lambda m: True)
+        if ack.result == mavlink.MAV_RESULT_ACCEPTED:
+            return first_ms, att.time_boot_ms
+        assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def watch_failsafe(link: Any) -> dict[str, Any]:
+    """After the stream stopped: the failsafe STATUSTEXT, the new mode and when it came.
+
+    HEARTBEAT, STATUSTEXT and ATTITUDE are read together: the failsafe text and the new mode
+    come close together and neither may be skipped while waiting for the other. ``t_stop_ms``
+    and ``t_left_ms`` are ATTITUDE stamps (simulated time) at the start and at the mode change.
+    """
+    seen: dict[str, Any] = {"t_stop_ms": recv_until(link, ["ATTITUDE"], bool).time_boot_ms}
 
     def failsafe_seen(m: Any) -> bool:
         kind = m.get_type()
@@ -205,35 +206,85 @@ def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(emu, link):
         elif kind == "STATUSTEXT" and "signal lost" in m.text:
             seen["text"] = m
         elif kind == "HEARTBEAT" and m.custom_mode != OFFBOARD and "mode" not in seen:
-            seen["mode"], seen["t_left_ms"] = m.custom_mode, seen.get("t_ms", t_stop_ms)
+            seen["mode"], seen["t_left_ms"] = m.custom_mode, seen.get("t_ms", seen["t_stop_ms"])
         return "text" in seen and "mode" in seen
 
     recv_until(link, ["HEARTBEAT", "STATUSTEXT", "ATTITUDE"], failsafe_seen)
-    assert seen["mode"] == AUTO_LOITER
-    # Not before the loss timeout in simulated time (less 0.1 s of telemetry stamp granularity).
-    assert seen["t_left_ms"] - t_stop_ms >= COM_OF_LOSS_T_S * 1000 - 100
-    assert seen["text"].severity <= mavlink.MAV_SEVERITY_WARNING
-    assert "Hold" in seen["text"].text
+    return seen
 
-    # The emulator's event log agrees, in simulated time.
+
+def failsafe_events(emu: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The emulator's last two mode events (into OFFBOARD, out by failsafe), once logged."""
+
     def mode_events() -> list[dict[str, Any]]:
         return [e for e in emu.events() if e["event"] == "mode"]
 
     modes = wait_for(lambda: (m := mode_events()) and m[-1]["reason"] == "failsafe" and m)
     entered, left = modes[-2:]
+    return entered, left
+
+
+def set_param(link: Any, name: str, value: float, param_type: int) -> None:
+    """PARAM_SET and wait for the echo holding the new value (PX4 bytewise INT32)."""
+    wire = value
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    link.mav.param_set_send(SYSID, 1, name.encode(), wire, param_type)
+    recv_until(
+        link,
+        ["PARAM_VALUE"],
+        lambda m: (
+            m.param_id == name and struct.pack("<f", m.param_value) == struct.pack("<f", wire)
+        ),
+    )
+
+
+def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(emu, link):
+    stream = SetpointStream(link, math.radians(15.0), 0.6).start()
+    try:
+        first_ms, open_ms = enter_offboard(link)
+        # The gate needs a second of stream: it cannot have opened earlier than that.
+        assert open_ms - first_ms >= 900
+        custom_mode_is(link, OFFBOARD)
+        recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - 15.0) < 1.0)
+    finally:
+        stream.stop()
+    seen = watch_failsafe(link)
+    assert seen["mode"] == AUTO_LOITER
+    # Not before the loss timeout in simulated time (less 0.1 s of telemetry stamp granularity).
+    assert seen["t_left_ms"] - seen["t_stop_ms"] >= COM_OF_LOSS_T_S * 1000 - 100
+    assert seen["text"].severity <= mavlink.MAV_SEVERITY_WARNING
+    assert "Hold" in seen["text"].text
+    # The emulator's event log agrees, in simulated time.
+    entered, left = failsafe_events(emu)
     assert (entered["new"], left["old"], left["new"]) == ("OFFBOARD", "OFFBOARD", "AUTO_LOITER")
-    assert left["reason"] == "failsafe"
     assert left["t_sim_s"] - entered["t_sim_s"] > COM_OF_LOSS_T_S
+
+
+def test_loss_timeout_and_action_follow_the_parameters(emu, link):
+    loss_s = 2.0
+    set_param(link, "COM_OF_LOSS_T", loss_s, mavlink.MAV_PARAM_TYPE_REAL32)
+    set_param(link, "COM_OBL_RC_ACT", 3, mavlink.MAV_PARAM_TYPE_INT32)  # 3 = Return
+    stream = SetpointStream(link, math.radians(-10.0), 0.6).start()
+    try:
+        enter_offboard(link)
+        custom_mode_is(link, OFFBOARD)
+    finally:
+        stream.stop()
+    seen = watch_failsafe(link)
+    assert seen["mode"] == AUTO_RTL
+    assert seen["t_left_ms"] - seen["t_stop_ms"] >= loss_s * 1000 - 100
+    assert "Return" in seen["text"].text
+    entered, left = failsafe_events(emu)
+    assert (left["old"], left["new"]) == ("OFFBOARD", "AUTO_RTL")
+    assert left["t_sim_s"] - entered["t_sim_s"] > loss_s
 
 
 def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):
     roll_deg = 20.0
     stream = SetpointStream(link, math.radians(roll_deg), 0.6).start()
     try:
-        while True:
-            send_long(link, 176, 1.0, 6.0, 0.0)
-            if command_ack(link, 176).result == mavlink.MAV_RESULT_ACCEPTED:
-                break
+        enter_offboard(link)
         recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - roll_deg) < 0.5)
         stream.bad_burst(6)  # 0.3 s of NaN quaternions, well inside COM_OF_LOSS_T
         text = recv_until(link, ["STATUSTEXT"], lambda m: "rejected" in m.text)
