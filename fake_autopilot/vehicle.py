@@ -374,7 +374,39 @@ class _Stream:
 
 @dataclass(slots=True)
 class Vehicle:
-    """One aircraft's autopilot state; build it with :meth:`Vehicle.initial`."""
+    """One aircraft's autopilot state; build it with :meth:`Vehicle.initial`.
+
+    Attributes (read them; change them only through the methods)
+    ----------
+    mode : FlightMode
+        Current flight mode.
+    armed : bool
+        Motor armed (HEARTBEAT SAFETY_ARMED).
+    config : VehicleConfig
+        Current vehicle parameters.
+    persona : Persona
+        Wire encoding of modes (PX4 by default).
+    home_ned_m : tuple[float, float, float]
+        Home in local NED (the origin unless DO_SET_HOME moved it).
+    in_air : bool
+        False once the aircraft has crashed (from the state given to :meth:`tick`).
+    in_failsafe : bool
+        True after the offboard-loss failsafe until the next mode change.
+    mission : tuple[MissionWaypoint, ...]
+        The mission being flown in AUTO.MISSION.
+    mission_index : int
+        Index into ``mission`` of the current item.
+    mission_finished : bool
+        The last item was reached (the aircraft circles it).
+    airspeed_target_m_s : float | None
+        Airspeed the auto modes hold (None: the airframe's cruise).
+    last_setpoint, last_setpoint_s : AttitudeCommand | None, float | None
+        Last valid attitude setpoint and its simulated receive time.
+    setpoints_accepted : int
+        Number of valid setpoints.
+    rejected_setpoints : dict[str, int]
+        Rejected setpoints by reason.
+    """
 
     mode: FlightMode
     armed: bool
