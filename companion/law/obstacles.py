@@ -48,7 +48,7 @@ that is *worse* aligned with the velocity (PAPER_NOTES A.2, Eq. 37–38); it is 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -84,7 +84,6 @@ RHO_SAFE_MAX = 0.8
 _BRAKE_ROOM_MIN_M = 0.05
 
 _MODE_ORDER = (AvoidanceMode.CW, AvoidanceMode.CCW, AvoidanceMode.UP, AvoidanceMode.DOWN)
-_Z = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -289,9 +288,17 @@ def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
     return outside + inside
 
 
-def _unit(vec: FloatArray, fallback: FloatArray) -> FloatArray:
+def _unit(vec: FloatArray, fallback: Callable[[], FloatArray]) -> FloatArray:
+    """Rows of ``vec`` normalised; rows shorter than 1e-12 take ``fallback()`` (made lazily)."""
     norm = np.sqrt((vec * vec).sum(axis=-1))[..., None]
-    return np.where(norm > 1e-12, vec / np.maximum(norm, 1e-300), fallback)
+    long_enough = norm > 1e-12
+    if long_enough.all():
+        return vec / norm
+    return np.where(long_enough, vec / np.maximum(norm, 1e-300), fallback())
+
+
+def _constant_rows(row: tuple[float, float, float], like: FloatArray) -> Callable[[], FloatArray]:
+    return lambda: np.broadcast_to(np.array(row), like.shape)
 
 
 def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatArray:
@@ -309,14 +316,26 @@ def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatAr
     ndarray, [N, 4, 3]
         Unit tangents in the order of :class:`AvoidanceMode` CW, CCW, UP, DOWN; all are ⊥ g.
     """
-    x_hat = np.broadcast_to(np.array([1.0, 0.0, 0.0]), outward.shape)
-    t_cw = np.cross(-_Z, outward)
-    # On the axis of the ellipsoid g is vertical; circle about it in a fixed sense (+x ⊥ g).
-    t_cw = _unit(t_cw, np.cross(np.cross(outward, x_hat), outward))
-    t_cw = _unit(t_cw, x_hat)
-    e_perp = np.cross(_Z, heading_dir)
-    t_up = _unit(np.cross(e_perp, outward), _Z)
-    return np.stack((t_cw, -t_cw, t_up, -t_up), axis=1)
+    g_x, g_y, g_z = outward[:, 0], outward[:, 1], outward[:, 2]
+    # −ẑ × g = (g_y, −g_x, 0). On the ellipsoid's axis g is vertical and the horizontal
+    # rotation has no direction: take +x there (any fixed choice ⊥ g).
+    t_cw = np.zeros_like(outward)
+    t_cw[:, 0] = g_y
+    t_cw[:, 1] = -g_x
+    t_cw = _unit(t_cw, _constant_rows((1.0, 0.0, 0.0), outward))
+    # ê⊥ = ẑ × ê_h = (−h_y, h_x, 0);  t_up = ê⊥ × g.
+    p_x, p_y = -heading_dir[:, 1], heading_dir[:, 0]
+    t_up = np.empty_like(outward)
+    t_up[:, 0] = p_y * g_z
+    t_up[:, 1] = -p_x * g_z
+    t_up[:, 2] = p_x * g_y - p_y * g_x
+    t_up = _unit(t_up, _constant_rows((0.0, 0.0, 1.0), outward))
+    tangents = np.empty((outward.shape[0], 4, 3))
+    tangents[:, 0] = t_cw
+    tangents[:, 1] = -t_cw
+    tangents[:, 2] = t_up
+    tangents[:, 3] = -t_up
+    return tangents
 
 
 def choose_modes(
@@ -410,7 +429,7 @@ def blend_direction(v_nominal: FloatArray, tangent: FloatArray, weight: FloatArr
     """
     speed = np.sqrt((v_nominal * v_nominal).sum(axis=1))
     v_hat = v_nominal / np.maximum(speed, 1e-300)[:, None]
-    mixed = _unit(v_hat + weight[:, None] * tangent, tangent)
+    mixed = _unit(v_hat + weight[:, None] * tangent, lambda: tangent)
     return speed[:, None] * mixed
 
 
@@ -455,6 +474,8 @@ class AvoidanceResult:
         Outward unit normal n̂ of the level set through each aircraft.
     clearance_m : ndarray, [N, M]
         Signed distance to each solid cylinder.
+    rho_safe : ndarray, [M]
+        Ellipsoid level of each safety rim (from the field).
     """
 
     vel_cmd_m_s: FloatArray
@@ -465,6 +486,7 @@ class AvoidanceResult:
     rho: FloatArray
     normal: FloatArray
     clearance_m: FloatArray
+    rho_safe: FloatArray
 
 
 def avoid(
@@ -506,6 +528,7 @@ def avoid(
             np.zeros((n, 0)),
             np.zeros((n, 0, 3)),
             np.zeros((n, 0)),
+            np.zeros(0),
         )
     rho, grad = ellipsoid_level(pos_m, field)
     rho_min = rho.min(axis=1)
@@ -524,6 +547,7 @@ def avoid(
             rho,
             n_hat,
             np.full(rho.shape, np.inf),
+            field.rho_safe,
         )
     clearance = cylinder_clearance_m(pos_m, field)
     inside_obstacle = (clearance < 0.0).any(axis=1)
@@ -533,15 +557,15 @@ def avoid(
     outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
     nearest = np.argmin(rho, axis=1)
     fallback_out = grad[np.arange(n), nearest]
-    outward = _unit(outward, _unit(fallback_out, np.broadcast_to(_Z, fallback_out.shape)))
-    vel_dir = _unit(vel_m_s, _unit(v_nominal, -outward))
+    outward = _unit(
+        outward, lambda: _unit(fallback_out, _constant_rows((0.0, 0.0, 1.0), fallback_out))
+    )
+    vel_dir = _unit(vel_m_s, lambda: _unit(v_nominal, lambda: -outward))
     heading = vel_dir.copy()
     heading[:, 2] = 0.0
     toward = -outward.copy()
     toward[:, 2] = 0.0
-    heading = _unit(
-        heading, _unit(toward, np.broadcast_to(np.array([1.0, 0.0, 0.0]), heading.shape))
-    )
+    heading = _unit(heading, lambda: _unit(toward, _constant_rows((1.0, 0.0, 0.0), toward)))
     tangents = rotational_tangents(outward, heading)
     entering = in_region & (modes == int(AvoidanceMode.NONE))
     if entering.any():
@@ -556,7 +580,7 @@ def avoid(
     for j in range(field.count):
         vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
     return AvoidanceResult(
-        vel_cmd, modes, rho_min, in_region, inside_obstacle, rho, n_hat, clearance
+        vel_cmd, modes, rho_min, in_region, inside_obstacle, rho, n_hat, clearance, field.rho_safe
     )
 
 
@@ -572,10 +596,16 @@ def normal_braking(
     The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
     aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
     still carries its inward speed v_n < 0 into the region. Inside a region the normal
-    acceleration is therefore raised to at least v_n² / (2 s), s = clearance − d_s, the
-    constant deceleration that stops it on the safety shell (an addition to the paper, which
-    models first-order kinematics). |μ| stays within ``accel_max_m_s2``; the braking
-    component of the closest obstacle keeps priority over the rest of μ.
+    acceleration is therefore kept at or above
+
+        a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ),   s = clearance − d_s,
+
+    i.e. (inside the safety level) the constant deceleration v_n²/(2 s) that stops an inward
+    motion on the safety shell, and the inward acceleration an outward motion may still take.
+    The bound is continuous in the state: it tends to −∞ at the region's boundary and at
+    v_n = 0 it only forbids accelerating inward. This is an addition to the paper, which
+    models first-order kinematics. |μ| stays within ``accel_max_m_s2``; the normal component
+    of the closest obstacle keeps priority over the rest of μ.
 
     Parameters
     ----------
@@ -603,7 +633,14 @@ def normal_braking(
         normal = avoidance.normal[:, j]
         v_n = (vel_m_s * normal).sum(axis=1)
         room = np.maximum(avoidance.clearance_m[:, j] - params.safety_m, _BRAKE_ROOM_MIN_M)
-        need = np.where((avoidance.rho[:, j] < 1.0) & (v_n < 0.0), v_n**2 / (2.0 * room), -np.inf)
+        rho = avoidance.rho[:, j]
+        inside = rho < 1.0
+        relax = (
+            accel_max_m_s2
+            * np.maximum(rho - avoidance.rho_safe[j], 0.0)
+            / np.where(inside, 1.0 - rho, 1.0)
+        )
+        need = np.where(inside, -v_n * np.abs(v_n) / (2.0 * room) - relax, -np.inf)
         a_n = (mu * normal).sum(axis=1)
         lift = need > a_n
         mu = mu + np.where(lift, need - a_n, 0.0)[:, None] * normal
