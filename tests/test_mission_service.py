@@ -600,11 +600,22 @@ def test_clear_all_from_another_peer_during_an_upload_is_denied() -> None:
     assert s.svc.uploading
 
 
-def test_repeated_count_re_requests_the_expected_item() -> None:
+def test_repeated_count_asks_again_for_the_first_item() -> None:
     s = Scripted()
-    s.send(count(3))
-    s.send(item_int(item(0)))
-    assert one(s.send(count(3)), "MISSION_REQUEST_INT").seq == 1
+    assert one(s.send(count(3)), "MISSION_REQUEST_INT").seq == 0
+    assert one(s.send(count(3)), "MISSION_REQUEST_INT").seq == 0  # our request was lost
+    assert s.svc.take_events() == []
+
+
+def test_count_in_mid_transfer_restarts_the_upload() -> None:
+    s = Scripted()
+    s.send(count(2))
+    s.send(item_int(item(0, z=10.0)))
+    assert one(s.send(count(2)), "MISSION_REQUEST_INT").seq == 0
+    assert isinstance(s.svc.take_events()[0], TransferAborted)
+    s.send(item_int(item(0, z=20.0)))
+    assert one(s.send(item_int(item(1, z=21.0))), "MISSION_ACK").type == 0
+    assert [it.z for it in s.svc.mission_items] == [20.0, 21.0]  # no item of the first attempt
 
 
 def test_repeated_last_item_after_completion_is_acked_again() -> None:

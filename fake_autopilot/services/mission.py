@@ -38,7 +38,9 @@ the expected one is dropped and the expected one re-requested at once; a duplica
 already stored is dropped silently (the retry timer covers a loss; answering every duplicate
 with a request would double the traffic for the rest of the transfer). A repeated last item
 after the upload completed is answered with the ACK again (the client missed it). A second
-uploader while one is busy gets MISSION_ACK DENIED; so does a MISSION_CLEAR_ALL from another
+uploader while one is busy gets MISSION_ACK DENIED; a repeated MISSION_COUNT from the uploader
+re-requests item 0 if no item has arrived yet, and otherwise restarts the upload from item 0 (so
+two versions of a plan are never mixed); so does a MISSION_CLEAR_ALL from another
 peer during an upload. Uploads of more than ``capacity[type]`` items get NO_SPACE.
 
 Legacy messages: a MISSION_ITEM (float lat/lon in degrees) is accepted like MISSION_ITEM_INT and
@@ -560,9 +562,12 @@ class MissionService:
             if upload.partner != sender:
                 return [_ack(sender, mavlink.MAV_MISSION_DENIED, plan_type)]
             upload.last_recv_s = now_s
-            if upload.mission_type == plan_type and upload.count == msg.count:
-                return [self._request(upload, now_s)]  # our request was lost: ask again
-            self._abort_upload("restarted by the uploader")  # a different plan from the same peer
+            same = upload.mission_type == plan_type and upload.count == msg.count
+            if same and not upload.items:
+                return [self._request(upload, now_s)]  # our first request was lost: ask again
+            # Mid-transfer, a new COUNT means the peer started over (perhaps with other items):
+            # start over too rather than mix two plans.
+            self._abort_upload("restarted by the uploader")
         if msg.count > self.capacity[plan_type]:
             return [_ack(sender, mavlink.MAV_MISSION_NO_SPACE, plan_type)]
         if msg.count == 0:
