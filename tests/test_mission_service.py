@@ -249,7 +249,7 @@ class Uploader(Client):
         self.mission_type = mission_type
         self.ack: mavlink.MAVLink_message | None = None
         self.got_request = False
-        self.requests_seen: list[str] = []
+        self.requests_seen: list[tuple[float, int]] = []  # (arrival time, seq)
 
     def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
         self.arm_timer(now_s)
@@ -268,7 +268,7 @@ class Uploader(Client):
         if self.done:
             return []
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            self.requests_seen.append(kind)
+            self.requests_seen.append((now_s, msg.seq))
             self.got_request = True
             self.arm_timer(now_s)
             return [item_int(self.items[msg.seq])]
@@ -446,6 +446,14 @@ def test_lossy_link_recovery_uses_the_250_ms_re_request() -> None:
     assert up.result == mavlink.MAV_MISSION_ACCEPTED
     assert link.dropped > 0
     assert len(up.requests_seen) == len(items) + link.dropped  # one re-request per lost item
+    repeats = [
+        t1 - t0
+        for (t0, seq0), (t1, seq1) in zip(up.requests_seen, up.requests_seen[1:], strict=False)
+        if seq0 == seq1
+    ]
+    assert len(repeats) == link.dropped
+    # Re-requested 250 ms after the request whose item was lost (to the simulation step).
+    assert all(0.25 - 1e-9 <= gap <= 0.25 + DT_S + 1e-9 for gap in repeats), repeats
 
 
 PLAIN_FLOATS = st.floats(

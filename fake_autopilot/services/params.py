@@ -32,7 +32,8 @@ Behaviour
 - PARAM_REQUEST_LIST streams every parameter once as PARAM_VALUE with ``param_index`` 0..n−1 and
   the constant ``param_count`` n. Pacing is a token bucket: at most ``burst`` values at once and
   ``rate_hz`` values per second on average (the defaults send the whole table in ~30 ms without
-  one large burst). A new PARAM_REQUEST_LIST restarts the stream from index 0. PX4's
+  one large burst); the first burst is the reply to the request itself, the rest comes from
+  :meth:`ParamService.poll`. A new PARAM_REQUEST_LIST restarts the stream from index 0. PX4's
   ``_HASH_CHECK`` pseudo-parameter is not sent.
 - PARAM_REQUEST_READ with ``param_index`` ≥ 0 reads by index (the name is ignored); a negative
   index reads by ``param_id``. Unknown names or indices get no PARAM_VALUE, only a
