@@ -12,9 +12,12 @@ Two presets exist:
 - ``Airframe.ideal()``: the same aircraft with zero lags, so roll and pitch equal their commands
   and the model is exactly the corrected paper Eq. 1.
 
-The derived helpers (stall speed at a bank, minimum turn radius, lift and drag at (V, α)) are the
-same formulas the dynamics use, so a test or a controller can reason about the envelope without
-integrating anything.
+The aerodynamic force model lives here once, in :func:`aerodynamic_forces_n`: C_L = C_L0 + C_Lα α
+clipped to ±C_Lmax (stall), then to the C_L that keeps |L| ≤ n_max m g (the load-factor limit acts
+as an α limiter, so the drag is that of the C_L actually flown), L = q̄ S C_L and
+D = q̄ S (C_D0 + k C_L²). It is written against a tiny math namespace (:class:`ScalarMath` for
+floats, :class:`ArrayMath` for NumPy arrays), so the dynamics' scalar and batch paths and the
+helpers below (stall speed at a bank, minimum turn radius, lift and drag at (V, α)) share it.
 """
 
 from __future__ import annotations
@@ -22,8 +25,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
-__all__ = ["Airframe"]
+import numpy as np
+
+__all__ = ["Airframe", "ArrayMath", "ScalarMath", "aerodynamic_forces_n", "math_for"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,27 +152,13 @@ class Airframe:
         """Dynamic pressure q̄ = ½ ρ V² at the given airspeed."""
         return 0.5 * self.air_density_kg_m3 * airspeed_m_s * airspeed_m_s
 
-    def lift_coefficient(self, alpha_rad: float) -> float:
-        """C_L = C_L0 + C_Lα α, clipped to ±C_Lmax (stall)."""
-        cl = self.cl0 + self.cl_alpha_per_rad * alpha_rad
-        return min(max(cl, -self.cl_max), self.cl_max)
-
     def lift_n(self, airspeed_m_s: float, alpha_rad: float) -> float:
-        """Aerodynamic lift L = q̄ S C_L(α) before the load-factor clamp."""
-        return (
-            self.dynamic_pressure_pa(airspeed_m_s)
-            * self.wing_area_m2
-            * self.lift_coefficient(alpha_rad)
-        )
+        """Lift L at (V, α) with the stall and load-factor clamps (as the dynamics fly it)."""
+        return aerodynamic_forces_n(self, airspeed_m_s, alpha_rad)[0]
 
     def drag_n(self, airspeed_m_s: float, alpha_rad: float) -> float:
-        """Drag D = q̄ S (C_D0 + k C_L²) with the stall-capped C_L of ``alpha_rad``."""
-        cl = self.lift_coefficient(alpha_rad)
-        return (
-            self.dynamic_pressure_pa(airspeed_m_s)
-            * self.wing_area_m2
-            * (self.cd0 + self.cd_k * cl * cl)
-        )
+        """Drag D at (V, α) with the stall and load-factor clamps (as the dynamics fly it)."""
+        return aerodynamic_forces_n(self, airspeed_m_s, alpha_rad)[1]
 
     def alpha_for_lift_rad(self, lift_n: float, airspeed_m_s: float) -> float:
         """Angle of attack that gives ``lift_n`` at ``airspeed_m_s`` on the linear lift curve.
@@ -208,3 +200,76 @@ class Airframe:
             raise ValueError(f"cannot hold level flight at {airspeed_m_s} m/s (below stall)")
         bank = min(self.bank_max_rad, math.acos(weight / lift_max))
         return airspeed_m_s * airspeed_m_s / (self.g_m_s2 * math.tan(bank))
+
+
+# --------------------------------------------------------------------------- math namespaces
+class ScalarMath:
+    """The few operations the shared maths needs, for Python floats."""
+
+    sin = staticmethod(math.sin)
+    cos = staticmethod(math.cos)
+    floor = staticmethod(math.floor)
+    any = staticmethod(bool)
+
+    @staticmethod
+    def clip(x: float, lo: float, hi: float) -> float:
+        return lo if x < lo else hi if x > hi else x
+
+    @staticmethod
+    def maximum(a: float, b: float) -> float:
+        return a if a > b else b
+
+    @staticmethod
+    def where(cond: bool, a: Any, b: Any) -> Any:
+        return a if cond else b
+
+
+class ArrayMath:
+    """The same operations for NumPy arrays (element-wise)."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    floor = staticmethod(np.floor)
+    maximum = staticmethod(np.maximum)
+    where = staticmethod(np.where)
+    any = staticmethod(np.any)
+
+    @staticmethod
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
+        # Two ufuncs cost less than np.clip's Python-level dispatch on small arrays.
+        return np.minimum(np.maximum(x, lo), hi)
+
+
+def math_for(value: Any) -> type[ScalarMath] | type[ArrayMath]:
+    """The namespace for ``value``: :class:`ArrayMath` for an ndarray, else :class:`ScalarMath`."""
+    return ArrayMath if isinstance(value, np.ndarray) else ScalarMath
+
+
+def aerodynamic_forces_n(
+    airframe: Airframe, airspeed_m_s: Any, alpha_rad: Any, xp: Any = None
+) -> tuple[Any, Any]:
+    """Lift and drag (N) at airspeed V and angle of attack α, stall and load clamps applied.
+
+    Parameters
+    ----------
+    airframe : Airframe
+        The aircraft.
+    airspeed_m_s, alpha_rad : float or ndarray
+        V and α (α = θ − γ without wind).
+    xp : ScalarMath or ArrayMath, optional
+        Math namespace; chosen from ``airspeed_m_s`` when omitted.
+
+    Returns
+    -------
+    (lift_n, drag_n)
+        L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²) with the C_L actually flown.
+    """
+    if xp is None:
+        xp = math_for(airspeed_m_s)
+    af = airframe
+    qs = 0.5 * af.air_density_kg_m3 * af.wing_area_m2 * airspeed_m_s * airspeed_m_s
+    cl = xp.clip(af.cl0 + af.cl_alpha_per_rad * alpha_rad, -af.cl_max, af.cl_max)
+    # Load-factor limit as an α limiter: the wing flies the C_L that gives |L| ≤ n_max m g.
+    cl_load = af.load_factor_max * af.mass_kg * af.g_m_s2 / xp.maximum(qs, 1e-12)
+    cl = xp.clip(cl, -cl_load, cl_load)
+    return qs * cl, qs * (af.cd0 + af.cd_k * cl * cl)

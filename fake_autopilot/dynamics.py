@@ -27,8 +27,9 @@ This is a model for debugging guidance and control logic, not an aerodynamic sim
 no sideslip, no altitude-dependent air.
 
 Scalar and batch paths share one implementation: the right-hand side, RK4 and the post-step rules
-are written once against a tiny math namespace, used with `math` for one aircraft
-(:func:`step`) and with `numpy` for N aircraft held as struct-of-arrays (:func:`step_batch`).
+(and the force model, `fake_autopilot.airframe.aerodynamic_forces_n`) are written once against a
+tiny math namespace, used with `math` for one aircraft (:func:`step`) and with `numpy` for N
+aircraft held as struct-of-arrays (:func:`step_batch`).
 Below roughly ten aircraft the scalar path is faster (see docs/benchmarks.md).
 """
 
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fake_autopilot.airframe import Airframe
+from fake_autopilot.airframe import Airframe, ArrayMath, ScalarMath, aerodynamic_forces_n, math_for
 
 __all__ = [
     "AttitudeCommand",
@@ -68,48 +69,6 @@ COS_GAMMA_GUARD = 0.05
 GAMMA_GUARD_RAD = 1.5
 
 _TWO_PI = 2.0 * math.pi
-
-
-# --------------------------------------------------------------------------- math namespaces
-class _ScalarMath:
-    """The few operations the shared maths needs, for Python floats."""
-
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
-    floor = staticmethod(math.floor)
-    any = staticmethod(bool)
-
-    @staticmethod
-    def clip(x: float, lo: float, hi: float) -> float:
-        return lo if x < lo else hi if x > hi else x
-
-    @staticmethod
-    def maximum(a: float, b: float) -> float:
-        return a if a > b else b
-
-    @staticmethod
-    def where(cond: bool, a: Any, b: Any) -> Any:
-        return a if cond else b
-
-
-class _ArrayMath:
-    """The same operations for NumPy arrays (element-wise)."""
-
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
-    floor = staticmethod(np.floor)
-    maximum = staticmethod(np.maximum)
-    where = staticmethod(np.where)
-    any = staticmethod(np.any)
-
-    @staticmethod
-    def clip(x: Any, lo: Any, hi: Any) -> Any:
-        # Two ufuncs cost less than np.clip's Python-level dispatch on small arrays.
-        return np.minimum(np.maximum(x, lo), hi)
-
-
-def _math_for(value: Any) -> type[_ScalarMath] | type[_ArrayMath]:
-    return _ArrayMath if isinstance(value, np.ndarray) else _ScalarMath
 
 
 # --------------------------------------------------------------------------- value types
@@ -275,18 +234,8 @@ class AttitudeCommands:
 # --------------------------------------------------------------------------- shared maths
 def wrap_angle_rad(angle_rad: Any) -> Any:
     """Wrap an angle (float or array) to [−π, π)."""
-    xp = _math_for(angle_rad)
+    xp = math_for(angle_rad)
     return angle_rad - _TWO_PI * xp.floor((angle_rad + math.pi) / _TWO_PI)
-
-
-def _aero(xp: Any, af: Airframe, v: Any, alpha: Any) -> tuple[Any, Any]:
-    """Lift and drag (N) at airspeed ``v`` and angle of attack ``alpha``, every clamp applied."""
-    qs = 0.5 * af.air_density_kg_m3 * af.wing_area_m2 * v * v
-    cl = xp.clip(af.cl0 + af.cl_alpha_per_rad * alpha, -af.cl_max, af.cl_max)
-    # Load-factor limit as an α limiter: the wing flies the C_L that gives |L| ≤ n_max m g.
-    cl_load = af.load_factor_max * af.mass_kg * af.g_m_s2 / xp.maximum(qs, 1e-12)
-    cl = xp.clip(cl, -cl_load, cl_load)
-    return qs * cl, qs * (af.cd0 + af.cd_k * cl * cl)
 
 
 def _lag_rate(xp: Any, error: Any, tau_s: float, rate_max: float) -> Any:
@@ -305,7 +254,7 @@ def _rhs(xp: Any, af: Airframe, y: Sequence[Any], u: tuple[Any, ...]) -> tuple[A
     roll_cmd, pitch_cmd, thrust = u
     m, g = af.mass_kg, af.g_m_s2
     sin_g, cos_g = xp.sin(gamma), xp.cos(gamma)
-    lift, drag = _aero(xp, af, v, pitch - gamma)
+    lift, drag = aerodynamic_forces_n(af, v, pitch - gamma, xp)
     v_den = xp.maximum(v, AIRSPEED_GUARD_M_S)
     horizontal = v * cos_g
     return (
@@ -400,7 +349,7 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
     if state.crashed:
         return state
     y, crashed = _rk4_step(
-        _ScalarMath,
+        ScalarMath,
         airframe,
         _as_tuple(state),
         (cmd.roll_rad, cmd.pitch_rad, cmd.thrust_frac),
@@ -437,7 +386,7 @@ def step_batch(
             f"{cmds.roll_rad.shape[0]} commands for {states.north_m.shape[0]} aircraft"
         )
     y, crashed = _rk4_step(
-        _ArrayMath,
+        ArrayMath,
         airframe,
         _as_tuple(states),
         (cmds.roll_rad, cmds.pitch_rad, cmds.thrust_frac),
@@ -455,14 +404,14 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
     for that (T, L, φ).
     """
     y, u = _prepare(
-        _ScalarMath, airframe, _as_tuple(state), (cmd.roll_rad, cmd.pitch_rad, cmd.thrust_frac)
+        ScalarMath, airframe, _as_tuple(state), (cmd.roll_rad, cmd.pitch_rad, cmd.thrust_frac)
     )
-    return StateRates(*_rhs(_ScalarMath, airframe, y, u))
+    return StateRates(*_rhs(ScalarMath, airframe, y, u))
 
 
 def velocity_ned_m_s(state: PlaneState | PlaneStates) -> tuple[Any, Any, Any]:
     """Inertial velocity (north, east, down) in m/s; floats or (N,) arrays."""
-    xp = _math_for(state.airspeed_m_s)
+    xp = math_for(state.airspeed_m_s)
     horizontal = state.airspeed_m_s * xp.cos(state.gamma_rad)
     return (
         horizontal * xp.cos(state.heading_rad),
@@ -478,8 +427,8 @@ def angle_of_attack_rad(state: PlaneState | PlaneStates) -> Any:
 
 def load_factor(state: PlaneState | PlaneStates, airframe: Airframe) -> Any:
     """Load factor n = |L|/(m g) at the state's airspeed and attitude, every clamp applied."""
-    xp = _math_for(state.airspeed_m_s)
-    lift, _ = _aero(xp, airframe, state.airspeed_m_s, angle_of_attack_rad(state))
+    xp = math_for(state.airspeed_m_s)
+    lift, _ = aerodynamic_forces_n(airframe, state.airspeed_m_s, angle_of_attack_rad(state), xp)
     return abs(lift) / (airframe.mass_kg * airframe.g_m_s2)
 
 
