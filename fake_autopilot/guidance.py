@@ -221,8 +221,7 @@ def _longitudinal(
     # bringing the bank back inside it), so the 1/cos φ below stays bounded.
     cos_roll = max(math.cos(state.roll_rad), math.cos(af.bank_max_rad))
     # Climb limit from the thrust left after level-flight drag at this speed.
-    level_cl = min(m * g / (cos_roll * qs), af.cl_max)
-    level_drag = qs * (af.cd0 + af.cd_k * level_cl * level_cl)
+    level_drag = af.drag_n(v, af.alpha_for_lift_rad(m * g / cos_roll, v))
     sin_climb = min(math.sin(af.gamma_max_rad), max(0.0, (af.thrust_max_n - level_drag) / (m * g)))
     sin_descent = math.sin(af.gamma_max_rad)
     if altitude_m is None:
@@ -233,9 +232,8 @@ def _longitudinal(
     gamma = state.gamma_rad
     lift = m * (g * math.cos(gamma) + v * gains.gamma_gain_per_s * (gamma_cmd - gamma)) / cos_roll
     lift = min(max(lift, 0.0), lift_max)
-    cl = lift / qs
-    alpha = (cl - af.cl0) / af.cl_alpha_per_rad
-    drag = qs * (af.cd0 + af.cd_k * cl * cl)
+    alpha = af.alpha_for_lift_rad(lift, v)
+    drag = af.drag_n(v, alpha)
     thrust = drag + m * g * math.sin(gamma) + m * gains.airspeed_gain_per_s * (target_v - v)
     return gamma + alpha, min(max(thrust / af.thrust_max_n, 0.0), 1.0)
 
