@@ -297,6 +297,22 @@ def test_batch_path_matches_scalar_path() -> None:
                 dataclasses.astuple(got)[:8], dataclasses.astuple(want)[:8], rtol=1e-12, atol=1e-9
             )
         assert scalar[-1].crashed
+        # The helpers give the same numbers on arrays as on single states.
+        np.testing.assert_allclose(
+            load_factor(batch, af), [load_factor(s, af) for s in scalar], rtol=1e-12
+        )
+        np.testing.assert_allclose(
+            np.column_stack(velocity_ned_m_s(batch)),
+            [velocity_ned_m_s(s) for s in scalar],
+            rtol=1e-12,
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            specific_energy_j_kg(batch, af), [specific_energy_j_kg(s, af) for s in scalar]
+        )
+        np.testing.assert_allclose(
+            batch.positions_ned_m(), [(s.north_m, s.east_m, s.down_m) for s in scalar]
+        )
 
 
 def test_bad_inputs_raise_clear_errors() -> None:
