@@ -168,6 +168,7 @@ class Companion:
         self._in_flight = False
         self._finishing = False
         self._last_cycle_s = 0.0
+        self._holds: list[tuple[_Aircraft, CommandSender, asyncio.Future[None]]] = []
         self._log_file: IO[str] | None = None
         self._loop = asyncio.get_running_loop()
         self._streamer = Streamer(
@@ -453,19 +454,27 @@ class Companion:
             target = plan.path.points_m[waypoint]
             out = control_cycle(memory, followers, target, plan.obstacles, plan.params, dt_s)
             memory = out.memory
-            self._publish(out, tele)
-            self._check_offboard()
             self._write_log(now_ms, start_ms, out, waypoint, target)
             distance = float(np.linalg.norm(out.leader_pos_m - target))
+            ending = None
             if distance <= plan.accept_radius_m[waypoint]:
                 if waypoint == len(plan.path) - 1:
                     log.info("goal reached (leader %.1f m from it): mission complete", distance)
-                    return ExitCode.MISSION_COMPLETE
-                waypoint += 1
-                log.info("waypoint %d reached; next %d", waypoint - 1, waypoint)
+                    ending = ExitCode.MISSION_COMPLETE
+                else:
+                    waypoint += 1
+                    log.info("waypoint %d reached; next %d", waypoint - 1, waypoint)
             if cfg.max_sim_time_s is not None and (now_ms - start_ms) / 1e3 >= cfg.max_sim_time_s:
                 log.info("time limit of %g s reached: ending the flight", cfg.max_sim_time_s)
-                return ExitCode.MISSION_COMPLETE
+                ending = ExitCode.MISSION_COMPLETE
+            if ending is not None:
+                # Command the hold before answering the frame: a lockstep autopilot then applies
+                # it within this very period, on every aircraft alike.
+                self._begin_hold()
+            self._publish(out, tele)
+            self._check_offboard()
+            if ending is not None:
+                return ending
             tele, followers = await self._next_frame()
 
     async def _next_frame(self) -> tuple[list[_Telemetry], FollowerStates]:
@@ -485,12 +494,23 @@ class Companion:
         return tele, followers
 
     def _publish(self, out: CycleOutput, tele: list[_Telemetry]) -> None:
+        """Answer the frame: each aircraft's setpoint, stamped with the frame it answers.
+
+        Mode requests that are due go out first, on the same socket as the setpoint: a lockstep
+        autopilot reads them before the answer that lets its clock advance, so every aircraft
+        switches within the same period and two lockstep flights stay identical.
+        """
+        now = self._now()
+        for ac, t in zip(self._aircraft, tele, strict=True):
+            assert ac.offboard is not None
+            ac.offboard.on_setpoint_sent(t.time_boot_ms)
+            self._send_all(ac, ac.offboard.on_autopilot_time(t.time_boot_ms, now))
         sp = out.setpoints
         for ac, t in zip(self._aircraft, tele, strict=True):
             i = ac.index
-            vel_enu = vec_enu_from_ned(np.array(t.vel_ned_m_s))
             yaw = ac.yaw_ned_rad
             if yaw is None:
+                vel_enu = vec_enu_from_ned(np.array(t.vel_ned_m_s))
                 yaw = float(heading_ned_from_heading_enu(heading_enu_rad(vel_enu)))
             setpoint = AttitudeSetpoint(
                 time_boot_ms=t.time_boot_ms,
@@ -500,9 +520,6 @@ class Companion:
                 thrust_frac=float(np.clip(sp.thrust_frac[i], 0.0, 1.0)),
             )
             self._streamer.publish(i, setpoint)
-            assert ac.offboard is not None
-            ac.offboard.on_setpoint_sent(t.time_boot_ms)
-            self._send_all(ac, ac.offboard.on_autopilot_time(t.time_boot_ms, self._now()))
 
     def _check_offboard(self) -> None:
         for ac in self._aircraft:
@@ -549,17 +566,22 @@ class Companion:
         self._log_file.write(json.dumps(record) + "\n")
         self._log_file.flush()
 
+    def _begin_hold(self) -> None:
+        """Send DO_SET_MODE AUTO.LOITER to every reachable aircraft (once)."""
+        if self._holds:
+            return
+        for ac in self._aircraft:
+            if ac.link.target_system is not None:
+                sender = set_mode_command(
+                    self.config.sysid, ac.link.target_system, Px4Mode.AUTO_LOITER
+                )
+                self._holds.append((ac, sender, self._exchange(ac, sender)))
+
     async def _hold_all(self) -> None:
-        """DO_SET_MODE AUTO.LOITER to every reachable aircraft (concurrently), and report."""
-        reachable = [ac for ac in self._aircraft if ac.link.target_system is not None]
-        senders = [
-            set_mode_command(self.config.sysid, ac.link.target_system, Px4Mode.AUTO_LOITER)
-            for ac in reachable
-        ]
-        await asyncio.gather(
-            *(self._exchange(ac, s) for ac, s in zip(reachable, senders, strict=True))
-        )
-        for ac, sender in zip(reachable, senders, strict=True):
+        """Hold every reachable aircraft (concurrently, with command retries) and report."""
+        self._begin_hold()
+        await asyncio.gather(*(future for _, _, future in self._holds))
+        for ac, sender, _ in self._holds:
             if sender.accepted:
                 log.info("%s: hold (AUTO.LOITER) accepted", ac.name)
             else:
