@@ -5,16 +5,19 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fake_autopilot.airframe import Airframe
-from fake_autopilot.dynamics import AttitudeCommand, derivatives
+from fake_autopilot.dynamics import AttitudeCommand, derivatives, step
 from fake_autopilot.persona import FlightMode
 from fake_autopilot.scenario import (
     ScenarioError,
     default_scenario,
     load_scenario,
 )
+from fake_autopilot.vehicle import Vehicle
+from fake_autopilot.world import judge
 
 DEFAULT_FILE = Path(__file__).resolve().parents[1] / "mission_files" / "default.toml"
 
@@ -172,3 +175,29 @@ def test_no_aircraft_unreadable_file_and_bad_toml(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError) as info:
         load_scenario(write(tmp_path, "[home\n"))
     assert info.value.where == "toml" and "scenario.toml" in str(info.value)
+
+
+def test_default_scenario_flies_without_collisions() -> None:
+    """The default start: three loiters in phase keep the 60 m spacing (docstring claim)."""
+    scenario = default_scenario(3)
+    af = scenario.airframe
+    vehicles = [Vehicle.initial(a.mode) for a in scenario.aircraft]
+    states = [a.state for a in scenario.aircraft]
+    ongoing: frozenset = frozenset()
+    spacing = []
+    dt = 0.01
+    for k in range(round(60.0 / dt)):
+        t = k * dt
+        for v, s in zip(vehicles, states, strict=True):
+            v.tick(s, t)
+        states = [
+            step(s, v.command(s, af, t), af, dt) for v, s in zip(vehicles, states, strict=True)
+        ]
+        positions = np.array([(s.north_m, s.east_m, s.down_m) for s in states])
+        verdict = judge(positions, scenario.world, t, ongoing)
+        assert verdict.events == ()
+        ongoing = verdict.ongoing
+        spacing.append(np.linalg.norm(positions[1] - positions[0]))
+    assert min(spacing) == pytest.approx(60.0, abs=0.5)
+    assert max(spacing) == pytest.approx(60.0, abs=0.5)
+    assert all(v.mode is FlightMode.AUTO_LOITER for v in vehicles)
