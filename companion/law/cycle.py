@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -279,7 +279,13 @@ def _advance_leader(
     mode = memory.leader_mode
     if lp.avoid_obstacles and obstacles:
         r_star = equilibrium_radius_m(params.formation, max(n_followers, 1))
-        field = influence_field(obstacles, params.avoidance, inflate_m=r_star)
+        # The inflated tower is avoided by the leader's own turns: size its region with them.
+        leader_avoidance = replace(
+            params.avoidance,
+            reaction_speed_m_s=lp.speed_m_s,
+            reaction_turn_radius_m=lp.turn_radius_min_m,
+        )
+        field = influence_field(obstacles, leader_avoidance, inflate_m=r_star)
         f_norm = float(np.linalg.norm(force))
         wish = (lp.speed_m_s / f_norm) * force if f_norm > 0.0 else state.vel_m_s
         res = avoid(
@@ -288,7 +294,7 @@ def _advance_leader(
             state.vel_m_s[None, :],
             [mode],
             field,
-            params.avoidance,
+            leader_avoidance,
         )
         direction, mode = res.vel_cmd_m_s[0], int(res.modes[0])
     return step_fixed_wing(state, direction, lp, dt), mode
