@@ -923,9 +923,10 @@ class Emulator:
         self._judge_world(t)
         for ac in self.aircraft:
             gcs, api = ac.links
-            if t >= gcs.telemetry.next_due_s:
+            # A link nobody listens to skips its streams (they restart from now on contact).
+            if t >= gcs.telemetry.next_due_s and gcs.link.has_peers:
                 gcs.link.send(gcs.telemetry.poll(t, ac.sample(t)))
-            if stream_api and t >= api.telemetry.next_due_s:
+            if stream_api and t >= api.telemetry.next_due_s and api.link.has_peers:
                 api.link.send(api.telemetry.poll(t, ac.sample(t)))
         if self.steps % self.config.clock.steps_per_period == 0 and self.truth.enabled:
             for ac in self.aircraft:
@@ -957,7 +958,8 @@ class Emulator:
         t = self.t_sim_s
         for ac in self.aircraft:
             api = ac.links[1]
-            api.link.send(api.telemetry.frame(t, ac.sample(t)))
+            if api.link.has_peers:
+                api.link.send(api.telemetry.frame(t, ac.sample(t)))
 
     # -- drivers ----------------------------------------------------------------------------
     async def _run_realtime(self) -> None:

@@ -139,8 +139,15 @@ class Link(asyncio.DatagramProtocol):
         """Addresses every outgoing datagram goes to: the default remote and learned peers."""
         return tuple(self._peers)
 
+    @property
+    def has_peers(self) -> bool:
+        """Whether anything sent now would go anywhere."""
+        return bool(self._peers)
+
     def send(self, messages: Iterable[mavlink.MAVLink_message]) -> None:
-        """Encode ``messages`` into one datagram and send it to every peer."""
+        """Encode ``messages`` into one datagram and send it to every peer (none: no-op)."""
+        if not self._peers:
+            return
         frames = self.codec.encode_frames(messages)
         if frames:
             self.send_frames(frames)

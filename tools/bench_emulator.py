@@ -20,12 +20,20 @@ CPU) and unpinned. The lockstep/ceiling ratio is the figure of merit.
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import os
+import platform
 import selectors
+import signal
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -41,6 +49,7 @@ class FrameRecord:
     aircraft: int
     time_boot_ms: int
     values: tuple[float, ...]
+    wall_s: float = field(default=0.0, compare=False)
 
 
 def setpoint_for(time_boot_ms: int, aircraft: int) -> tuple[float, float, float]:
@@ -78,10 +87,12 @@ def respond(
     Parameters
     ----------
     api_ports : sequence of int
-        Bound API port of each aircraft (answers go there).
+        Bound API port of each aircraft. Answers go to the address a frame came from, which
+        is this port for the emulator.
     listen_ports : sequence of int, optional
         Ports to bind, one per aircraft (the emulator's default API remotes); None binds
-        ephemeral ports and sends a first setpoint stamped 0 so the emulator learns them.
+        ephemeral ports and first sends a setpoint stamped 0 to each API port, so that the
+        emulator learns them.
     frames : int, optional
         Stop after this many distinct frame times have been answered by every aircraft.
     wall_limit_s : float
@@ -115,7 +126,7 @@ def respond(
         encoders.append(mavlink.MAVLink(None, RESPONDER_SYSID, RESPONDER_COMPID))
         sel.register(s, selectors.EVENT_READ, i)
 
-    def answer(i: int, time_boot_ms: int, offboard: bool = False) -> None:
+    def answer(i: int, time_boot_ms: int, offboard: bool = False, to: Any = None) -> None:
         roll, pitch, thrust = setpoint_for(time_boot_ms, i)
         msgs: list[mavlink.MAVLink_message] = []
         if offboard:
@@ -129,7 +140,7 @@ def respond(
         for msg in msgs:
             datagram += msg.pack(encoders[i])
             encoders[i].seq = (encoders[i].seq + 1) % 256
-        socks[i].sendto(datagram, (HOST, api_ports[i]))
+        socks[i].sendto(datagram, to if to is not None else (HOST, api_ports[i]))
 
     if listen_ports is None:
         for i in range(n):
@@ -145,7 +156,7 @@ def respond(
             for key, _ in sel.select(timeout=0.5):
                 i = key.data
                 try:
-                    data = socks[i].recv(65535)
+                    data, source = socks[i].recvfrom(65535)
                 except BlockingIOError:
                     continue
                 frame = _frame_of(parsers[i].parse_buffer(data) or [])
@@ -158,9 +169,10 @@ def respond(
                     seen[i] += 1
                     if record:
                         values = (lpn.x, lpn.y, lpn.z, lpn.vx, lpn.vy, lpn.vz)
-                        records.append(FrameRecord(i, ms, (*values, att.roll, att.pitch, att.yaw)))
+                        values = (*values, att.roll, att.pitch, att.yaw)
+                        records.append(FrameRecord(i, ms, values, time.monotonic()))
                 if stop_answering_after is None or seen[i] <= stop_answering_after:
-                    answer(i, ms, offboard=seen[i] == offboard_at_frame)
+                    answer(i, ms, offboard=seen[i] == offboard_at_frame, to=source)
     finally:
         for s in socks:
             s.close()
@@ -179,3 +191,264 @@ def _frame_of(msgs: list[mavlink.MAVLink_message]) -> tuple[mavlink.MAVLink_mess
     if lpn is None or att is None or lpn.time_boot_ms != att.time_boot_ms:
         return None
     return lpn, att
+
+
+# --------------------------------------------------------------------------- benchmark roles
+def _pin(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def _cycles_per_s(records: list[FrameRecord], skip: int = 20) -> float:
+    """Frame rate seen by aircraft 0, after ``skip`` warm-up frames."""
+    stamps = [r.wall_s for r in records if r.aircraft == 0 and r.time_boot_ms > 0]
+    stamps = stamps[skip:]
+    if len(stamps) < 2:
+        return 0.0
+    return (len(stamps) - 1) / (stamps[-1] - stamps[0])
+
+
+def role_responder(args: argparse.Namespace) -> None:
+    """Answer frames (see :func:`respond`) and print the measured cycle rate as JSON."""
+    _pin(args.cpu)
+    ports = [int(p) for p in args.api_ports.split(",")]
+    records = respond(ports, frames=args.frames, wall_limit_s=args.wall_limit)
+    print(json.dumps({"cycles_per_s": _cycles_per_s(records), "frames": len(records)}))
+
+
+def role_ceiling(args: argparse.Namespace) -> None:
+    """The transport ceiling: send the frames a lockstep cycle sends, wait for the answers.
+
+    No physics, no services: per aircraft one pymavlink-encoded datagram with
+    LOCAL_POSITION_NED + ATTITUDE out, one SET_ATTITUDE_TARGET parsed back, per cycle.
+    """
+    _pin(args.cpu)
+    n = args.aircraft
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    for s in socks:
+        s.bind((HOST, 0))
+    encoders = [mavlink.MAVLink(None, i + 1, 1) for i in range(n)]
+    parsers = [mavlink.MAVLink(None) for _ in range(n)]
+    print(json.dumps({"ports": [s.getsockname()[1] for s in socks]}), flush=True)
+    peers = [s.recvfrom(65535)[1] for s in socks]  # the responder speaks first
+    for s in socks:
+        s.settimeout(5.0)
+    for k in range(1, args.frames + 50):
+        t_ms = 20 * k
+        for i, s in enumerate(socks):
+            lpn = mavlink.MAVLink_local_position_ned_message(t_ms, 1.0, 2.0, -100.0, 18, 0, 0)
+            att = mavlink.MAVLink_attitude_message(t_ms, 0.1, 0.05, 1.0, 0.0, 0.0, 0.0)
+            datagram = b""
+            for msg in (lpn, att):
+                datagram += msg.pack(encoders[i])
+                encoders[i].seq = (encoders[i].seq + 1) % 256
+            s.sendto(datagram, peers[i])
+        for i, s in enumerate(socks):
+            while True:
+                try:
+                    data = s.recv(65535)
+                except TimeoutError:
+                    return
+                msgs = parsers[i].parse_buffer(data) or []
+                if any(
+                    m.get_type() == "SET_ATTITUDE_TARGET" and m.time_boot_ms >= t_ms for m in msgs
+                ):
+                    break
+
+
+def _spawn(args: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen(args, stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+
+
+def _responder_cmd(ports: Sequence[int], frames: int, cpu: int | None) -> list[str]:
+    cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "responder"]
+    cmd += ["--api-ports", ",".join(map(str, ports)), "--frames", str(frames)]
+    return cmd + ([] if cpu is None else ["--cpu", str(cpu)])
+
+
+def _run_responder(ports: Sequence[int], frames: int, cpu: int | None) -> float:
+    done = subprocess.run(
+        _responder_cmd(ports, frames, cpu), capture_output=True, text=True, timeout=600
+    )
+    return float(json.loads(done.stdout.strip().splitlines()[-1])["cycles_per_s"])
+
+
+def measure_ceiling(n: int, frames: int, cpu: int | None) -> float:
+    """Cycles/s of the bare UDP + pymavlink ping-pong (two processes)."""
+    cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "ceiling"]
+    cmd += ["--aircraft", str(n), "--frames", str(frames)]
+    server = _spawn(cmd + ([] if cpu is None else ["--cpu", str(cpu)]))
+    assert server.stdout is not None
+    ports = json.loads(server.stdout.readline())["ports"]
+    try:
+        return _run_responder(ports, frames, cpu)
+    finally:
+        server.kill()
+        server.wait()
+
+
+def _emulator(args: list[str]) -> tuple[subprocess.Popen[str], dict[str, Any]]:
+    cmd = [sys.executable, "-m", "fake_autopilot", "--quiet", "--local-port-base", "0"]
+    cmd += ["--gcs-local-port-base", "0", "--api-port", "0", *args]
+    proc = _spawn(cmd)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line.startswith("READY "):
+        proc.kill()
+        raise RuntimeError(f"emulator did not start: {line!r}")
+    return proc, json.loads(line[len("READY ") :])
+
+
+def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> float:
+    """Cycles/s of the emulator in lockstep driven by the responder (separate processes)."""
+    flag = "--pin-cpu" if pinned else "--no-pin-cpu"
+    proc, ready = _emulator(
+        [
+            "--clock",
+            "lockstep",
+            "--aircraft",
+            str(n),
+            "--gcs-port",
+            "0",
+            flag,
+            "--physics-rate-hz",
+            str(physics_hz),
+        ]
+    )
+    try:
+        ports = [a["api_port"] for a in ready["aircraft"]]
+        return _run_responder(ports, frames, ready["cpu"] if pinned else None)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=30)
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def role_client(args: argparse.Namespace) -> None:
+    """Realtime load client: SET_ATTITUDE_TARGET to every aircraft at ``rate`` Hz; drain."""
+    ports = [int(p) for p in args.api_ports.split(",")]
+    socks = []
+    sel = selectors.DefaultSelector()
+    for _ in ports:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind((HOST, 0))
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ)
+        socks.append(s)
+    encoder = mavlink.MAVLink(None, RESPONDER_SYSID, RESPONDER_COMPID)
+    period = 1.0 / args.rate
+    start = time.monotonic()
+    deadline = start + args.wall_limit
+    k = 0
+    received = 0
+    while time.monotonic() < deadline:
+        k += 1
+        t_ms = round(1000 * (time.monotonic() - start))
+        for i, s in enumerate(socks):
+            roll, pitch, thrust = setpoint_for(t_ms, i)
+            msg = mavlink.MAVLink_set_attitude_target_message(
+                t_ms, i + 1, 1, 7, quaternion(roll, pitch, 0.0), 0.0, 0.0, 0.0, thrust
+            )
+            s.sendto(msg.pack(encoder), (HOST, ports[i]))
+            encoder.seq = (encoder.seq + 1) % 256
+        next_send = start + k * period
+        while (left := next_send - time.monotonic()) > 0:
+            for key, _ in sel.select(timeout=left):
+                try:
+                    while True:
+                        key.fileobj.recv(65535)  # type: ignore[union-attr]
+                        received += 1
+                except BlockingIOError:
+                    pass
+    print(json.dumps({"sent": k * len(socks), "received": received}))
+
+
+def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, float]:
+    """CPU share of the emulator with ``n`` aircraft taking setpoints at ``rate_hz``."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind((HOST, 0))
+    proc, ready = _emulator(
+        ["--clock", "realtime", "--aircraft", str(n), "--gcs-port", str(sink.getsockname()[1])]
+    )
+    try:
+        ports = [a["api_port"] for a in ready["aircraft"]]
+        cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "client"]
+        cmd += ["--api-ports", ",".join(map(str, ports)), "--rate", str(rate_hz)]
+        client = _spawn([*cmd, "--wall-limit", str(seconds + 4.0)])
+        time.sleep(2.0)  # benchmark pacing (not a test): let the streams settle
+        c0, w0 = _cpu_seconds(proc.pid), time.monotonic()
+        time.sleep(seconds)
+        c1, w1 = _cpu_seconds(proc.pid), time.monotonic()
+        out, _ = client.communicate(timeout=60)
+        stats = json.loads(out.strip().splitlines()[-1])
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        summary = proc.communicate(timeout=60)[0].strip().splitlines()[-1]
+        sink.close()
+    fields = dict(item.split("=", 1) for item in summary.split()[1:])
+    return {
+        "cpu_cores": (c1 - c0) / (w1 - w0),
+        "x_realtime": float(fields["x_realtime"]),
+        "setpoints_sent": stats["sent"],
+        "datagrams_received_by_client": stats["received"],
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the whole benchmark (or one role of it) and print a Markdown report."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--role", choices=("bench", "responder", "ceiling", "client"), default="bench")
+    p.add_argument("--api-ports", default="")
+    p.add_argument("--aircraft", type=int, default=3)
+    p.add_argument("--frames", type=int, default=2000, help="control cycles per measurement")
+    p.add_argument("--cpu", type=int, default=None)
+    p.add_argument("--rate", type=float, default=50.0)
+    p.add_argument("--wall-limit", type=float, default=120.0)
+    p.add_argument("--realtime-aircraft", type=int, default=100)
+    p.add_argument("--realtime-seconds", type=float, default=10.0)
+    args = p.parse_args(argv)
+    if args.role == "responder":
+        role_responder(args)
+        return 0
+    if args.role == "ceiling":
+        role_ceiling(args)
+        return 0
+    if args.role == "client":
+        role_client(args)
+        return 0
+    cpu = min(os.sched_getaffinity(0))
+    n, frames = args.aircraft, args.frames
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"
+    )
+    print(f"command: python -m tools.bench_emulator --aircraft {n} --frames {frames}\n")
+    print("| run | pinned | cycles/s | × real time (50 Hz) | / ceiling |")
+    print("|---|---|---|---|---|")
+    for pinned in (True, False):
+        ceiling = measure_ceiling(n, frames, cpu if pinned else None)
+        rows = [("UDP + pymavlink ping-pong (ceiling)", ceiling)]
+        for physics_hz in (250.0, 50.0):
+            rate = measure_lockstep(n, frames, pinned, physics_hz)
+            rows.append((f"emulator lockstep, physics {physics_hz:g} Hz", rate))
+        for name, rate in rows:
+            print(
+                f"| {name} | {'yes' if pinned else 'no'} | {rate:,.0f} | {rate / 50:,.1f} "
+                f"| {rate / ceiling:.0%} |"
+            )
+    load = measure_realtime_load(args.realtime_aircraft, args.realtime_seconds, args.rate)
+    print(
+        f"\nrealtime, {args.realtime_aircraft} aircraft, setpoints at {args.rate:g} Hz each: "
+        f"emulator CPU {load['cpu_cores']:.2f} core, x_realtime {load['x_realtime']:.2f}, "
+        f"client received {load['datagrams_received_by_client']} datagrams"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
