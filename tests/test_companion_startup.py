@@ -167,21 +167,26 @@ def test_help_documents_every_option_and_exit_code() -> None:
 # --------------------------------------------------------------------------- flights
 
 
-def _setpoints_before_offboard_request(tlog: Path) -> tuple[list[int], bool]:
-    """Stamps of the companion's SET_ATTITUDE_TARGETs before its first DO_SET_MODE(OFFBOARD).
+def _stream_before_offboard_request(tlog: Path) -> tuple[list[int], int | None]:
+    """What the tlog shows before the companion's first DO_SET_MODE(OFFBOARD).
 
-    Returns the stamps and whether such a request was found at all.
+    Returns the stamps of the companion's SET_ATTITUDE_TARGETs before it and the autopilot time
+    (latest LOCAL_POSITION_NED stamp sent) at the request, None if there was no request.
     """
     log = mavutil.mavlink_connection(str(tlog))
     stamps: list[int] = []
-    while (msg := log.recv_match(type=["SET_ATTITUDE_TARGET", "COMMAND_LONG"])) is not None:
-        if msg.get_srcSystem() != 191:
+    autopilot_ms = 0
+    kinds = ["SET_ATTITUDE_TARGET", "COMMAND_LONG", "LOCAL_POSITION_NED"]
+    while (msg := log.recv_match(type=kinds)) is not None:
+        if msg.get_type() == "LOCAL_POSITION_NED":
+            autopilot_ms = max(autopilot_ms, msg.time_boot_ms)
+        elif msg.get_srcSystem() != 191:
             continue
-        if msg.get_type() == "SET_ATTITUDE_TARGET":
+        elif msg.get_type() == "SET_ATTITUDE_TARGET":
             stamps.append(msg.time_boot_ms)
         elif msg.command == 176 and int(msg.param2) == 6:
-            return stamps, True
-    return stamps, False
+            return stamps, autopilot_ms
+    return stamps, None
 
 
 @pytest.mark.slow
@@ -195,15 +200,20 @@ def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) ->
         wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)
         emu.stop()
         modes = _mode_events(emu)
-        stamps, requested = _setpoints_before_offboard_request(emu.tlog_path)
+        stamps, request_ms = _stream_before_offboard_request(emu.tlog_path)
     assert code == 0, err
     assert "goal reached" in err
     assert "downloaded" in err and "1 obstacle(s)" in err
 
-    # Streaming came first: at least 1.2 s of autopilot time of setpoints before the request.
-    assert requested
-    assert stamps and max(stamps) - min(stamps) >= 1200
-    # Each aircraft: OFFBOARD by command after ≥ 1.2 s of simulated time, hold at the end.
+    # Streaming came first: the request went out 1.2 s of autopilot time after the first
+    # setpoint, every control period of that second answered (PX4 wants > 2 Hz for > 1 s).
+    assert request_ms is not None and stamps
+    assert request_ms - min(stamps) >= 1200
+    assert set(range(0, 1200, 20)) <= set(stamps)
+    # Each aircraft: OFFBOARD by command after ≥ 1.2 s of simulated time, hold at the end, and
+    # in lockstep every aircraft switches in the same control period (requests precede answers).
+    assert len({e["t_sim_s"] for e in modes if e["new"] == "OFFBOARD"}) == 1
+    assert len({e["t_sim_s"] for e in modes if e["new"] == "AUTO_LOITER"}) == 1
     for i in range(N_AIRCRAFT):
         own = [e for e in modes if e["aircraft"] == i]
         entered = [e for e in own if e["new"] == "OFFBOARD"]
