@@ -266,14 +266,25 @@ def _responder_cmd(ports: Sequence[int], frames: int, cpu: int | None) -> list[s
     return cmd + ([] if cpu is None else ["--cpu", str(cpu)])
 
 
-def _run_responder(ports: Sequence[int], frames: int, cpu: int | None) -> float:
+@dataclass(frozen=True, slots=True)
+class Rate:
+    """One lockstep-style measurement."""
+
+    cycles_per_s: float
+    server_cpu_us_per_cycle: float  # CPU time of the emulator (or ceiling server) per cycle
+
+
+def _run_responder(ports: Sequence[int], frames: int, cpu: int | None, server_pid: int) -> Rate:
+    c0 = _cpu_seconds(server_pid)
     done = subprocess.run(
         _responder_cmd(ports, frames, cpu), capture_output=True, text=True, timeout=600
     )
-    return float(json.loads(done.stdout.strip().splitlines()[-1])["cycles_per_s"])
+    c1 = _cpu_seconds(server_pid)
+    rate = float(json.loads(done.stdout.strip().splitlines()[-1])["cycles_per_s"])
+    return Rate(rate, 1e6 * (c1 - c0) / frames)
 
 
-def measure_ceiling(n: int, frames: int, cpu: int | None) -> float:
+def measure_ceiling(n: int, frames: int, cpu: int | None) -> Rate:
     """Cycles/s of the bare UDP + pymavlink ping-pong (two processes)."""
     cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "ceiling"]
     cmd += ["--aircraft", str(n), "--frames", str(frames)]
@@ -281,7 +292,7 @@ def measure_ceiling(n: int, frames: int, cpu: int | None) -> float:
     assert server.stdout is not None
     ports = json.loads(server.stdout.readline())["ports"]
     try:
-        return _run_responder(ports, frames, cpu)
+        return _run_responder(ports, frames, cpu, server.pid)
     finally:
         server.kill()
         server.wait()
@@ -299,7 +310,7 @@ def _emulator(args: list[str]) -> tuple[subprocess.Popen[str], dict[str, Any]]:
     return proc, json.loads(line[len("READY ") :])
 
 
-def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> float:
+def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> Rate:
     """Cycles/s of the emulator in lockstep driven by the responder (separate processes)."""
     flag = "--pin-cpu" if pinned else "--no-pin-cpu"
     proc, ready = _emulator(
@@ -317,7 +328,7 @@ def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> fl
     )
     try:
         ports = [a["api_port"] for a in ready["aircraft"]]
-        return _run_responder(ports, frames, ready["cpu"] if pinned else None)
+        return _run_responder(ports, frames, ready["cpu"] if pinned else None, proc.pid)
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=30)
@@ -428,18 +439,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"
     )
     print(f"command: python -m tools.bench_emulator --aircraft {n} --frames {frames}\n")
-    print("| run | pinned | cycles/s | × real time (50 Hz) | / ceiling |")
-    print("|---|---|---|---|---|")
+    print("| run | pinned | cycles/s | × real time (50 Hz) | / ceiling | server CPU µs/cycle |")
+    print("|---|---|---|---|---|---|")
     for pinned in (True, False):
         ceiling = measure_ceiling(n, frames, cpu if pinned else None)
         rows = [("UDP + pymavlink ping-pong (ceiling)", ceiling)]
         for physics_hz in (250.0, 50.0):
             rate = measure_lockstep(n, frames, pinned, physics_hz)
             rows.append((f"emulator lockstep, physics {physics_hz:g} Hz", rate))
-        for name, rate in rows:
+        for name, r in rows:
             print(
-                f"| {name} | {'yes' if pinned else 'no'} | {rate:,.0f} | {rate / 50:,.1f} "
-                f"| {rate / ceiling:.0%} |"
+                f"| {name} | {'yes' if pinned else 'no'} | {r.cycles_per_s:,.0f} "
+                f"| {r.cycles_per_s / 50:,.1f} | {r.cycles_per_s / ceiling.cycles_per_s:.0%} "
+                f"| {r.server_cpu_us_per_cycle:,.0f} |"
             )
     load = measure_realtime_load(args.realtime_aircraft, args.realtime_seconds, args.rate)
     print(
