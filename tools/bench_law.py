@@ -10,8 +10,10 @@ Two scenes: ``clear`` (one tower 700 m ahead, nobody in its influence region) an
 rotational field, the modulation and the braking all run).
 
 Run ``python -m tools.bench_law`` (``--help`` for options). Times are medians over repeats of
-the wall clock per cycle; the baseline row times a fixed set of 100 small NumPy operations in
-the same run, so results from a shared machine can be compared as ratios.
+this thread's CPU time per cycle (``time.thread_time``: on a shared host the wall clock also
+counts the time other jobs hold the CPU). A baseline, 100 element-wise NumPy operations on
+(3, 3) arrays, is timed alternately with every row, and each row also gives the median of the
+per-repeat ratios to it, which is what to compare across machines and runs.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import os
 import platform
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,42 +53,54 @@ def _scene(n: int, avoiding: bool) -> tuple[FollowerStates, list[Obstacle]]:
     return FollowerStates(pos, vel), [tower]
 
 
-def time_cycle(n: int, avoiding: bool, repeats: int, budget_s: float) -> float:
-    """Median wall time (s) of one control cycle for ``n`` followers."""
+def _cycle_runner(n: int, avoiding: bool) -> Callable[[], object]:
     params = fixed_wing_scale()
     followers, obstacles = _scene(n, avoiding)
     memory = initial_memory(LEADER, [18.0, 0.0, 0.0], n, len(obstacles), params)
     out = control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
-    if avoiding:
-        assert out.diagnostics.in_region.all(), "scene must put every follower in the region"
-    start = time.perf_counter()
-    control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
-    single = max(time.perf_counter() - start, 1e-6)
-    loops = max(1, int(budget_s / single / repeats))
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(loops):
-            control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
-        samples.append((time.perf_counter() - start) / loops)
-    return statistics.median(samples)
+    if avoiding and not out.diagnostics.in_region.all():
+        raise RuntimeError("the avoiding scene must put every follower in the region")
+    return lambda: control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
 
 
-def time_numpy_baseline(repeats: int) -> float:
-    """Median wall time (s) of 100 element-wise NumPy operations on (3, 3) arrays."""
+def _numpy_baseline() -> None:
+    """100 element-wise NumPy operations on (3, 3) arrays."""
     a = np.linspace(0.1, 0.9, 9).reshape(3, 3)
     b = a[::-1].copy()
-    samples = []
+    for _ in range(25):
+        c = a * b
+        c = c + a
+        c = np.sqrt(c)
+        c = np.minimum(c, b)
+
+
+def _per_call_s(fn: Callable[[], object], loops: int) -> float:
+    start = time.thread_time()
+    for _ in range(loops):
+        fn()
+    return (time.thread_time() - start) / loops
+
+
+def time_row(n: int, repeats: int, budget_s: float) -> dict[str, float]:
+    """Median CPU time (s) per call of the baseline and both scenes, and the median ratios."""
+    runners = {
+        "baseline": _numpy_baseline,
+        "clear": _cycle_runner(n, False),
+        "avoiding": _cycle_runner(n, True),
+    }
+    loops = {
+        k: max(1, int(budget_s / repeats / 3 / max(_per_call_s(f, 3), 1e-7)))
+        for k, f in runners.items()
+    }
+    samples: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(200):
-            for _ in range(25):
-                c = a * b
-                c = c + a
-                c = np.sqrt(c)
-                c = np.minimum(c, b)
-        samples.append((time.perf_counter() - start) / 200)
-    return statistics.median(samples)
+        for key, fn in runners.items():
+            samples[key].append(_per_call_s(fn, loops[key]))
+    result = {key: statistics.median(vals) for key, vals in samples.items()}
+    for key in ("clear", "avoiding"):
+        ratios = [c / b for c, b in zip(samples[key], samples["baseline"], strict=True)]
+        result[f"{key}_ratio"] = statistics.median(ratios)
+    return result
 
 
 def scaling_exponent(sizes: list[int], seconds: list[float]) -> float:
@@ -98,33 +113,38 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--budget-s", type=float, default=0.6, help="time per (N, scene)")
+    parser.add_argument("--budget-s", type=float, default=1.5, help="CPU time per row")
     args = parser.parse_args(argv)
     if any(n < 1 for n in args.sizes) or args.repeats < 1 or not args.budget_s > 0.0:
         parser.error("sizes and repeats must be ≥ 1 and the budget > 0")
 
-    base = time_numpy_baseline(args.repeats)
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}, NumPy {np.__version__}; "
         f"load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"Baseline: 100 NumPy ops on (3, 3) arrays = {base * 1e6:.1f} µs\n")
-    print("| N | clear (µs) | avoiding (µs) | clear / baseline | µs per follower (clear) |")
-    print("|---:|---:|---:|---:|---:|")
+    print(
+        "| N | clear (µs) | avoiding (µs) | baseline (µs) | clear / baseline "
+        "| avoiding / baseline | clear µs per follower |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     clear_times = []
     for n in args.sizes:
-        clear = time_cycle(n, False, args.repeats, args.budget_s)
-        avoiding = time_cycle(n, True, args.repeats, args.budget_s)
-        clear_times.append(clear)
+        row = time_row(n, args.repeats, args.budget_s)
+        clear_times.append(row["clear"])
         print(
-            f"| {n} | {clear * 1e6:.0f} | {avoiding * 1e6:.0f} | {clear / base:.1f} | "
-            f"{clear / n * 1e6:.2f} |"
+            f"| {n} | {row['clear'] * 1e6:.0f} | {row['avoiding'] * 1e6:.0f} "
+            f"| {row['baseline'] * 1e6:.1f} | {row['clear_ratio']:.1f} "
+            f"| {row['avoiding_ratio']:.1f} | {row['clear'] / n * 1e6:.2f} |"
         )
     large = [(n, t) for n, t in zip(args.sizes, clear_times, strict=True) if n >= 100]
     if len(large) >= 2:
         exponent = scaling_exponent([n for n, _ in large], [t for _, t in large])
-        print(f"\nScaling exponent (clear, N ≥ 100): time ∝ N^{exponent:.2f}")
+        tail = scaling_exponent([n for n, _ in large[-2:]], [t for _, t in large[-2:]])
+        print(
+            f"\nScaling exponent (clear): N ≥ 100 fit N^{exponent:.2f}; "
+            f"between the two largest sizes N^{tail:.2f}"
+        )
 
 
 if __name__ == "__main__":
