@@ -88,6 +88,7 @@ __all__ = ["Companion", "ExitCode", "StartupError"]
 log = logging.getLogger("companion")
 
 _POLL_INTERVAL_S = 0.02
+_DRAIN_ROUNDS_MAX = 50
 _WAYPOINT_TURN_MARGIN = 1.1
 _STATUSTEXT_LEVELS = {0: 50, 1: 50, 2: 50, 3: 40, 4: 30, 5: 20, 6: 20, 7: 10}
 
@@ -478,10 +479,25 @@ class Companion:
             tele, followers = await self._next_frame()
 
     async def _next_frame(self) -> tuple[list[_Telemetry], FollowerStates]:
-        """Wait until every aircraft delivered a new LOCAL_POSITION_NED; take that frame."""
+        """Wait until every aircraft delivered a new LOCAL_POSITION_NED; take the newest frame.
+
+        A cycle that ran late (a loaded machine, a fast ``--speedup``) finds several frames
+        queued on the sockets, and a datagram endpoint reads one per socket per loop iteration.
+        Flying them all in order would fall further behind for ever; so before taking the frame,
+        let the loop read what is already queued (until an iteration brings nothing new) and fly
+        the newest — ``dt`` from the autopilot's stamps covers the frames skipped. In lockstep
+        nothing is ever queued and no frame is skipped.
+        """
         self._cycle_ready.clear()
         if not all(ac.fresh for ac in self._aircraft):
             await self._cycle_ready.wait()
+        for _ in range(_DRAIN_ROUNDS_MAX):  # bounded: a flooding peer must not starve the law
+            seen = sum(ac.link.datagrams_in for ac in self._aircraft)
+            # Two yields: the reads polled in one iteration run after this task's own step.
+            await asyncio.sleep(0)
+            await asyncio.sleep(0)
+            if sum(ac.link.datagrams_in for ac in self._aircraft) == seen:
+                break
         self._last_cycle_s = self._now()
         tele = []
         for ac in self._aircraft:
