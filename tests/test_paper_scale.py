@@ -305,12 +305,14 @@ def test_p4_each_rotational_mode_escapes(
 def test_p5_automatic_choice_is_deterministic_under_the_exact_tie(
     rule: ModeRule, expected: AvoidanceMode
 ) -> None:
-    """P5: mode by rule. Head-on, all four tangents are ⊥ v̂ at entry (an exact tie).
+    """P5: mode by rule, Fig. 8 head-on (velocity through the obstacle centre).
 
-    Least steering breaks it horizontal-first, then cw. The literal rule sends the tie of
-    Eq. 33 (φ_n = ρ_n) to cw and the tie of Eq. 36 to up; its plane test (Eq. 37/38) then picks
-    the x–y field here because the ellipsoid is not a sphere (|γ − ζ| < |φ − χ|). Same pass
-    criteria as P4.
+    At entry t̂_cw and t̂_ccw are exactly ⊥ v̂ (a tie); t̂_up leans toward v̂ (v̂·t̂_up = 0.063,
+    because the ellipsoid is not a sphere its normal is not along the line of sight) but
+    carries the vertical penalty (0.3), so least steering picks a horizontal mode and the
+    explicit tie-break (cw before ccw) makes it cw. The literal rule: Eq. 33's φ_n = ρ_n tie
+    goes to cw by "≥", and its plane test (Eq. 37/38) finds |γ − ζ| = 86.4° < |φ − χ| = 90°,
+    so the x–y field. Same pass criteria as P4.
     """
     run = fly_single([Obstacle(CENTRE, R_CYL, H_CYL)], avoidance=fig8_avoidance(mode_rule=rule))
     chosen = set(run.modes[run.in_region].tolist())

@@ -10,7 +10,7 @@ Per cycle (PAPER_NOTES A.6), all in ENU:
    obstacles inflated by R*).
 3. Followers: F_n = F_na + F_rep,n (+ F_plane) (Eq. 4–11), v_d0 = v_l + sat(K_f F_n), the
    obstacle term (rotational fields, or the general APF for comparisons), then
-   μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2).
+   μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2), with the inward braking of the rotational method.
 4. μ → (T, L, φ) by Eq. 3 within the envelope, then the ``SET_ATTITUDE_TARGET`` fields.
 
 Nothing here raises on bad *values*: every output is finite and the :class:`Diagnostics`

@@ -36,6 +36,10 @@ Then, per obstacle, the normal modulation removes the inward component, in full 
 aircraft is inside the level of the safety rim: λ = clip((1 − ρ)/(1 − ρ_safe), 0, 1),
 v ← v − λ min(v·n̂, 0) n̂.
 
+Second-order aircraft track the commanded velocity with a lag, so :func:`normal_braking` also
+bounds the inward acceleration so that an inward motion stops on the safety shell (an addition
+to the paper, whose Fig. 8 UAV is first-order).
+
 Mode choice at entry, latched until the aircraft is outside every region by
 ``exit_hysteresis``: least steering (max v̂·t̂_k, minus a penalty on the vertical modes), ties
 within ``tie_tolerance`` broken in the order cw, ccw, up, down; or the literal paper rule
