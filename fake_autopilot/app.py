@@ -50,6 +50,7 @@ from fake_autopilot.dynamics import (
 )
 from fake_autopilot.link import Address, Link, bind_link, is_loopback
 from fake_autopilot.param_table import ParamStore
+from fake_autopilot.persona import FlightMode
 from fake_autopilot.scenario import Scenario
 from fake_autopilot.services import command as cmd_service
 from fake_autopilot.services.command import CommandService, MavResult, Outcome
@@ -408,8 +409,8 @@ class Aircraft:
         vehicle.configure(vehicle_config(self.bank, vehicle.config))
         self.home = emulator.world.home
         self.last_command = vehicle.command(initial_state, self.airframe, 0.0)
-        #: Something (a message, a parameter) may have changed what the vehicle flies: run its
-        #: logic at the next physics step instead of waiting for the control-period boundary.
+        #: A command, an offboard setpoint, a parameter or a mission changed what the vehicle
+        #: flies: run its logic at the next physics step, not at the control-period boundary.
         self.dirty = True
         self.heartbeat = HeartbeatService()
         self.timesync = TimesyncService()
@@ -471,7 +472,6 @@ class Aircraft:
         """Route one datagram's messages to the services; answer on the same link."""
         t_sim, wall = self.emulator.t_sim_s, self.emulator.wall_s()
         self._sample_key = None  # what a message changes shows in the next sample
-        self.dirty = True
         replies: list[mavlink.MAVLink_message] = []
         for msg in messages:
             msg_id = msg.get_msgId()
@@ -512,10 +512,12 @@ class Aircraft:
         log = self.emulator.events
         for services in self.links:
             for event in services.params.take_events():
+                self.dirty = True
                 kind = "param_changed" if isinstance(event, ParamChanged) else "param_refused"
                 self._pending_airframe |= kind == "param_changed"
                 log.write(kind, t_sim, aircraft=self.index, text=event.text)
         for event in self.mission.take_events():
+            self.dirty = True
             if isinstance(event, MissionChanged):
                 if event.mission_type == MissionType.MISSION:
                     try:
@@ -530,6 +532,8 @@ class Aircraft:
 
     def _deliver_setpoint(self, sp: AttitudeSetpoint, now_s: float) -> None:
         if self.vehicle.on_attitude_setpoint(sp.roll_rad, sp.pitch_rad, sp.thrust_frac, now_s):
+            # Flown at once in OFFBOARD; in other modes it only feeds the offboard gate.
+            self.dirty |= self.vehicle.mode is FlightMode.OFFBOARD
             self.emulator.on_setpoint(self.index, sp.time_boot_ms)
 
     def _setpoint_rejected(self, reason: RejectReason, now_s: float) -> None:
@@ -543,6 +547,7 @@ class Aircraft:
     ) -> Outcome:
         """Carry out one command effect on the vehicle, or on ``telemetry`` (the command's link)."""
         v = self.vehicle
+        self.dirty = True
         if isinstance(effect, cmd_service.SetMode | cmd_service.Arm):
             if isinstance(effect, cmd_service.SetMode):
                 res = v.request_mode(effect.mode, now_s)
@@ -725,7 +730,7 @@ def mission_state(vehicle: Vehicle) -> int:
         return mavlink.MISSION_STATE_NO_MISSION
     if vehicle.mission_finished:
         return mavlink.MISSION_STATE_COMPLETE
-    if vehicle.mode.name == "AUTO_MISSION":
+    if vehicle.mode is FlightMode.AUTO_MISSION:
         return mavlink.MISSION_STATE_ACTIVE
     return mavlink.MISSION_STATE_NOT_STARTED
 
