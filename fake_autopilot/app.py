@@ -29,7 +29,9 @@ import json
 import math
 import os
 import signal
+import sys
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -482,7 +484,10 @@ class Aircraft:
             if msg_id in self.mission.handles:
                 self._mission_peers[sender] = services
             for handle, uses_wall in handlers:
-                replies.extend(handle(msg, sender, wall if uses_wall else t_sim))
+                try:
+                    replies.extend(handle(msg, sender, wall if uses_wall else t_sim))
+                except Exception as exc:  # a service bug must not take the aircraft down
+                    self.emulator.internal_error(self.index, msg, exc)
         if replies:
             services.link.send(replies)
         self.take_service_events(t_sim)
@@ -790,6 +795,8 @@ class Emulator:
         self._wake: asyncio.Future[None] | None = None
         self._links: list[Link] = []
         self.pinned_cpu: int | None = None
+        self.internal_errors = 0
+        self._errors_seen: set[tuple[str, str]] = set()
 
     def wall_s(self) -> float:
         """Monotonic wall seconds since the emulator was built."""
@@ -886,6 +893,17 @@ class Emulator:
         finally:
             handle.cancel()
             self._wake = None
+
+    def internal_error(self, index: int, msg: mavlink.MAVLink_message, exc: Exception) -> None:
+        """A service raised on a message: count it, log it once per kind, keep running."""
+        self.internal_errors += 1
+        kind = (type(exc).__name__, msg.get_type())
+        if kind not in self._errors_seen:
+            self._errors_seen.add(kind)
+            traceback.print_exception(exc, file=sys.stderr)
+        self.events.write(
+            "internal_error", self.t_sim_s, aircraft=index, message=msg.get_type(), error=repr(exc)
+        )
 
     def stop(self) -> None:
         """Ask the run loop to finish (signal handlers call this)."""
