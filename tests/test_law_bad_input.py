@@ -126,9 +126,10 @@ def test_follower_at_the_obstacle_centre() -> None:
     assert out.diagnostics.inside_obstacle[0]
 
 
-def test_non_finite_target_keeps_the_previous_one() -> None:
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 1e300])
+def test_bad_target_keeps_the_previous_one(bad: float) -> None:
     first = run(TRIANGLE, CRUISE)
-    out = run(TRIANGLE, CRUISE, target=[math.nan, 0.0, 0.0], memory=first.memory)
+    out = run(TRIANGLE, CRUISE, target=[bad, 0.0, 0.0], memory=first.memory)
     assert_finite(out)
     assert out.diagnostics.target_replaced
     np.testing.assert_array_equal(out.memory.target_m, TARGET)

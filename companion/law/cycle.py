@@ -114,7 +114,8 @@ class Diagnostics:
     invalid_state : ndarray of bool
         Follower state was NaN/inf/implausible: flown wings-level at the leader's velocity.
     target_replaced : bool
-        ``target_m`` was not three finite numbers: the previous target (or the leader) was used.
+        ``target_m`` was not three finite numbers within ``POSITION_ABS_MAX_M``: the previous
+        target (or, on the first cycle, the leader's position) was used.
     dt_used_s : float
         The step actually used.
     dt_replaced : bool
@@ -346,10 +347,10 @@ def control_cycle(
         notes.append(f"dt_s={dt_s!r} replaced by {dt}")
 
     target = _vec3(target_m, "target_m")
-    target_replaced = not np.all(np.isfinite(target))
+    target_replaced = not (np.abs(target) <= POSITION_ABS_MAX_M).all()
     if target_replaced:
         target = memory.leader.pos_m.copy() if memory.target_m is None else memory.target_m
-        notes.append("non-finite target replaced by the previous one")
+        notes.append("non-finite or implausible target replaced by the previous one")
     if memory.target_m is None or dt == 0.0:
         target_vel = np.zeros(3)
     else:
