@@ -7,8 +7,9 @@ the emulator with an independent MAVLink client on the GCS link's bound port.
 
 Proven (C23, C25, C18/C19 for MAVProxy): all parameters arrive ("Received N parameters" with N
 the table size; the FTP NAK makes MAVProxy fall back to the parameter protocol), ``param show``
-prints the value, ``param set`` changes the value held by the emulator, and a QGC WPL 110 file
-loaded with ``wp load`` comes back item for item with ``wp list``.
+prints the value, ``param set`` changes the value held by the emulator, a DO_SET_MODE to RTL is
+acknowledged and shows in the HEARTBEAT (C12), ``arm throttle`` is acknowledged (C11), and a
+QGC WPL 110 file loaded with ``wp load`` comes back item for item with ``wp list``.
 """
 
 from __future__ import annotations
@@ -165,6 +166,17 @@ def test_mavproxy_params_and_waypoints(session, tmp_path):
     deadline = time.monotonic() + TIMEOUT_S
     while read_param(emu.gcs_port(0), "NAV_LOITER_RAD") != pytest.approx(120.0):
         assert time.monotonic() < deadline, "NAV_LOITER_RAD never became 120 on the emulator"
+
+    # MAVProxy 1.8.75's own "mode RTL" fails client-side against any PX4 ("required argument is
+    # not a float": it passes pymavlink's px4_map tuple as param1), so send the DO_SET_MODE
+    # that pymavlink would have sent: p1 CUSTOM_MODE_ENABLED, p2 main 4 (AUTO), p3 sub 5 (RTL).
+    start = console.send("long DO_SET_MODE 1 4 5")
+    console.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", start)
+    console.expect(r"Mode RTL", start)  # printed when the HEARTBEAT shows the new mode
+    start = console.send("long DO_SET_MODE 1 4 3")
+    console.expect(r"Mode LOITER", start)
+    start = console.send("arm throttle")
+    console.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", start)
 
     wpl = write_wpl(tmp_path / "mission.txt")
     start = console.send(f"wp load {wpl}")

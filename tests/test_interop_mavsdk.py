@@ -7,7 +7,8 @@ server (``-p 0``) and read from its log, so nothing is guessed.
 
 What is proven (PROTOCOL.md C3, C4, C10, C11, C14, C16, C18, C19): discovery and
 ``health_all_ok``; ``action.arm()``; ``offboard.start()`` refused locally without a setpoint,
-refused by the autopilot's gate (COMMAND_DENIED) right after the first setpoint, accepted once
+refused by the autopilot's gate (COMMAND_DENIED, its reason in ``telemetry.status_text``)
+right after the first setpoint, accepted once
 the 20 Hz stream has run; the commanded 20° roll is reached and held for several seconds of
 simulated time (``telemetry.attitude_euler`` timestamps); ``offboard.stop()`` goes to Hold; a
 ``mission_raw`` upload downloads back unchanged; ``info.get_version()`` and
@@ -151,10 +152,19 @@ def test_health_arm_offboard_attitude_hold(emulator):
                 await drone.offboard.start()
             assert no_setpoint.value._result.result.name == "NO_SETPOINT_SET"
 
+            texts: list[str] = []
+
+            async def collect_texts() -> None:
+                async for status in drone.telemetry.status_text():
+                    texts.append(status.text)
+
+            collector = asyncio.create_task(collect_texts())
             await drone.offboard.set_attitude(Attitude(20.0, 0.0, 0.0, 0.6))
             # The stream is milliseconds old: the autopilot's gate wants more than 1 s of it.
             refusals = await start_offboard_when_allowed(drone)
             assert refusals >= 1
+            collector.cancel()
+            assert any("Offboard is currently not available" in t for t in texts), texts
             await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.OFFBOARD)
 
             reached = await first(
