@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fake_autopilot.codec import Codec, mavlink
-from fake_autopilot.persona import FlightMode
+from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.services.command import (
     ACCEPTED,
     Arm,
@@ -402,3 +402,21 @@ def test_any_set_home_int_is_answered_and_stays_on_the_globe(frame, x, y, z, p1)
         assert ack.result == MavResult.ACCEPTED
         assert home.lat_deg is None or -90.0 <= home.lat_deg <= 90.0
         assert home.lon_deg is None or -180.0 <= home.lon_deg <= 180.0
+
+
+@given(
+    base_mode=st.integers(0, 255),
+    custom_mode=st.one_of(
+        st.sampled_from([row.custom_mode for row in PX4]), st.integers(0, 2**32 - 1)
+    ),
+)
+def test_any_legacy_set_mode_is_acked_as_176_and_taken_only_for_known_modes(base_mode, custom_mode):
+    shell = FakeShell()
+    service = CommandService(SYSID, COMPID, shell.apply, HeartbeatService().statustext)
+    msg = mavlink.MAVLink_set_mode_message(SYSID, base_mode, custom_mode)
+    ack = ack_of(service.handle(msg, GCS, 0.0))
+    known = PX4.mode_from_custom_mode(custom_mode)
+    expected = known if base_mode & 1 else None
+    assert ack.command == 176
+    assert ack.result == (MavResult.ACCEPTED if expected else MavResult.DENIED)
+    assert shell.applied == ([SetMode(expected)] if expected else [])
