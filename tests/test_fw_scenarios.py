@@ -27,7 +27,7 @@ from fake_autopilot.dynamics import (
 )
 from tools import fw_scenarios as fw
 from tools import metrics
-from tools.sim import envelope_from_airframe, fly_scenario, trimmed_states
+from tools.sim import envelope_from_airframe, fly_loiter, fly_scenario, trimmed_states
 
 PHYSICS_DT_S = 1.0 / 250.0
 CONTROL_DT_S = 1.0 / 50.0
@@ -245,3 +245,44 @@ def test_fw3b_formation_level_avoidance_keeps_the_triangle() -> None:
     n = again.time_s.size
     np.testing.assert_array_equal(again.leader_pos_m, rec.leader_pos_m[:n])
     np.testing.assert_array_equal(again.mode, rec.mode[:n])
+
+
+def _orbit_rms_m(rec, scenario: fw.LoiterScenario) -> float:
+    """RMS of the centroid's orbit-radius error over the judged laps (after the capture)."""
+    err = metrics.orbit_radius_error_m(rec, np.array(scenario.center_m), scenario.radius_m)
+    return float(np.sqrt(np.mean(err[rec.time_s >= scenario.capture_s] ** 2)))
+
+
+@pytest.mark.slow
+def test_fw5_loiter_capture_without_the_tower() -> None:
+    """FW-5 guidance alone: the formation centroid flies the 80 m circle within 5 m RMS.
+
+    Assumed: the leader pursues ``loiter_target`` (carrot 0.6 rad ahead); start 400 m short of
+    the circle heading +x; 60 s capture, then two laps judged. Without this the tower case
+    below would not say anything about the obstacle term.
+    """
+    sc = fw.fw5()
+    rec = fly_loiter(sc, with_tower=False)
+    assert _orbit_rms_m(rec, sc) <= sc.orbit_rms_max_m
+    s = metrics.summarize(rec)
+    assert s["min_pairwise_m"] >= 15.0 and s["collisions"] == 0
+    assert s["bank_over_max_s"] == s["airspeed_below_min_s"] == s["load_over_max_s"] == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the slot of the follower nearest the tower runs through the tower's 122 m influence "
+    "region; the latched rotation sends it round the tower, it never rejoins, and the centroid "
+    "orbit error is ~48 m RMS",
+)
+def test_fw5_loiter_next_to_the_tower() -> None:
+    """FW-5: with the tower 40 m off the orbit, orbit RMS ≤ 5 m over 2 laps and d_obs ≥ 10 m.
+
+    Assumed: as the test above, with the law's rotational avoidance (fixed-wing sizing).
+    """
+    sc = fw.fw5()
+    rec = fly_loiter(sc)
+    s = metrics.summarize(rec)
+    assert s["min_clearance_m"] >= sc.min_clearance_m
+    assert _orbit_rms_m(rec, sc) <= sc.orbit_rms_max_m

@@ -236,3 +236,18 @@ def test_summary_of_a_clean_straight_flight() -> None:
     assert out["min_clearance_m"] == math.inf
     assert out["settle_time_s"] == 0.0
     assert out["min_pairwise_m"] == pytest.approx(10.0 * math.sqrt(3.0))
+
+
+def test_orbit_radius_error_of_a_centroid_on_an_offset_circle() -> None:
+    """A formation whose centroid circles (5, 0) at 10 m: error vs (0, 0) spans ±5 m."""
+    t = np.linspace(0.0, 2 * np.pi, 721)
+    centre = np.stack([5.0 + 10.0 * np.cos(t), 10.0 * np.sin(t), np.zeros_like(t)], axis=1)
+    pos = centre[:, None, :] + _triangle(3.0)[None]
+    rec = kinematic_record(
+        t, centre, np.gradient(centre, t, axis=0), pos, np.gradient(pos, t, axis=0)
+    )
+    on = metrics.orbit_radius_error_m(rec, np.array([5.0, 0.0, 0.0]), 10.0)
+    np.testing.assert_allclose(on, 0.0, atol=1e-9)
+    off = metrics.orbit_radius_error_m(rec, np.zeros(3), 10.0)
+    assert off.max() == pytest.approx(5.0, abs=1e-6)
+    assert off.min() == pytest.approx(-5.0, abs=1e-3)

@@ -158,7 +158,7 @@ def _timeout_s(start_m: Vec3, goal_m: Vec3) -> float:
     return 2.0 * math.dist(start_m, goal_m) / CRUISE_M_S
 
 
-def _circle_followers(leader_m: Vec3, vel_m_s: Vec3) -> tuple[tuple[Vec3, ...], tuple[Vec3, ...]]:
+def circle_followers(leader_m: Vec3, vel_m_s: Vec3) -> tuple[tuple[Vec3, ...], tuple[Vec3, ...]]:
     """Followers on the horizontal circle of radius R* around the leader, leader's velocity."""
     pos = tuple(
         (
@@ -260,7 +260,7 @@ def fw2(scale: float) -> FwScenario:
     start = tuple(float(v) for v in curved_path_point(0.0, scale))
     vel = tuple(float(v) * CRUISE_M_S for v in curved_path_tangent(0.0, scale))
     goal = tuple(float(v) for v in curved_path_point(FW2_LENGTH_X_M, scale))
-    pos, vels = _circle_followers(start, vel)  # type: ignore[arg-type]
+    pos, vels = circle_followers(start, vel)  # type: ignore[arg-type]
     return FwScenario(
         name=f"FW-2 s={scale:g}",
         leader_pos_m=start,  # type: ignore[arg-type]
@@ -295,7 +295,7 @@ def fw3(formation_level: bool) -> FwScenario:
     leader = (0.0, 0.0, ALTITUDE_M)
     vel = (CRUISE_M_S, 0.0, 0.0)
     goal = (1600.0, 0.0, ALTITUDE_M)
-    pos, vels = _circle_followers(leader, vel)
+    pos, vels = circle_followers(leader, vel)
     common: dict[str, Any] = {
         "min_clearance_m": SAFETY_MARGIN_M,
         "min_pairwise_m": 15.0,
@@ -321,7 +321,10 @@ def fw3(formation_level: bool) -> FwScenario:
 
 @dataclass(frozen=True, slots=True)
 class LoiterScenario:
-    """FW-5: a single aircraft captures a counter-clockwise loiter circle next to a tower.
+    """FW-5: the formation captures a counter-clockwise loiter circle next to a tower.
+
+    The virtual leader is steered onto the circle (``tools.sim.loiter_target``); the orbit is
+    judged on the formation centroid over the last ``laps`` laps, after ``capture_s``.
 
     Attributes
     ----------
@@ -330,11 +333,13 @@ class LoiterScenario:
     tower : Tower
         The tower whose surface passes 40 m from the orbit.
     start_m, start_vel_m_s : (x, y, z)
-        Initial aircraft state.
+        Initial leader state (400 m short of the circle, heading +x); followers around it.
     laps : int
         Laps over which the orbit error is judged after capture.
     orbit_rms_max_m, min_clearance_m : float
         Pass thresholds.
+    capture_s : float
+        Time allowed to capture the circle before the laps are judged.
     """
 
     center_m: Vec3
@@ -345,6 +350,17 @@ class LoiterScenario:
     laps: int = 2
     orbit_rms_max_m: float = 5.0
     min_clearance_m: float = SAFETY_MARGIN_M
+    capture_s: float = 60.0
+
+    @property
+    def lap_s(self) -> float:
+        """Time of one lap at cruise speed."""
+        return 2.0 * math.pi * self.radius_m / CRUISE_M_S
+
+    @property
+    def duration_s(self) -> float:
+        """Capture time plus the judged laps."""
+        return self.capture_s + self.laps * self.lap_s
 
 
 def fw5() -> LoiterScenario:
@@ -359,7 +375,7 @@ def fw5() -> LoiterScenario:
             semi_axis_h_m=110.0,
             semi_axis_v_m=208.0,
         ),
-        start_m=(0.0, 0.0, ALTITUDE_M),
+        start_m=(800.0, 0.0, ALTITUDE_M),
         start_vel_m_s=(CRUISE_M_S, 0.0, 0.0),
     )
 

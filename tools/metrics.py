@@ -132,6 +132,14 @@ def time_to_goal_s(record: TrajectoryRecord) -> float:
     return float(record.time_s[hit[0]]) if hit.size else math.inf
 
 
+def orbit_radius_error_m(
+    record: TrajectoryRecord, center_m: FloatArray, radius_m: float
+) -> FloatArray:
+    """Horizontal distance of the follower centroid from ``center_m`` minus ``radius_m``, (T,)."""
+    delta = centroid_m(record)[:, :2] - np.asarray(center_m, dtype=float)[:2]
+    return np.hypot(delta[:, 0], delta[:, 1]) - radius_m
+
+
 def path_length_m(points_m: FloatArray) -> float:
     """Length of a sampled path, points of shape (T, 3)."""
     return float(np.sum(np.linalg.norm(np.diff(points_m, axis=0), axis=1)))

@@ -53,7 +53,14 @@ from fake_autopilot.world import (
     World,
     judge,
 )
-from tools.fw_scenarios import FwScenario, Tower, curved_path_point, fw_airframe
+from tools.fw_scenarios import (
+    FwScenario,
+    LoiterScenario,
+    Tower,
+    circle_followers,
+    curved_path_point,
+    fw_airframe,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -324,6 +331,23 @@ def fixed_target(target_m: Sequence[float]) -> TargetFn:
 def path_target(scale: float, lookahead_m: float = 60.0) -> TargetFn:
     """A carrot on the FW-2 path, ``lookahead_m`` ahead of the leader along x."""
     return lambda _t, leader: curved_path_point(float(leader[0]) + lookahead_m, scale)
+
+
+def loiter_target(center_m: Sequence[float], radius_m: float, lead_rad: float = 0.6) -> TargetFn:
+    """A carrot that makes a pursuing leader orbit ``center_m`` counter-clockwise at ``radius_m``.
+
+    The carrot sits ``lead_rad`` ahead of the leader's polar angle on a circle of radius
+    R / cos(lead): a leader flying straight at it is tangent to the circle of radius R exactly
+    when it is on it (pure pursuit of a carrot on the circle itself would settle at R cos(lead)).
+    """
+    c = np.asarray(center_m, dtype=float)
+    reach = radius_m / math.cos(lead_rad)
+
+    def target(_t: float, leader: FloatArray) -> FloatArray:
+        ang = math.atan2(float(leader[1] - c[1]), float(leader[0] - c[0])) + lead_rad
+        return c + reach * np.array([math.cos(ang), math.sin(ang), 0.0])
+
+    return target
 
 
 def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
@@ -599,6 +623,38 @@ def scenario_params(scenario: FwScenario, airframe: Airframe) -> LawParams:
             avoidance=dataclasses.replace(params.avoidance, size_by_reaction=False),
         )
     return params
+
+
+def fly_loiter(
+    scenario: LoiterScenario,
+    with_tower: bool = True,
+    airframe: Airframe | None = None,
+    params: LawParams | None = None,
+    config: SimConfig = SimConfig(stop_after_goal_s=None),
+) -> TrajectoryRecord:
+    """Fly FW-5: the formation's leader captures the loiter circle, optionally next to the tower.
+
+    Followers start on the formation circle around the leader; the run lasts the scenario's
+    duration (capture plus the judged laps). The record's goal is the loiter centre with the
+    loiter radius (its time to goal is the first time the centroid is within the circle).
+    """
+    af = fw_airframe() if airframe is None else airframe
+    law = fixed_wing_scale(envelope_from_airframe(af)) if params is None else params
+    pos, vel = circle_followers(scenario.start_m, scenario.start_vel_m_s)
+    return fly(
+        np.array(pos, dtype=float),
+        np.array(vel, dtype=float),
+        scenario.start_m,
+        scenario.start_vel_m_s,
+        (scenario.tower,) if with_tower else (),
+        loiter_target(scenario.center_m, scenario.radius_m),
+        law,
+        af,
+        scenario.duration_s,
+        scenario.center_m,
+        scenario.radius_m,
+        config,
+    )
 
 
 def fly_scenario(
