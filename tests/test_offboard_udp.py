@@ -10,8 +10,9 @@ companion computer would, with the companion's ids 191/191. It checks, on the wi
   PARAM_SET, later and to AUTO.RTL;
 - setpoint checks (C16): a burst of NaN setpoints is rejected with a STATUSTEXT while the aircraft
   keeps flying the last good setpoint;
-- command handling (C7, C9, C10): ACK addressing, duplicates re-ACKed, NaN in unused params
-  accepted, NaN in a used param denied, unknown commands UNSUPPORTED, other targets ignored.
+- command handling (C6, C7, C9, C10): ACK addressing, duplicates re-ACKed, NaN in unused params
+  accepted, NaN in a used param denied, unknown commands UNSUPPORTED, other targets ignored;
+  REQUEST_MESSAGE, SET_MESSAGE_INTERVAL and GET_MESSAGE_INTERVAL answered.
 """
 
 from __future__ import annotations
@@ -331,6 +332,23 @@ def test_request_message_sends_ack_then_the_message(command_link):
     send_long(command_link, 410)
     assert command_ack(command_link, 410).result == mavlink.MAV_RESULT_ACCEPTED
     recv_until(command_link, ["HOME_POSITION"], lambda m: True)
+    # A streamable message once on request; an id the emulator cannot build is unsupported.
+    send_long(command_link, 512, float(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+    assert command_ack(command_link, 512).result == mavlink.MAV_RESULT_ACCEPTED
+    send_long(command_link, 512, 9999.0)
+    assert command_ack(command_link, 512).result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_message_interval_set_and_get(command_link):
+    vfr_hud = float(mavlink.MAVLINK_MSG_ID_VFR_HUD)
+    send_long(command_link, 511, vfr_hud, 200_000.0)
+    assert command_ack(command_link, 511).result == mavlink.MAV_RESULT_ACCEPTED
+    send_long(command_link, 510, vfr_hud)
+    assert command_ack(command_link, 510).result == mavlink.MAV_RESULT_ACCEPTED
+    got = recv_until(command_link, ["MESSAGE_INTERVAL"], lambda m: m.message_id == vfr_hud)
+    assert got.interval_us == 200_000
+    send_long(command_link, 511, vfr_hud, 0.0)  # back to the profile default
+    assert command_ack(command_link, 511).result == mavlink.MAV_RESULT_ACCEPTED
 
 
 def test_commands_for_other_targets_are_not_answered(command_link):
