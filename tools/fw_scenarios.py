@@ -350,7 +350,7 @@ class LoiterScenario:
     laps: int = 2
     orbit_rms_max_m: float = 5.0
     min_clearance_m: float = SAFETY_MARGIN_M
-    capture_s: float = 60.0
+    capture_s: float = 40.0
 
     @property
     def lap_s(self) -> float:
