@@ -317,7 +317,7 @@ class Summary:
 # --------------------------------------------------------------------------- true states
 #: From this many aircraft on, physics runs as one numpy batch (when they share an airframe);
 #: below it the scalar path is faster (docs/benchmarks.md, "Physics").
-BATCH_MIN_AIRCRAFT = 10
+BATCH_MIN_AIRCRAFT = 20
 
 
 class Fleet:
