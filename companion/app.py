@@ -283,6 +283,8 @@ class Companion:
         sysids = [ac.link.target_system for ac in self._aircraft]
         if len(set(sysids)) != len(sysids):
             raise StartupError(f"two links talk to the same autopilot: sysids {sysids}")
+        if cfg.sysid in sysids:
+            raise StartupError(f"an autopilot uses the companion's own sysid {cfg.sysid}: --sysid")
         log.info("autopilots connected: sysids %s", sysids)
 
         await asyncio.gather(*(self._request_streams(ac) for ac in self._aircraft))
@@ -402,6 +404,11 @@ class Companion:
         download = MissionDownload(ac.link.target_system, 1, mission_type)
         await self._exchange(ac, download)
         kind = "mission" if mission_type == mavlink.MAV_MISSION_TYPE_MISSION else "geofence"
+        if kind == "geofence" and download.refusal == mavlink.MAV_MISSION_UNSUPPORTED:
+            log.warning(
+                "%s: the autopilot has no geofence support: flying without obstacles", ac.name
+            )
+            return []
         if not download.ok:
             raise StartupError(f"{ac.name}: {kind} download failed: {download.error}")
         log.info("%s: %s of %d item(s) downloaded", ac.name, kind, len(download.items))

@@ -178,6 +178,7 @@ def test_download_aborts_on_autopilot_error_ack() -> None:
     nack = mavlink.MAVLink_mission_ack_message(COMPANION, COMPANION, 15, 0)  # CANCELLED
     dl.handle(from_autopilot(nack), 0.1)
     assert dl.finished and not dl.ok and "OPERATION_CANCELLED" in dl.error
+    assert dl.refusal == mavlink.MAV_MISSION_OPERATION_CANCELLED
 
 
 # --------------------------------------------------------------------------- parameters

@@ -153,6 +153,9 @@ class MissionDownload:
         The plan, in order, once :attr:`ok`.
     error : str or None
         Why the download failed.
+    refusal : int or None
+        The MAV_MISSION_RESULT of the autopilot's MISSION_ACK when it aborted the download
+        (e.g. ``MAV_MISSION_UNSUPPORTED`` from an autopilot without geofence support).
     """
 
     def __init__(
@@ -168,6 +171,7 @@ class MissionDownload:
         self.retry = retry
         self.items: list[MissionItem] = []
         self.error: str | None = None
+        self.refusal: int | None = None
         self._count: int | None = None
         self._done = False
         self._tries = 0
@@ -202,6 +206,7 @@ class MissionDownload:
             return []
         if kind == "MISSION_ACK":
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                self.refusal = int(msg.type)
                 self.error = f"autopilot aborted the download: {_mission_result_name(msg.type)}"
             return []
         if kind == "MISSION_COUNT":
