@@ -218,7 +218,13 @@ def draw_bank(ax: Axes, record: TrajectoryRecord) -> None:
         )
     if math.isfinite(record.bank_max_rad):
         for sign in (1.0, -1.0):
-            ax.axhline(sign * math.degrees(record.bank_max_rad), color="red", ls="--", lw=0.8)
+            ax.axhline(
+                sign * math.degrees(record.bank_max_rad),
+                color="red",
+                ls="--",
+                lw=0.8,
+                label="bank limit" if sign > 0 else None,
+            )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("bank φ [deg] (+ = left)")
     ax.grid(True, alpha=0.3)
@@ -284,7 +290,9 @@ def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "
     draw_heading(top, record)
     draw_bank(bottom, record)
     top.set_title(title or "Heading and bank")
+    top.set_xlabel("")
     top.legend(fontsize=8, loc="best")
+    bottom.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return save(fig, path)
 
