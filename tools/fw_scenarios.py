@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -145,12 +145,18 @@ class FwScenario:
     formation_level: bool = False
     goal_radius_m: float = GOAL_RADIUS_M
     formation_radius_m: float = FORMATION_RADIUS_M
-    notes: str = field(default="")
+    notes: str = ""
 
     @property
     def n_followers(self) -> int:
         """Number of followers."""
         return len(self.follower_pos_m)
+
+
+def _vec3(values: NDArray[np.float64]) -> Vec3:
+    """Three floats from an array of shape (3,)."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
 
 
 def _timeout_s(start_m: Vec3, goal_m: Vec3) -> float:
@@ -257,19 +263,19 @@ def fw2(scale: float) -> FwScenario:
     Everyone starts on the path tangent (heading 51° at x = 0) at cruise speed, so that the
     run measures formation keeping along the curve rather than a start transient.
     """
-    start = tuple(float(v) for v in curved_path_point(0.0, scale))
-    vel = tuple(float(v) * CRUISE_M_S for v in curved_path_tangent(0.0, scale))
-    goal = tuple(float(v) for v in curved_path_point(FW2_LENGTH_X_M, scale))
-    pos, vels = circle_followers(start, vel)  # type: ignore[arg-type]
+    start = _vec3(curved_path_point(0.0, scale))
+    vel = _vec3(CRUISE_M_S * curved_path_tangent(0.0, scale))
+    goal = _vec3(curved_path_point(FW2_LENGTH_X_M, scale))
+    pos, vels = circle_followers(start, vel)
     return FwScenario(
         name=f"FW-2 s={scale:g}",
-        leader_pos_m=start,  # type: ignore[arg-type]
-        leader_vel_m_s=vel,  # type: ignore[arg-type]
+        leader_pos_m=start,
+        leader_vel_m_s=vel,
         follower_pos_m=pos,
         follower_vel_m_s=vels,
         towers=(),
-        goal_m=goal,  # type: ignore[arg-type]
-        duration_s=_timeout_s(start, goal),  # type: ignore[arg-type]
+        goal_m=goal,
+        duration_s=_timeout_s(start, goal),
         criteria=PassCriteria(
             formation_rms_max_m=3.0, side_spread_max=0.10, rms_after_s=60.0, goal_required=True
         ),
