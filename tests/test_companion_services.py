@@ -8,6 +8,8 @@ purpose.
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import math
 import random
 import struct
@@ -42,7 +44,7 @@ from companion.services.params import (
     decode_param_value,
     envelope_from_params,
 )
-from companion.streamer import KeepAlive
+from companion.streamer import KeepAlive, Streamer
 
 AUTOPILOT = 1
 COMPANION = 191
@@ -480,3 +482,53 @@ def test_fence_exclusion_circles_become_ground_cylinders() -> None:
     assert default.radius_m == 12.0 and default.half_height_m == 75.0
     with pytest.raises(ValueError, match="radius"):
         fence_obstacles([_mission_item(0, 5004, (0, 0, 0), param1=-1.0)], HOME, 150.0)
+
+
+def test_streamer_sends_on_change_and_keeps_resending_the_latched_setpoint() -> None:
+    """The asyncio runner: a new setpoint goes out inside ``publish``; resends carry the latest."""
+
+    async def scenario() -> None:
+        loop = asyncio.get_running_loop()
+        sent: list[tuple[int, int]] = []
+
+        def send(index: int, sp: AttitudeSetpoint) -> None:
+            sent.append((index, sp.time_boot_ms))
+
+        streamer = Streamer(KeepAlive(2, interval_s=0.01), send, loop.time)
+        task = asyncio.create_task(streamer.run())
+        try:
+            streamer.publish(1, _sp(7))
+            assert sent == [(1, 7)]  # at once, not at the next tick
+            deadline = loop.time() + 20.0
+            while len(sent) < 4:
+                assert loop.time() < deadline, "no keep-alive resends"
+                await asyncio.sleep(0.005)
+            streamer.publish(1, _sp(8))
+            assert sent[-1] == (1, 8)
+            count = len(sent)
+            while len(sent) < count + 3:
+                assert loop.time() < deadline, "no keep-alive resends"
+                await asyncio.sleep(0.005)
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        assert {i for i, _ in sent} == {1}  # aircraft 0 never had a setpoint: nothing sent
+        assert all(stamp == 7 for _, stamp in sent[: sent.index((1, 8))])
+        assert all(stamp == 8 for _, stamp in sent[sent.index((1, 8)) :])
+        assert streamer.latched(1).time_boot_ms == 8 and streamer.latched(0) is None
+
+    asyncio.run(scenario())
+
+
+@given(
+    east=st.floats(-5000, 5000),
+    north=st.floats(-5000, 5000),
+    up=st.floats(-100, 1000),
+    lat=st.floats(-70, 70),
+    lon=st.floats(-180, 180),
+)
+def test_projection_round_trips(east, north, up, lat, lon) -> None:
+    home = Home(lat, lon, 300.0)
+    back = lla_to_enu(*enu_to_lla(np.array([east, north, up]), home), home)
+    np.testing.assert_allclose(back, [east, north, up], atol=1e-6)
