@@ -130,6 +130,12 @@ class FwScenario:
         FW-3(b): the leader avoids the tower inflated by R* + 10 m; the followers keep formation.
     criteria : PassCriteria
         What the run must achieve.
+    goal_radius_m : float
+        Radius of the goal sphere of the formation centroid.
+    formation_radius_m : float
+        Nominal R* of the suite (the law's own R* follows from its gains: 29.09 m).
+    notes : str
+        Free text on choices the suite leaves open.
     """
 
     name: str
