@@ -410,10 +410,68 @@ def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, f
     }
 
 
+def measure_inprocess_load(n: int, rate_hz: float) -> float:
+    """CPU seconds per simulated second of ``n`` aircraft, in this process (no scheduler).
+
+    The emulator's own objects with real sockets: every link sends to one draining socket and
+    every aircraft gets a SET_ATTITUDE_TARGET at ``rate_hz`` through its API link's receive path.
+    """
+    import asyncio
+
+    from fake_autopilot.app import Emulator, EmulatorConfig, PortPlan
+    from fake_autopilot.scenario import default_scenario
+
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind((HOST, 0))
+    sink.setblocking(False)
+    port = sink.getsockname()[1]
+    ports = PortPlan(gcs_remote_port=port, api_remote_base=0, api_local_base=0, gcs_local_base=0)
+    emu = Emulator(EmulatorConfig(n_aircraft=n, ports=ports), default_scenario(n))
+    encoder = mavlink.MAVLink(None, RESPONDER_SYSID, RESPONDER_COMPID)
+    setpoints = [
+        mavlink.MAVLink_set_attitude_target_message(
+            0, i + 1, 1, 7, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.5
+        ).pack(encoder)
+        for i in range(n)
+    ]
+
+    def one_second() -> None:
+        every = round(emu.config.clock.physics_rate_hz / rate_hz)
+        for k in range(round(emu.config.clock.physics_rate_hz)):
+            emu.physics_step(stream_api=True)
+            if k % every == 0:
+                for ac, datagram in zip(emu.aircraft, setpoints, strict=True):
+                    ac.links[1].link.datagram_received(datagram, (HOST, port))
+            try:
+                while True:
+                    sink.recv(65535)
+            except BlockingIOError:
+                pass
+
+    async def run() -> float:
+        await emu.open()
+        api_sink = (HOST, port)
+        for ac in emu.aircraft:  # the API links talk to the sink as to a learned peer
+            ac.links[1].link.datagram_received(setpoints[ac.index], api_sink)
+        one_second()
+        t0 = time.process_time()
+        one_second()
+        spent = time.process_time() - t0
+        emu.close()
+        return spent
+
+    try:
+        return asyncio.run(run())
+    finally:
+        sink.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the whole benchmark (or one role of it) and print a Markdown report."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--role", choices=("bench", "responder", "ceiling", "client"), default="bench")
+    p.add_argument(
+        "--role", choices=("bench", "responder", "ceiling", "client", "inprocess"), default="bench"
+    )
     p.add_argument("--api-ports", default="")
     p.add_argument("--aircraft", type=int, default=3)
     p.add_argument("--frames", type=int, default=2000, help="control cycles per measurement")
@@ -431,6 +489,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.role == "client":
         role_client(args)
+        return 0
+    if args.role == "inprocess":
+        load = measure_inprocess_load(args.realtime_aircraft, args.rate)
+        print(f"{load:.3f} CPU s per simulated second, {args.realtime_aircraft} aircraft")
         return 0
     cpu = min(os.sched_getaffinity(0))
     n, frames = args.aircraft, args.frames
@@ -454,6 +516,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {r.server_cpu_us_per_cycle:,.0f} |"
             )
     load = measure_realtime_load(args.realtime_aircraft, args.realtime_seconds, args.rate)
+    inproc = measure_inprocess_load(args.realtime_aircraft, args.rate)
+    print(
+        f"in-process: {inproc:.2f} CPU s per simulated second for {args.realtime_aircraft} aircraft"
+    )
     print(
         f"\nrealtime, {args.realtime_aircraft} aircraft, setpoints at {args.rate:g} Hz each: "
         f"emulator CPU {load['cpu_cores']:.2f} core, x_realtime {load['x_realtime']:.2f}, "
