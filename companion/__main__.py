@@ -17,12 +17,11 @@ exit status:
        every aircraft was put on hold (AUTO.LOITER)
   1    internal error (a bug: please report the log); aircraft put on hold if flying
   2    bad arguments or scenario file
-  3    start-up failure: an aircraft missing, parameters unreadable, mission empty,
-       no telemetry, or OFFBOARD refused
+  3    start-up failure: an aircraft missing, parameters unreadable, mission empty or
+       no telemetry (the aircraft are left in the mode they were in), or OFFBOARD
+       refused (every aircraft is put on hold)
   4    a link was lost in flight (no HEARTBEAT, or no telemetry frame, for --link-timeout
-       seconds);
-       the other aircraft were put on hold
-A start-up failure (3) leaves every aircraft in the mode it was in.
+       seconds); every aircraft still reachable was put on hold
   130  stopped by SIGINT (aircraft put on hold first)
   143  stopped by SIGTERM (aircraft put on hold first)
 
@@ -79,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
         dest="link_timeout_s",
         type=float,
         metavar="S",
-        help=f"in flight, seconds without HEARTBEAT before a link counts as lost "
+        help=f"in flight, seconds without HEARTBEAT (or without a complete telemetry frame) "
+        f"before a link counts as lost "
         f"(default {d.link_timeout_s:g})",
     )
     p.add_argument(
