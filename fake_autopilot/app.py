@@ -213,20 +213,32 @@ class EmulatorConfig:
 
 # --------------------------------------------------------------------------- outputs
 class EventLog:
-    """JSON-lines event writer (one object per line, flushed per line); optional."""
+    """JSON-lines event writer (one object per line, flushed per line); optional.
 
-    def __init__(self, path: Path | None, wall: Callable[[], float]) -> None:
+    With ``echo``, the events a person watching the console cares about (mode changes,
+    collisions, STATUSTEXTs, lockstep timeouts, mission and internal errors) also go to stderr.
+    """
+
+    ECHOED = frozenset(
+        {"mode", "collision", "statustext", "lockstep_timeout", "mission", "internal_error"}
+    )
+
+    def __init__(self, path: Path | None, wall: Callable[[], float], echo: bool = False) -> None:
         self._file: TextIO | None = open(path, "w") if path else None  # noqa: SIM115
         self._wall = wall
+        self._echo = echo
         self.counts: dict[str, int] = {}
 
-    def write(self, kind: str, t_sim_s: float, **fields: Any) -> None:
+    def write(self, kind: str, t_sim_s: float, /, **fields: Any) -> None:
         """Record an event of ``kind`` at ``t_sim_s`` with extra ``fields``."""
         self.counts[kind] = self.counts.get(kind, 0) + 1
+        if self._echo and kind in self.ECHOED:
+            details = " ".join(f"{k}={v}" for k, v in fields.items())
+            print(f"[t={t_sim_s:9.3f}] {kind} {details}", file=sys.stderr, flush=True)
         if self._file is None:
             return
         record = {"event": kind, "t_sim_s": round(t_sim_s, 6), "wall_s": round(self._wall(), 3)}
-        record.update(fields)
+        record.update({k: _json_safe(v) for k, v in fields.items()})
         self._file.write(json.dumps(record, allow_nan=False, default=str) + "\n")
         self._file.flush()
 
@@ -234,6 +246,17 @@ class EventLog:
         """Close the file."""
         if self._file is not None:
             self._file.close()
+
+
+def _json_safe(value: Any) -> Any:
+    """Non-finite floats become None (strict JSON has no NaN); containers are walked."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
 
 
 class TruthLog:
@@ -778,7 +801,7 @@ class Emulator:
         self.steps = 0
         self.t_sim_s = 0.0
         self._wall0 = time.monotonic()
-        self.events = EventLog(config.events_path, self.wall_s)
+        self.events = EventLog(config.events_path, self.wall_s, echo=not config.quiet)
         self.truth = TruthLog(config.truth_path)
         self.tlog = TlogWriter(config.tlog_path) if config.tlog_path else None
         self.gate = (

@@ -228,3 +228,27 @@ def test_tlog_is_readable_and_a_sigkill_loses_at_most_one_second():
         assert stamps == sorted(stamps)
         assert max(stamps) >= killed_at - 1.0
         client.close()
+
+
+def test_world_truth_collision_is_announced_and_logged(tmp_path):
+    """An obstacle on the loiter circle: STATUSTEXT CRITICAL on the wire, one event, counted."""
+    scenario = tmp_path / "tower.toml"
+    scenario.write_text(
+        "[[aircraft]]\nnorth_m = 0.0\neast_m = 0.0\nalt_m = 100.0\n"
+        "[[obstacles]]\nnorth_m = 80.0\neast_m = 80.0\nradius_m = 30.0\nheight_m = 200.0\n"
+    )
+    with running_emulator(
+        n_aircraft=1, scenario=scenario, workdir=tmp_path, extra_args=["--speedup", "10"]
+    ) as emu:
+        gcs = _listen(emu.remote_gcs_port())
+        text = _recv(gcs, "STATUSTEXT", severity=mavutil.mavlink.MAV_SEVERITY_CRITICAL)
+        assert text.text == "Collision: vehicle 1 hit obstacle 1"
+        event = wait_for(lambda: [e for e in emu.events() if e["event"] == "collision"])[0]
+        assert (event["kind"], event["aircraft"], event["obstacle"]) == ("obstacle", [0], 0)
+        north, east, _ = event["position_ned_m"]
+        assert math.hypot(north - 80.0, east - 80.0) < 30.0
+        assert emu.stop() == 0
+        # Reported once per entry (each loiter lap enters again), and counted as often.
+        logged = [e for e in emu.events() if e["event"] == "collision"]
+        assert f"collisions={len(logged)}" in (emu.summary_line or "")
+        gcs.close()
