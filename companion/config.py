@@ -135,8 +135,10 @@ class CompanionConfig:
             ):
                 raise ConfigError(f"leader_start_m must be 3 finite numbers, got {start!r}")
             object.__setattr__(self, "leader_start_m", tuple(float(v) for v in start))
-        if not self.bind_address:
-            raise ConfigError("bind_address must not be empty")
+        if not isinstance(self.bind_address, str) or not self.bind_address:
+            raise ConfigError(f"bind_address must be a host address, got {self.bind_address!r}")
+        if self.log_path is not None and (not isinstance(self.log_path, str) or not self.log_path):
+            raise ConfigError(f"log_path must be a file path, got {self.log_path!r}")
         if self.sysid <= self.aircraft:
             raise ConfigError(
                 f"sysid {self.sysid} collides with the aircraft ids 1..{self.aircraft}"

@@ -119,6 +119,9 @@ def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     bad.write_text("[formation.avoidance]\nmethod = 'teleport'\n")
     assert main(["--scenario", str(bad)]) == 2
     assert "[formation.avoidance].method" in capsys.readouterr().err
+    bad.write_text("[companion]\nlog_path = 5\n")
+    assert main(["--scenario", str(bad)]) == 2
+    assert "log_path must be a file path" in capsys.readouterr().err
     bad.write_text("[companion]\nleader_start_m = [1.0, 2.0]\n")
     assert main(["--scenario", str(bad)]) == 2
     assert "leader_start_m must be 3 finite numbers" in capsys.readouterr().err
