@@ -41,7 +41,7 @@ class TlogWriter:
         self,
         path: str | Path,
         *,
-        flush_interval_s: float = 0.5,
+        flush_interval_s: float = 0.25,
         wall_clock: Callable[[], float] = time.time,
         monotonic: Callable[[], float] = time.monotonic,
     ) -> None:

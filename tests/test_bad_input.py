@@ -18,6 +18,7 @@ import signal
 import socket
 import time
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from tests.emulator_harness import HOST, running_emulator, wait_for
@@ -120,6 +121,7 @@ def _bad_datagrams(client: Client, rng: random.Random) -> list[bytes]:
     ]
 
 
+@pytest.mark.slow
 def test_thousands_of_malformed_datagrams_neither_crash_nor_wedge_the_emulator():
     rng = random.Random(20261212)
     with running_emulator(n_aircraft=1) as emu:

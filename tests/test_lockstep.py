@@ -34,6 +34,7 @@ def _table(records: list[FrameRecord]) -> dict[tuple[int, int], tuple[float, ...
     return {(r.aircraft, r.time_boot_ms): r.values for r in records}
 
 
+@pytest.mark.slow
 def test_two_lockstep_runs_give_identical_telemetry():
     first, events = _run_once()
     second, _ = _run_once()
