@@ -92,11 +92,23 @@ def test_two_lockstep_flights_are_identical(tmp_path):
         result = fly(FW3, out, max_sim_time_s=20.0)
         assert result.companion_returncode == 0
         runs.append(out)
-    truth = [(r / "truth.csv").read_text() for r in runs]
-    assert len(truth[0].splitlines()) > 3 * 20 * 50 * 0.9
+    # Compare the truth while the companion flew: after it exits, the emulator's lockstep waits
+    # out its wall-clock timeout until the launcher stops it, so the tail length is not defined.
+    last_cycle_s = json.loads((runs[0] / "companion.jsonl").read_text().splitlines()[-1])["t_s"]
+    truth = [
+        [row for row in (r / "truth.csv").read_text().splitlines()[1:]
+         if float(row.split(",", 1)[0]) <= last_cycle_s]
+        for r in runs
+    ]
+    assert len(truth[0]) > 3 * 20 * 50 * 0.9
     assert truth[0] == truth[1]
+    # Every commanded value is identical. The companion's logged "mode" is left out: it is its
+    # belief from HEARTBEATs, which go out at 1 Hz of wall time, not of simulated time.
     setpoints = [
-        [json.loads(line)["aircraft"] for line in (r / "companion.jsonl").read_text().splitlines()]
+        [
+            [{k: v for k, v in a.items() if k != "mode"} for a in json.loads(line)["aircraft"]]
+            for line in (r / "companion.jsonl").read_text().splitlines()
+        ]
         for r in runs
     ]
     assert setpoints[0] == setpoints[1]
