@@ -164,6 +164,7 @@ class Companion:
         self.config = config
         self._aircraft: list[_Aircraft] = []
         self._cycle_ready = asyncio.Event()
+        self._message_seen = asyncio.Event()
         self._stop: tuple[ExitCode, str] | None = None
         self._main: asyncio.Task[Any] | None = None
         self._in_flight = False
@@ -335,15 +336,21 @@ class Companion:
         timeout_s: float,
         what: Callable[[_Aircraft], str],
     ) -> None:
-        """Wait until ``ready(ac)`` for every aircraft, else StartupError naming the missing."""
+        """Wait until ``ready(ac)`` for every aircraft, else StartupError naming the missing.
+
+        Re-checked whenever a message arrives (no polling).
+        """
         deadline = self._now() + timeout_s
         while not all(ready(ac) for ac in self._aircraft):
-            if self._now() >= deadline:
+            remaining_s = deadline - self._now()
+            if remaining_s <= 0:
                 missing = [ac for ac in self._aircraft if not ready(ac)]
                 raise StartupError(
                     "; ".join(f"{ac.name}: {what(ac)} within {timeout_s:g} s" for ac in missing)
                 )
-            await asyncio.sleep(_POLL_INTERVAL_S)
+            self._message_seen.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._message_seen.wait(), remaining_s)
 
     async def _request_streams(self, ac: _Aircraft) -> None:
         sysid = ac.link.target_system
@@ -670,6 +677,7 @@ class Companion:
     def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
         ac = self._aircraft[index]
         now = self._now()
+        self._message_seen.set()
         kind = msg.get_type()
         if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
             previous = ac.heartbeat
