@@ -78,6 +78,8 @@ def test_followers_on_their_slots_stay_there_in_straight_level_flight() -> None:
     assert e_r.max() < 1.0
     assert np.ptp(rec.pos_m[:, :, 2]) < 2.0  # altitude held within 2 m
     assert np.all(np.abs(rec.airspeed_m_s - fw.CRUISE_M_S) < 1.0)
+    # Straight and level: the wing carries the weight, n = L/(m g) ≈ 1.
+    np.testing.assert_allclose(rec.load_factor, 1.0, atol=0.05)
     assert rec.event_kind.size == 0
 
 
