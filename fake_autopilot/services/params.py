@@ -137,7 +137,7 @@ class ParamUnknown:
         """Description suitable for a STATUSTEXT."""
         if self.param_index >= 0:
             return f"unknown param index {self.param_index}"
-        return f"unknown param {self.param_id!r}"
+        return f"unknown param {self.param_id!a}"
 
 
 ParamEvent = ParamChanged | ParamRejected | ParamUnknown
