@@ -16,7 +16,7 @@ exit status:
   0    mission complete: the leader reached the goal (or --max-sim-time ended the flight);
        every aircraft was put on hold (AUTO.LOITER)
   1    internal error (a bug: please report the log); aircraft put on hold if flying
-  2    bad arguments or scenario file
+  2    bad arguments or scenario file, or a --log path that cannot be written
   3    start-up failure: an aircraft missing, parameters unreadable, mission empty or
        no telemetry (the aircraft are left in the mode they were in), or OFFBOARD
        refused (every aircraft is put on hold)
@@ -172,6 +172,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(ExitCode.BAD_CONFIG)
     try:
         return int(asyncio.run(_run(config)))
+    except ConfigError as exc:
+        print(f"companion: error: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_CONFIG)
     except StartupError as exc:
         logging.getLogger("companion").error("start-up failed: %s", exc)
         return int(ExitCode.STARTUP_FAILED)

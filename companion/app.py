@@ -40,7 +40,7 @@ from typing import IO, Any
 import numpy as np
 
 from companion.codec import Codec, mavlink
-from companion.config import CompanionConfig
+from companion.config import CompanionConfig, ConfigError
 from companion.frames import heading_enu_rad, heading_ned_from_heading_enu, vec_enu_from_ned
 from companion.geo import Home
 from companion.law.cycle import (
@@ -185,6 +185,13 @@ class Companion:
     async def run(self) -> ExitCode:
         """Fly the mission; return the exit status. Installs SIGINT/SIGTERM handlers."""
         self._main = asyncio.current_task()
+        if self.config.log_path is not None:
+            try:
+                self._log_file = open(self.config.log_path, "w", encoding="utf-8")  # noqa: SIM115
+            except OSError as exc:
+                raise ConfigError(
+                    f"cannot write the log {self.config.log_path}: {exc.strerror}"
+                ) from exc
         for signum in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 self._loop.add_signal_handler(signum, self._on_signal, signum)
@@ -565,10 +572,8 @@ class Companion:
     def _write_log(
         self, now_ms: int, start_ms: int, out: CycleOutput, waypoint: int, target: np.ndarray
     ) -> None:
-        if self.config.log_path is None:
-            return
         if self._log_file is None:
-            self._log_file = open(self.config.log_path, "w", encoding="utf-8")  # noqa: SIM115
+            return
         sp = out.setpoints
         record = {
             "t_s": now_ms / 1e3,

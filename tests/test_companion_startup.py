@@ -125,6 +125,8 @@ def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     bad.write_text("[companion]\nleader_start_m = [1.0, 2.0]\n")
     assert main(["--scenario", str(bad)]) == 2
     assert "leader_start_m must be 3 finite numbers" in capsys.readouterr().err
+    assert main(["--log", str(tmp_path / "no" / "such" / "dir.jsonl")]) == 2
+    assert "cannot write the log" in capsys.readouterr().err
     assert main(["--scenario", str(tmp_path / "missing.toml")]) == 2
     assert "missing.toml" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
