@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import subprocess
@@ -172,3 +173,14 @@ def test_sigint_and_duration_also_exit_0(tmp_path):
     assert ready.startswith("READY ") and summary.startswith("SUMMARY ")
     assert json.loads(ready[6:])["aircraft"][0]["sysid"] == 1
     assert float(_summary_fields(summary)["sim_time_s"]) == pytest.approx(2.0, abs=0.005)
+
+
+def test_lockstep_pins_one_cpu_by_default_and_reports_it():
+    with running_emulator(n_aircraft=1, clock="lockstep") as emu:
+        cpu = emu.ready["cpu"]
+        assert cpu in os.sched_getaffinity(0)
+        assert os.sched_getaffinity(emu.proc.pid) == {cpu}
+    with running_emulator(n_aircraft=1, clock="lockstep", extra_args=["--no-pin-cpu"]) as emu:
+        assert emu.ready["cpu"] is None
+    with running_emulator(n_aircraft=1) as emu:
+        assert emu.ready["cpu"] is None
