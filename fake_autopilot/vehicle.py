@@ -203,6 +203,13 @@ class VehicleConfig:
         [NAV_ACC_RAD] horizontal distance at which a waypoint counts as reached.
     gains : GuidanceGains
         Gains of the built-in guidance.
+    link_time_scale : float
+        Simulated seconds per wall second of the offboard controller's clock: the speedup of a
+        realtime emulator (1 in lockstep, where the controller answers every frame). The timers
+        that judge whether an offboard stream is alive — the gate's 0.5 s gap and
+        COM_OF_LOSS_T — are multiplied by it, as PX4 SITL does at a speed factor, because a
+        controller streaming at a fixed wall-clock rate sends K times fewer setpoints per
+        simulated second at speedup K.
     """
 
     offboard_loss_timeout_s: float = 1.0
@@ -210,8 +217,13 @@ class VehicleConfig:
     loiter_radius_m: float = 80.0
     acceptance_radius_m: float = 10.0
     gains: GuidanceGains = DEFAULT_GAINS
+    link_time_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.link_time_scale) and self.link_time_scale > 0.0):
+            raise ValueError(
+                f"link_time_scale must be finite and > 0, got {self.link_time_scale!r}"
+            )
         if not (math.isfinite(self.offboard_loss_timeout_s) and self.offboard_loss_timeout_s >= 0):
             raise ValueError(
                 f"offboard_loss_timeout_s must be finite and >= 0, got "
@@ -358,16 +370,16 @@ class _Stream:
     started_s: float | None = None
     last_s: float | None = None
 
-    def add(self, now_s: float) -> None:
-        if self.last_s is None or now_s - self.last_s >= OFFBOARD_MIN_RATE_GAP_S:
+    def add(self, now_s: float, time_scale: float) -> None:
+        if self.last_s is None or now_s - self.last_s >= OFFBOARD_MIN_RATE_GAP_S * time_scale:
             self.started_s = now_s
         self.last_s = now_s
 
-    def healthy(self, now_s: float) -> bool:
+    def healthy(self, now_s: float, time_scale: float) -> bool:
         return (
             self.last_s is not None
             and self.started_s is not None
-            and now_s - self.last_s < OFFBOARD_MIN_RATE_GAP_S
+            and now_s - self.last_s < OFFBOARD_MIN_RATE_GAP_S * time_scale
             and now_s - self.started_s >= OFFBOARD_STREAM_MIN_S
         )
 
@@ -481,7 +493,7 @@ class Vehicle:
 
     def offboard_available(self, now_s: float) -> bool:
         """Whether a switch to OFFBOARD would be accepted now (the PX4 gate)."""
-        return self._stream.healthy(now_s)
+        return self._stream.healthy(now_s, self.config.link_time_scale)
 
     # ----------------------------------------------------------------- configuration
     def configure(self, config: VehicleConfig) -> None:
@@ -590,7 +602,7 @@ class Vehicle:
         self.last_setpoint = AttitudeCommand(float(roll_rad), float(pitch_rad), float(thrust_frac))
         self.last_setpoint_s = now_s
         self.setpoints_accepted += 1
-        self._stream.add(now_s)
+        self._stream.add(now_s, self.config.link_time_scale)
         return True
 
     # ----------------------------------------------------------------- per step
@@ -601,7 +613,8 @@ class Vehicle:
         if (
             self.mode is FlightMode.OFFBOARD
             and self.last_setpoint_s is not None
-            and now_s - self.last_setpoint_s > self.config.offboard_loss_timeout_s
+            and now_s - self.last_setpoint_s
+            > self.config.offboard_loss_timeout_s * self.config.link_time_scale
         ):
             rtl = self.config.offboard_loss_action == RTL_ACTION
             target = FlightMode.AUTO_RTL if rtl else FlightMode.AUTO_LOITER

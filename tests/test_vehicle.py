@@ -165,6 +165,25 @@ def test_offboard_loss_failsafe(action: int, expected: FlightMode, label: str) -
     assert vehicle.tick(STATE, last + 2.0) == []  # reported once
 
 
+def test_link_timers_scale_with_the_speedup() -> None:
+    """At speedup 4 a 20 Hz wall-clock stream arrives at 5 Hz of simulated time, with gaps of up
+    to 4 × 0.5 s counted as one stream, and the loss timeout is 4 × COM_OF_LOSS_T."""
+    config = VehicleConfig(offboard_loss_timeout_s=1.0, link_time_scale=4.0)
+    vehicle = Vehicle.initial(config=config)
+    last = stream(vehicle, 0.0, 1.6, rate_hz=1.0 / 0.8)  # 0.8 s gaps: one unbroken stream
+    assert vehicle.request_mode(FlightMode.OFFBOARD, last).accepted
+    vehicle.tick(STATE, last)
+    assert vehicle.tick(STATE, last + 3.9) == []
+    assert vehicle.mode is FlightMode.OFFBOARD
+    vehicle.tick(STATE, last + 4.1)
+    assert vehicle.mode is FlightMode.AUTO_LOITER
+    unscaled = Vehicle.initial()
+    last = stream(unscaled, 0.0, 1.6, rate_hz=1.0 / 0.8)
+    assert not unscaled.request_mode(FlightMode.OFFBOARD, last).accepted
+    with pytest.raises(ValueError, match="link_time_scale"):
+        VehicleConfig(link_time_scale=0.0)
+
+
 def test_setpoints_keep_offboard_alive() -> None:
     vehicle = Vehicle.initial()
     last = go_offboard(vehicle)
