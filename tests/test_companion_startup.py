@@ -32,7 +32,9 @@ from tools.mission_io import PlanItem
 # 100 m, heading north at cruise speed.
 HOME = Home(47.397742, 8.545594, 488.0)
 N_AIRCRAFT = 3
-GOAL_ENU_M = (60.0, 450.0, 100.0)  # 450 m north of the formation's centroid
+# The path: straight north from the formation's centroid, one waypoint on the way to the goal.
+WAYPOINT_ENU_M = (60.0, 250.0, 100.0)
+GOAL_ENU_M = (60.0, 500.0, 100.0)
 TOWER_ENU_M = (900.0, -900.0)  # far off the path: exercises the fence download only
 TIMEOUT_S = 120.0
 
@@ -46,7 +48,8 @@ def _item(seq: int, command: int, enu: tuple[float, float, float], mission_type:
 def _upload_plan(emu, with_mission: bool = True) -> None:
     with GroundStation(port=emu.remote_gcs_port()) as gcs:
         gcs.wait_heartbeats(range(1, N_AIRCRAFT + 1), timeout_s=30.0)
-        mission = (_item(0, 16, GOAL_ENU_M, 0),) if with_mission else ()
+        path = (_item(0, 16, WAYPOINT_ENU_M, 0), _item(1, 16, GOAL_ENU_M, 0))
+        mission = path if with_mission else ()
         fence = (_item(0, 5004, (*TOWER_ENU_M, 80.0), 1, p1=25.0),)
         for sysid in range(1, N_AIRCRAFT + 1):
             if mission:
@@ -232,6 +235,13 @@ def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) ->
     assert np.allclose(np.diff(t), 0.02, atol=1e-9)
     last = records[-1]
     assert math.dist(last["leader"]["pos_m"], GOAL_ENU_M) <= 30.0 + 1e-6
+    # The target walked the mission: the waypoint first, then the goal, never back.
+    targets = [r["waypoint"] for r in records]
+    assert targets[0] == 0 and targets[-1] == 1 and targets == sorted(targets)
+    path = (WAYPOINT_ENU_M, GOAL_ENU_M)  # 1e-7° on the wire is about a centimetre
+    assert all(math.dist(r["target_m"], path[r["waypoint"]]) < 0.05 for r in records)
+    switch = next(r for r in records if r["waypoint"] == 1)
+    assert math.dist(switch["leader"]["pos_m"], WAYPOINT_ENU_M) < 100.0
     assert all(a["mode"] == "OFFBOARD" for a in last["aircraft"])
     assert all(0.0 <= a["thrust_frac"] <= 1.0 for r in records for a in r["aircraft"])
 
