@@ -208,8 +208,11 @@ def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) ->
         wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)
         emu.stop()
         modes = _mode_events(emu)
+        (summary,) = [e for e in emu.events() if e["event"] == "summary"]
         stamps, request_ms = _stream_before_offboard_request(emu.tlog_path)
     assert code == 0, err
+    # The emulator's world truth: nobody collided, and it took every setpoint.
+    assert summary["collisions"] == 0 and summary["rejected_setpoints"] == 0
     assert "goal reached" in err
     assert "downloaded" in err and "1 obstacle(s)" in err
 
