@@ -279,9 +279,7 @@ def test_autopilot_silence_in_flight_is_a_lost_link_exit_4(tmp_path: Path) -> No
     log_path = tmp_path / "cycles.jsonl"
     with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
         _upload_plan(emu)
-        proc = _companion(
-            emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path), "--link-timeout", "1.5"
-        )
+        proc = _companion(emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path))
         _wait_all_offboard(log_path)
         emu.proc.kill()
         code, err = _finish(proc)
