@@ -227,11 +227,9 @@ class EventLog:
         self._file: TextIO | None = open(path, "w") if path else None  # noqa: SIM115
         self._wall = wall
         self._echo = echo
-        self.counts: dict[str, int] = {}
 
     def write(self, kind: str, t_sim_s: float, /, **fields: Any) -> None:
         """Record an event of ``kind`` at ``t_sim_s`` with extra ``fields``."""
-        self.counts[kind] = self.counts.get(kind, 0) + 1
         if self._echo and kind in self.ECHOED:
             details = " ".join(f"{k}={v}" for k, v in fields.items())
             print(f"[t={t_sim_s:9.3f}] {kind} {details}", file=sys.stderr, flush=True)

@@ -1,4 +1,5 @@
-"""Lockstep clock end to end: determinism, the attach rule, and counted timeouts.
+"""Lockstep clock end to end (determinism, the attach rule, counted timeouts) and the pure
+realtime/lockstep drivers of ``fake_autopilot.clock``.
 
 The emulator runs as a separate process; the minimal pymavlink responder of
 ``tools.bench_emulator`` answers every telemetry frame with a SET_ATTITUDE_TARGET computed only
@@ -9,7 +10,10 @@ that its setpoints are flown.
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, RealtimeClock
 from tests.emulator_harness import running_emulator, wait_for
 from tools.bench_emulator import FrameRecord, respond, setpoint_for
 
@@ -89,3 +93,62 @@ def test_a_silent_controller_costs_counted_timeouts_not_a_hang():
         assert summary is not None
         count = int(summary.split("lockstep_timeouts=")[1].split()[0])
         assert count >= len(stamps) - 6
+
+
+# --------------------------------------------------------------------------- pure drivers
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.sampled_from([1.0, 2.0, 4.0, 10.0]),
+    st.lists(st.floats(0.0, 0.05), min_size=1, max_size=200),
+)
+def test_realtime_clock_tracks_wall_times_speedup_on_absolute_deadlines(speedup, gaps):
+    params = ClockParams(speedup=speedup)
+    clock = RealtimeClock(params, start_wall_s=100.0)
+    wall = 100.0
+    for gap in gaps:  # arbitrary wake-up jitter, never a long stall
+        wall += gap
+        clock.advance(clock.steps_due(wall))
+        # Never ahead of the wall clock, never more than one step behind it.
+        target = (wall - 100.0) * speedup
+        assert clock.t_sim_s <= target + 1e-9
+        assert target - clock.t_sim_s < params.physics_dt_s + 1e-9
+        assert clock.next_step_wall_s() > wall - 1e-12
+    assert clock.slips == 0
+
+
+def test_realtime_clock_rebases_after_a_stall_instead_of_spiralling():
+    params = ClockParams()
+    clock = RealtimeClock(params, start_wall_s=0.0, max_lag_s=0.5)
+    clock.advance(clock.steps_due(10.0))  # ten seconds of stall
+    assert clock.slips == 1
+    assert clock.t_sim_s == pytest.approx(0.5)
+    assert clock.steps_due(10.0) == 0  # the rest is forgotten, not replayed
+    clock.advance(clock.steps_due(10.1))
+    assert clock.t_sim_s == pytest.approx(0.6)
+
+
+def test_clock_params_reject_what_cannot_be_a_whole_number_of_steps():
+    with pytest.raises(ValueError, match="multiple"):
+        ClockParams(physics_rate_hz=250.0, control_rate_hz=60.0)
+    with pytest.raises(ValueError):
+        ClockParams(speedup=float("nan"))
+    assert ClockParams().steps_per_period == 5
+
+
+def test_lockstep_gate_waits_for_attachment_then_every_answer():
+    gate = LockstepGate(2, timeout_s=1.0)
+    gate.frame_sent(0, 0.0)
+    gate.on_setpoint(0, 0)
+    assert gate.decide(50.0) is GateDecision.WAIT  # aircraft 1 has no controller: no timeout
+    gate.frame_sent(0, 50.0)  # the repeated t = 0 frame keeps aircraft 0's answer
+    gate.on_setpoint(1, 0)
+    assert gate.complete and gate.decide(50.0) is GateDecision.ADVANCE
+    gate.frame_sent(20, 50.1)
+    gate.on_setpoint(0, 20)
+    gate.on_setpoint(1, 0)  # a late answer to the previous frame does not count
+    assert gate.decide(50.5) is GateDecision.WAIT
+    assert gate.deadline_wall_s() == pytest.approx(51.1)
+    assert gate.decide(51.1) is GateDecision.TIMEOUT
+    assert gate.timeouts == 1 and gate.last_missing == (1,)
