@@ -1,8 +1,9 @@
-"""The emulator's codec: batched datagrams, hostile input, counters, and the sans-IO services
-that depend only on it (heartbeat/STATUSTEXT, TIMESYNC/PING, tlog format)."""
+"""The emulator's codec (batched datagrams, hostile input, counters) and the shell's sans-IO
+services: heartbeat/STATUSTEXT, TIMESYNC/PING, telemetry streams, and the tlog format."""
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 
 import pytest
@@ -12,8 +13,15 @@ from pymavlink import mavutil
 
 from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.services.heartbeat import HeartbeatFields, HeartbeatService
+from fake_autopilot.services.telemetry import (
+    DEFAULT_RATES_HZ,
+    AttitudeTarget,
+    TelemetryService,
+    VehicleSample,
+)
 from fake_autopilot.services.timesync import TimesyncService
 from fake_autopilot.tlog import TlogWriter
+from fake_autopilot.world import Home
 
 LOITER = 0x03040000
 
@@ -205,3 +213,105 @@ def test_tlog_flushes_on_the_wall_interval(tmp_path):
     log.flush_if_due()
     assert path.stat().st_size > 0
     log.close()
+
+
+# --------------------------------------------------------------------------- telemetry (pure)
+
+HOME = Home(47.397742, 8.545594, 488.0)
+SAMPLE = VehicleSample(
+    pos_ned_m=(10.0, -5.0, -100.0),
+    vel_ned_m_s=(17.0, 3.0, -0.5),
+    lat_deg=47.3978,
+    lon_deg=8.5455,
+    alt_amsl_m=588.0,
+    roll_rad=0.2,
+    pitch_rad=0.05,
+    yaw_rad=0.17,
+    body_rates_rad_s=(0.01, 0.02, 0.1),
+    airspeed_m_s=17.3,
+    throttle_frac=0.42,
+    attitude_target=AttitudeTarget(7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5),
+)
+
+
+def _counts(svc: TelemetryService, seconds: float, step_s: float = 0.004) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for k in range(round(seconds / step_s)):
+        for msg in svc.poll(k * step_s, SAMPLE):
+            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    return counts
+
+
+@pytest.mark.parametrize("profile", ["normal", "onboard"])
+def test_stream_profiles_run_at_their_default_rates_in_simulated_time(profile):
+    svc = TelemetryService(profile, HOME, 1)
+    counts = _counts(svc, 10.0)
+    for msg_id, hz in DEFAULT_RATES_HZ[profile].items():
+        name = mavlink.mavlink_map[msg_id].msgname
+        expected = 10.0 * hz
+        if name == "MISSION_CURRENT":
+            expected = 10.0  # 1 Hz; it changes never here
+        # Deadlines fall on 4 ms steps: at most one message more or less over 10 s.
+        assert abs(counts.get(name, 0) - expected) <= 1, (name, counts.get(name))
+
+
+def test_set_interval_default_disable_and_unsupported():
+    svc = TelemetryService("normal", HOME, 1)
+    gpi = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+    assert svc.interval_us(gpi) == 200_000
+    assert svc.set_interval(gpi, 20_000, now_s=1.0) == mavlink.MAV_RESULT_ACCEPTED
+    assert svc.interval_us(gpi) == 20_000
+    assert svc.set_interval(gpi, -1) == mavlink.MAV_RESULT_ACCEPTED
+    assert svc.interval_us(gpi) == -1
+    assert "GLOBAL_POSITION_INT" not in _counts(svc, 2.0)
+    assert svc.set_interval(gpi, 0) == mavlink.MAV_RESULT_ACCEPTED
+    assert svc.interval_us(gpi) == 200_000
+    assert svc.set_interval(gpi, float("nan")) == mavlink.MAV_RESULT_DENIED
+    assert svc.set_interval(gpi, -5) == mavlink.MAV_RESULT_DENIED
+    assert svc.set_interval(148, 1000) == mavlink.MAV_RESULT_UNSUPPORTED
+    assert svc.message_interval(gpi).interval_us == 200_000
+    assert svc.message_interval(148).interval_us == 0
+
+
+def test_frame_carries_position_and_attitude_with_one_stamp_and_what_is_due():
+    svc = TelemetryService("onboard", HOME, 1, overrides_hz={30: 50.0, 32: 50.0})
+    first = svc.frame(0.0, SAMPLE)
+    assert [m.get_type() for m in first[:2]] == ["LOCAL_POSITION_NED", "ATTITUDE"]
+    assert {m.get_type() for m in first} >= {"SYS_STATUS", "HOME_POSITION", "GPS_RAW_INT"}
+    later = svc.frame(0.02, SAMPLE)
+    assert {m.time_boot_ms for m in later if hasattr(m, "time_boot_ms")} == {20}
+    assert [m.get_type() for m in later].count("ATTITUDE") == 1
+
+
+def test_messages_agree_with_the_sample():
+    svc = TelemetryService("normal", HOME, 7, unix_epoch_s=1_700_000_000.0)
+    msgs = {m.get_type(): m for m in svc.poll(0.0, SAMPLE)}
+    gpi, hud, sys_status = msgs["GLOBAL_POSITION_INT"], msgs["VFR_HUD"], msgs["SYS_STATUS"]
+    assert (gpi.lat, gpi.lon, gpi.alt, gpi.relative_alt) == (473978000, 85455000, 588000, 100000)
+    assert (gpi.vx, gpi.vy, gpi.vz) == (1700, 300, -50)
+    assert hud.throttle == 42 and hud.climb == pytest.approx(0.5)
+    health = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert sys_status.onboard_control_sensors_health & health == health
+    assert msgs["GPS_RAW_INT"].fix_type == 3 and msgs["GPS_RAW_INT"].satellites_visible >= 10
+    assert msgs["EXTENDED_SYS_STATE"].landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    assert msgs["SYSTEM_TIME"].time_unix_usec == 1_700_000_000_000_000
+    assert msgs["ATTITUDE_TARGET"].thrust == 0.5
+    (version,) = svc.request(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, SAMPLE, 0.0)
+    caps = version.capabilities
+    assert caps & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert caps & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert not caps & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+    assert version.uid == 7
+    assert svc.request(12345, SAMPLE, 0.0) is None
+    # Every message packs (field ranges respected).
+    tx = Codec(7, 1)
+    for msg in msgs.values():
+        tx.encode(msg)
+
+
+def test_mission_current_goes_out_at_once_on_a_change():
+    svc = TelemetryService("normal", HOME, 1)
+    svc.poll(0.0, SAMPLE)
+    changed = dataclasses.replace(SAMPLE, mission_seq=3, mission_total=5)
+    out = [m.get_type() for m in svc.poll(0.004, changed)]
+    assert out == ["MISSION_CURRENT"]
