@@ -609,11 +609,11 @@ def scenario_params(scenario: FwScenario, airframe: Airframe) -> LawParams:
     """The law's fixed-wing gains for a scenario, with the envelope read from the airframe.
 
     FW-3(b) switches on the leader's formation-level avoidance (tower inflated by R*) and sizes
-    the influence regions by Eq. 21 (× ``eq21_scale``) instead of by the reaction distance: the
-    leader's region around the inflated tower is then 1.2·√3·(r + R*) = 123 m, more than the
-    108 m a 50 m leader turn needs, and the followers keep only a 62 m shell as a safety net.
-    With reaction sizing each follower's own 122 m region starts while the leader's detour is
-    still small, and the follower on the far side picks the other side of the tower.
+    the influence regions by Eq. 21 (× ``eq21_scale``) instead of by the reaction distance. The
+    followers then keep only a 62 m shell round the real tower as a safety net, which the
+    leader's detour keeps them out of. With reaction sizing each follower has its own 122 m
+    region, enters it during the leader's detour, and its own avoidance pulls it off its slot
+    (max e_R 9.2 m = 0.32 R*, over the suite's 0.3 R*).
     """
     params = fixed_wing_scale(envelope_from_airframe(airframe))
     if scenario.formation_level:
