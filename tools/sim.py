@@ -611,7 +611,7 @@ def scenario_params(scenario: FwScenario, airframe: Airframe) -> LawParams:
     FW-3(b) switches on the leader's formation-level avoidance (tower inflated by R*) and sizes
     the influence regions by Eq. 21 (× ``eq21_scale``) instead of by the reaction distance. The
     followers then keep only a 62 m shell round the real tower as a safety net, which the
-    leader's detour keeps them out of. With reaction sizing each follower has its own 122 m
+    leader's detour lets them graze at most. With reaction sizing each follower has its own 122 m
     region, enters it during the leader's detour, and its own avoidance pulls it off its slot
     (max e_R 9.2 m = 0.32 R*, over the suite's 0.3 R*).
     """
