@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from fake_autopilot.codec import Codec, mavlink
+from fake_autopilot.link import MAX_PEERS, Link
 from fake_autopilot.services.heartbeat import HeartbeatFields, HeartbeatService
 from fake_autopilot.services.telemetry import (
     DEFAULT_RATES_HZ,
@@ -315,3 +316,25 @@ def test_mission_current_goes_out_at_once_on_a_change():
     changed = dataclasses.replace(SAMPLE, mission_seq=3, mission_total=5)
     out = [m.get_type() for m in svc.poll(0.004, changed)]
     assert out == ["MISSION_CURRENT"]
+
+
+# --------------------------------------------------------------------------- link (no socket)
+def test_link_drops_foreign_sources_and_learns_only_valid_mavlink_peers():
+    got: list[tuple] = []
+    link = Link("api0", Codec(1, 1), ("127.0.0.1", 14540), lambda _l, m, s: got.append((m, s)))
+    frame = _client().encode(mavlink.MAVLink_ping_message(1, 2, 0, 0))
+    link.datagram_received(frame, ("192.0.2.7", 5000))  # not loopback: dropped unread
+    assert link.counters.foreign_dropped == 1 and got == []
+    link.datagram_received(b"\x00garbage", ("127.0.0.1", 5001))  # no valid MAVLink: not a peer
+    assert link.peers == (("127.0.0.1", 14540),)
+    link.datagram_received(frame, ("127.0.0.1", 5002))
+    assert link.peers == (("127.0.0.1", 14540), ("127.0.0.1", 5002))
+    assert got[-1][1] == ("127.0.0.1", 5002)
+    for port in range(6000, 6000 + 2 * MAX_PEERS):
+        link.datagram_received(frame, ("127.0.0.1", port))
+    assert len(link.peers) == MAX_PEERS and link.peers[0] == ("127.0.0.1", 14540)
+    bound_anywhere = Link(
+        "gcs0", Codec(1, 1), None, lambda _l, m, s: got.append((m, s)), accept_foreign=True
+    )
+    bound_anywhere.datagram_received(frame, ("192.0.2.7", 5000))
+    assert bound_anywhere.peers == (("192.0.2.7", 5000),)
