@@ -251,3 +251,55 @@ def test_orbit_radius_error_of_a_centroid_on_an_offset_circle() -> None:
     off = metrics.orbit_radius_error_m(rec, np.zeros(3), 10.0)
     assert off.max() == pytest.approx(5.0, abs=1e-6)
     assert off.min() == pytest.approx(-5.0, abs=1e-3)
+
+
+@given(
+    st.floats(-1e3, 1e3),
+    st.floats(-1e3, 1e3),
+    st.floats(-1e3, 1e3),
+    st.floats(0.0, 2 * math.pi),
+    st.permutations([0, 1, 2]),
+)
+def test_formation_metrics_ignore_translation_yaw_and_follower_order(
+    dx: float, dy: float, dz: float, yaw: float, order: list[int]
+) -> None:
+    """e_R, e_S, pair and obstacle distances do not change when the whole run is moved,
+    turned about the vertical or the followers are relabelled."""
+    rng = np.random.default_rng(7)
+    offsets = _triangle(10.0)[None] + rng.normal(scale=2.0, size=(41, 3, 3))
+    tower = Tower(
+        center_m=(5.0, 30.0, 0.0),
+        radius_m=3.0,
+        half_height_m=4.0,
+        semi_axis_h_m=25.0,
+        semi_axis_v_m=30.0,
+    )
+    rec = _formation_record(offsets, 10.0, towers=(tower,))
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    shift = np.array([dx, dy, dz])
+
+    def move(p: np.ndarray) -> np.ndarray:
+        return p @ rot.T + shift
+
+    moved = dataclasses.replace(
+        rec,
+        pos_m=move(rec.pos_m)[:, order],
+        leader_pos_m=move(rec.leader_pos_m),
+        obstacle_center_m=move(rec.obstacle_center_m),
+        goal_m=move(rec.goal_m),
+    )
+    np.testing.assert_allclose(
+        metrics.radius_error_m(moved), metrics.radius_error_m(rec), atol=1e-9
+    )
+    np.testing.assert_allclose(metrics.side_spread(moved), metrics.side_spread(rec), atol=1e-9)
+    np.testing.assert_allclose(
+        np.sort(metrics.pairwise_distances_m(moved), axis=1),
+        np.sort(metrics.pairwise_distances_m(rec), axis=1),
+        atol=1e-9,
+    )
+    np.testing.assert_allclose(
+        metrics.obstacle_distances_m(moved)[:, :, 0],
+        metrics.obstacle_distances_m(rec)[:, order, 0],
+        atol=1e-9,
+    )
