@@ -1,11 +1,11 @@
 """Global (lat, lon, AMSL altitude) → local ENU about the autopilot's home position.
 
 The companion flies a formation a few kilometres across, so an equirectangular (local tangent
-plane) projection about home is accurate enough: at 2 km from home the error against the
-ellipsoidal solution is below a metre, far below the formation's distances. North is the latitude
-difference times the Earth radius, east the longitude difference times the radius and the cosine
-of the home latitude, up the altitude difference. The emulator's world uses the same projection,
-so positions agree on both sides of the link.
+plane) projection about home on a spherical Earth is enough: north is the latitude difference
+times the radius, east the longitude difference times the radius and the cosine of the home
+latitude, up the altitude difference. Its scale differs from the WGS-84 ellipsoid's by up to
+0.3 % (a few metres at 2 km), far below what matters to the formation; and since PX4 and the
+emulator's world use the same projection and radius, positions agree on both sides of the link.
 
 Output is in the law's ENU frame (x east, y north, z up), metres.
 """
