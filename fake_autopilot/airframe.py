@@ -12,24 +12,37 @@ Two presets exist:
 - ``Airframe.ideal()``: the same aircraft with zero lags, so roll and pitch equal their commands
   and the model is exactly the corrected paper Eq. 1.
 
-The aerodynamic force model lives here once, in :func:`aerodynamic_forces_n`: C_L = C_L0 + C_Lα α
-clipped to ±C_Lmax (stall), then to the C_L that keeps |L| ≤ n_max m g (the load-factor limit acts
-as an α limiter, so the drag is that of the C_L actually flown), L = q̄ S C_L and
-D = q̄ S (C_D0 + k C_L²). It is written against a tiny math namespace (:class:`ScalarMath` for
-floats, :class:`ArrayMath` for NumPy arrays), so the dynamics' scalar and batch paths and the
-helpers below (stall speed at a bank, minimum turn radius, lift and drag at (V, α)) share it.
+The aerodynamic force model lives here once, in :func:`force_model`: C_L = C_L0 + C_Lα α clipped
+to ±C_Lmax (stall), then to the C_L that keeps |L| ≤ n_max m g (the load-factor limit acts as an
+α limiter, so the drag is that of the C_L actually flown), L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²).
+It is written against a tiny math namespace (:class:`ScalarMath` for floats, :class:`ArrayMath`
+for NumPy arrays) whose functions it binds once, and it reads the airframe through the flat tuple
+of :func:`aero_constants`, so the per-call cost on plain floats is a handful of float operations.
+The dynamics' scalar and batch paths, :func:`aerodynamic_forces_n` and the helpers below (lift and
+drag at (V, α)) all use it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Airframe", "ArrayMath", "ScalarMath", "aerodynamic_forces_n", "math_for"]
+__all__ = [
+    "AeroConstants",
+    "Airframe",
+    "ArrayMath",
+    "ForceModel",
+    "ScalarMath",
+    "aero_constants",
+    "aerodynamic_forces_n",
+    "force_model",
+    "math_for",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -245,6 +258,63 @@ def math_for(value: Any) -> type[ScalarMath] | type[ArrayMath]:
     return ArrayMath if isinstance(value, np.ndarray) else ScalarMath
 
 
+AeroConstants = tuple[float, float, float, float, float, float, float]
+"""(½ ρ S, C_L0, C_Lα, C_Lmax, n_max m g, C_D0, k): what :func:`force_model` reads."""
+
+ForceModel = Callable[[AeroConstants, Any, Any], tuple[Any, Any]]
+"""``forces(constants, airspeed_m_s, alpha_rad) -> (lift_n, drag_n)``, see :func:`force_model`."""
+
+
+def aero_constants(airframe: Airframe) -> AeroConstants:
+    """The airframe numbers the force model needs, as one flat tuple.
+
+    The products are formed in the order the force model would form them, so reading them from
+    here gives bit-identical forces.
+    """
+    af = airframe
+    return (
+        0.5 * af.air_density_kg_m3 * af.wing_area_m2,
+        af.cl0,
+        af.cl_alpha_per_rad,
+        af.cl_max,
+        af.load_factor_max * af.mass_kg * af.g_m_s2,
+        af.cd0,
+        af.cd_k,
+    )
+
+
+def force_model(xp: type[ScalarMath] | type[ArrayMath]) -> ForceModel:
+    """The lift/drag model with ``xp``'s functions bound once (the one definition of the model).
+
+    Parameters
+    ----------
+    xp : ScalarMath or ArrayMath
+        Math namespace of the values the returned function will be called with.
+
+    Returns
+    -------
+    ForceModel
+        ``forces(constants, airspeed_m_s, alpha_rad)`` with ``constants`` from
+        :func:`aero_constants`; returns (L, D) = (q̄ S C_L, q̄ S (C_D0 + k C_L²)) with the stall
+        cap and the load-factor limit applied to C_L.
+    """
+    clip, maximum = xp.clip, xp.maximum
+
+    def forces(constants: AeroConstants, airspeed_m_s: Any, alpha_rad: Any) -> tuple[Any, Any]:
+        half_rho_s, cl0, cl_alpha, cl_max, lift_max, cd0, cd_k = constants
+        qs = half_rho_s * airspeed_m_s * airspeed_m_s
+        cl = clip(cl0 + cl_alpha * alpha_rad, -cl_max, cl_max)
+        # Load-factor limit as an α limiter: the wing flies the C_L that gives |L| ≤ n_max m g.
+        cl_load = lift_max / maximum(qs, 1e-12)
+        cl = clip(cl, -cl_load, cl_load)
+        return qs * cl, qs * (cd0 + cd_k * cl * cl)
+
+    return forces
+
+
+_FORCE_MODELS = {ScalarMath: force_model(ScalarMath), ArrayMath: force_model(ArrayMath)}
+
+
 def aerodynamic_forces_n(
     airframe: Airframe, airspeed_m_s: Any, alpha_rad: Any, xp: Any = None
 ) -> tuple[Any, Any]:
@@ -262,14 +332,9 @@ def aerodynamic_forces_n(
     Returns
     -------
     (lift_n, drag_n)
-        L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²) with the C_L actually flown.
+        L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²) with the C_L actually flown (:func:`force_model`).
     """
     if xp is None:
         xp = math_for(airspeed_m_s)
-    af = airframe
-    qs = 0.5 * af.air_density_kg_m3 * af.wing_area_m2 * airspeed_m_s * airspeed_m_s
-    cl = xp.clip(af.cl0 + af.cl_alpha_per_rad * alpha_rad, -af.cl_max, af.cl_max)
-    # Load-factor limit as an α limiter: the wing flies the C_L that gives |L| ≤ n_max m g.
-    cl_load = af.load_factor_max * af.mass_kg * af.g_m_s2 / xp.maximum(qs, 1e-12)
-    cl = xp.clip(cl, -cl_load, cl_load)
-    return qs * cl, qs * (af.cd0 + af.cd_k * cl * cl)
+    forces = _FORCE_MODELS.get(xp) or force_model(xp)
+    return forces(aero_constants(airframe), airspeed_m_s, alpha_rad)

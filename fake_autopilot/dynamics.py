@@ -43,7 +43,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fake_autopilot.airframe import Airframe, ArrayMath, ScalarMath, aerodynamic_forces_n, math_for
+from fake_autopilot.airframe import (
+    AeroConstants,
+    Airframe,
+    ArrayMath,
+    ScalarMath,
+    aero_constants,
+    aerodynamic_forces_n,
+    force_model,
+    math_for,
+)
 
 __all__ = [
     "AttitudeCommand",
@@ -232,97 +241,214 @@ class AttitudeCommands:
 
 
 # --------------------------------------------------------------------------- shared maths
-def wrap_angle_rad(angle_rad: Any) -> Any:
-    """Wrap an angle (float or array) to [−π, π)."""
-    xp = math_for(angle_rad)
-    return angle_rad - _TWO_PI * xp.floor((angle_rad + math.pi) / _TWO_PI)
+#: What the integrator reads of an airframe, as one flat tuple (see :func:`_constants`).
+_Constants = tuple[AeroConstants, float, float, float, float, float, float, float, float, float]
 
 
-def _lag_rate(xp: Any, error: Any, tau_s: float, rate_max: float) -> Any:
-    """First-order lag with a rate limit; zero for an ideal (tau = 0) loop."""
-    if tau_s == 0.0:
-        return 0.0 * error
-    return xp.clip(error / tau_s, -rate_max, rate_max)
-
-
-def _rhs(xp: Any, af: Airframe, y: Sequence[Any], u: tuple[Any, ...]) -> tuple[Any, ...]:
-    """Right-hand side of Eq. 1 plus the inner loop, for y = (n, e, d, V, γ, ψ, φ, θ).
-
-    ``u`` = (φ_cmd, θ_cmd, T) with the commands already clamped and T in newtons.
-    """
-    _, _, _, v, gamma, heading, roll, pitch = y
-    roll_cmd, pitch_cmd, thrust = u
-    m, g = af.mass_kg, af.g_m_s2
-    sin_g, cos_g = xp.sin(gamma), xp.cos(gamma)
-    lift, drag = aerodynamic_forces_n(af, v, pitch - gamma, xp)
-    v_den = xp.maximum(v, AIRSPEED_GUARD_M_S)
-    horizontal = v * cos_g
+def _constants(af: Airframe) -> _Constants:
+    """(aero constants, m, g, m g, φ_max, T_max, τ_φ, φ̇_max, τ_θ, θ̇_max) of ``af``."""
     return (
-        horizontal * xp.cos(heading),
-        horizontal * xp.sin(heading),
-        -v * sin_g,
-        (thrust - drag) / m - g * sin_g,
-        (lift * xp.cos(roll) - m * g * cos_g) / (m * v_den),
-        lift * xp.sin(roll) / (m * v_den * xp.maximum(cos_g, COS_GAMMA_GUARD)),
-        _lag_rate(xp, roll_cmd - roll, af.roll_tau_s, af.roll_rate_max_rad_s),
-        _lag_rate(xp, pitch_cmd - pitch, af.pitch_tau_s, af.pitch_rate_max_rad_s),
+        aero_constants(af),
+        af.mass_kg,
+        af.g_m_s2,
+        af.mass_kg * af.g_m_s2,
+        af.bank_max_rad,
+        af.thrust_max_n,
+        af.roll_tau_s,
+        af.roll_rate_max_rad_s,
+        af.pitch_tau_s,
+        af.pitch_rate_max_rad_s,
     )
 
 
-def _prepare(
-    xp: Any, af: Airframe, y: tuple[Any, ...], cmd: tuple[Any, Any, Any]
-) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """Clamp the command and apply ideal loops: an axis with tau = 0 takes its command now."""
-    roll_cmd = xp.clip(cmd[0], -af.bank_max_rad, af.bank_max_rad)
-    pitch_cmd = xp.clip(cmd[1], -0.5 * math.pi, 0.5 * math.pi)
-    thrust = xp.clip(cmd[2], 0.0, 1.0) * af.thrust_max_n
-    n, e, d, v, gamma, heading, roll, pitch = y
-    if af.roll_tau_s == 0.0:
-        roll = roll_cmd + 0.0 * roll
-    if af.pitch_tau_s == 0.0:
-        pitch = pitch_cmd + 0.0 * pitch
-    return (n, e, d, v, gamma, heading, roll, pitch), (roll_cmd, pitch_cmd, thrust)
+class _Model:
+    """The model's maths (Eq. 1, the inner loop, RK4 and the post-step rules), written once.
+
+    ``_Model(xp)`` binds the namespace's functions (and the force model built on them) as
+    closure locals, so the same source runs on plain floats with :mod:`math` at the cost of a few
+    float operations per term, and element-wise on NumPy arrays. The attitude enters as the five
+    variables the right-hand side depends on (V, γ, ψ, φ, θ): the position feeds nothing back.
+    """
+
+    __slots__ = ("advance", "rates", "wrap")
+
+    def __init__(self, xp: type[ScalarMath] | type[ArrayMath]) -> None:
+        sin, cos, floor = xp.sin, xp.cos, xp.floor
+        clip, maximum, where, any_ = xp.clip, xp.maximum, xp.where, xp.any
+        forces = force_model(xp)
+        pi, two_pi = math.pi, _TWO_PI
+        half_pi = 0.5 * math.pi
+
+        def wrap(angle: Any) -> Any:
+            """Angle wrapped to [−π, π)."""
+            return angle - two_pi * floor((angle + pi) / two_pi)
+
+        def prepare(c: _Constants, roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any,
+                    cmd_thrust: Any) -> tuple[Any, Any, Any, Any, Any]:  # fmt: skip
+            """Clamp the command; an ideal axis (τ = 0) takes its command now.
+
+            Returns (φ, θ, φ_cmd, θ_cmd, T) with T in newtons.
+            """
+            bank_max, thrust_max, roll_tau, pitch_tau = c[4], c[5], c[6], c[8]
+            roll_cmd = clip(cmd_roll, -bank_max, bank_max)
+            pitch_cmd = clip(cmd_pitch, -half_pi, half_pi)
+            thrust = clip(cmd_thrust, 0.0, 1.0) * thrust_max
+            if roll_tau == 0.0:
+                roll = roll_cmd + 0.0 * roll
+            if pitch_tau == 0.0:
+                pitch = pitch_cmd + 0.0 * pitch
+            return roll, pitch, roll_cmd, pitch_cmd, thrust
+
+        def rates(c: _Constants, v: Any, gamma: Any, heading: Any, roll: Any, pitch: Any,
+                  roll_cmd: Any, pitch_cmd: Any, thrust: Any) -> tuple[Any, ...]:  # fmt: skip
+            """Right-hand side of Eq. 1 plus the inner loop: (ṅ, ė, ḋ, V̇, γ̇, ψ̇, φ̇, θ̇).
+
+            Roll and pitch follow first-order lags with rate limits; an ideal axis has rate 0.
+            """
+            aero, m, g, mg, _, _, roll_tau, roll_rate_max, pitch_tau, pitch_rate_max = c
+            sin_g = sin(gamma)
+            cos_g = cos(gamma)
+            lift, drag = forces(aero, v, pitch - gamma)
+            v_den = maximum(v, AIRSPEED_GUARD_M_S)
+            horizontal = v * cos_g
+            roll_error = roll_cmd - roll
+            pitch_error = pitch_cmd - pitch
+            return (
+                horizontal * cos(heading),
+                horizontal * sin(heading),
+                -v * sin_g,
+                (thrust - drag) / m - g * sin_g,
+                (lift * cos(roll) - mg * cos_g) / (m * v_den),
+                lift * sin(roll) / (m * v_den * maximum(cos_g, COS_GAMMA_GUARD)),
+                clip(roll_error / roll_tau, -roll_rate_max, roll_rate_max)
+                if roll_tau != 0.0
+                else 0.0 * roll_error,
+                clip(pitch_error / pitch_tau, -pitch_rate_max, pitch_rate_max)
+                if pitch_tau != 0.0
+                else 0.0 * pitch_error,
+            )
+
+        def advance(c: _Constants, n: Any, e: Any, d: Any, v: Any, gamma: Any, heading: Any,
+                    roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any, cmd_thrust: Any,
+                    crashed: Any, dt: float) -> tuple[Any, ...]:  # fmt: skip
+            """One RK4 step plus the post-step rules; returns (n, e, d, V, γ, ψ, φ, θ, crashed)."""
+            roll0, pitch0, roll_cmd, pitch_cmd, thrust = prepare(
+                c, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
+            )
+            half = 0.5 * dt
+            n1, e1, d1, v1, g1, h1, r1, p1 = rates(
+                c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust
+            )
+            n2, e2, d2, v2, g2, h2, r2, p2 = rates(
+                c, v + half * v1, gamma + half * g1, heading + half * h1, roll0 + half * r1,
+                pitch0 + half * p1, roll_cmd, pitch_cmd, thrust,
+            )  # fmt: skip
+            n3, e3, d3, v3, g3, h3, r3, p3 = rates(
+                c, v + half * v2, gamma + half * g2, heading + half * h2, roll0 + half * r2,
+                pitch0 + half * p2, roll_cmd, pitch_cmd, thrust,
+            )  # fmt: skip
+            n4, e4, d4, v4, g4, h4, r4, p4 = rates(
+                c, v + dt * v3, gamma + dt * g3, heading + dt * h3, roll0 + dt * r3,
+                pitch0 + dt * p3, roll_cmd, pitch_cmd, thrust,
+            )  # fmt: skip
+            sixth = dt / 6.0
+            new_n = n + sixth * (n1 + 2.0 * n2 + 2.0 * n3 + n4)
+            new_e = e + sixth * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+            new_d = d + sixth * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+            new_v = maximum(v + sixth * (v1 + 2.0 * v2 + 2.0 * v3 + v4), 0.0)
+            new_gamma = clip(
+                gamma + sixth * (g1 + 2.0 * g2 + 2.0 * g3 + g4), -GAMMA_GUARD_RAD, GAMMA_GUARD_RAD
+            )
+            new_heading = wrap(heading + sixth * (h1 + 2.0 * h2 + 2.0 * h3 + h4))
+            new_roll = roll0 + sixth * (r1 + 2.0 * r2 + 2.0 * r3 + r4)
+            new_pitch = pitch0 + sixth * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            hit = new_d >= 0.0
+            if any_(hit):
+                # On contact the aircraft is put on the ground and stops; the rest stays as hit.
+                new_d = where(hit, 0.0 * new_d, new_d)
+                new_v = where(hit, 0.0 * new_v, new_v)
+            if any_(crashed):
+                # A state that was already crashed does not move at all.
+                return (
+                    where(crashed, n, new_n), where(crashed, e, new_e), where(crashed, d, new_d),
+                    where(crashed, v, new_v), where(crashed, gamma, new_gamma),
+                    where(crashed, heading, new_heading), where(crashed, roll, new_roll),
+                    where(crashed, pitch, new_pitch), where(crashed, crashed, hit),
+                )  # fmt: skip
+            return new_n, new_e, new_d, new_v, new_gamma, new_heading, new_roll, new_pitch, hit
+
+        def state_rates(
+            c: _Constants,
+            v: Any,
+            gamma: Any,
+            heading: Any,
+            roll: Any,
+            pitch: Any,
+            cmd_roll: Any,
+            cmd_pitch: Any,
+            cmd_thrust: Any,
+        ) -> tuple[Any, ...]:
+            """The right-hand side at a state, the command prepared as a step prepares it."""
+            roll0, pitch0, roll_cmd, pitch_cmd, thrust = prepare(
+                c, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
+            )
+            return rates(c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust)
+
+        self.wrap = wrap
+        self.advance = advance
+        self.rates = state_rates
 
 
-def _rk4_step(
-    xp: Any, af: Airframe, y: tuple[Any, ...], cmd: tuple[Any, Any, Any], crashed: Any, dt: float
-) -> tuple[tuple[Any, ...], Any]:
-    """One RK4 step plus the post-step rules; returns (new y, new crashed)."""
-    y0, u = _prepare(xp, af, y, cmd)
-    half = 0.5 * dt
-    k1 = _rhs(xp, af, y0, u)
-    k2 = _rhs(xp, af, [a + half * b for a, b in zip(y0, k1, strict=True)], u)
-    k3 = _rhs(xp, af, [a + half * b for a, b in zip(y0, k2, strict=True)], u)
-    k4 = _rhs(xp, af, [a + dt * b for a, b in zip(y0, k3, strict=True)], u)
-    sixth = dt / 6.0
-    n, e, d, v, gamma, heading, roll, pitch = [
-        a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4, strict=True)
-    ]
-    gamma = xp.clip(gamma, -GAMMA_GUARD_RAD, GAMMA_GUARD_RAD)
-    v = xp.maximum(v, 0.0)
-    heading = wrap_angle_rad(heading)
-    hit = d >= 0.0
-    new: Sequence[Any] = (n, e, d, v, gamma, heading, roll, pitch)
-    if xp.any(hit):
-        # On contact the aircraft is put on the ground and stops; the rest stays as it was hit.
-        new = (n, e, xp.where(hit, 0.0 * d, d), xp.where(hit, 0.0 * v, v), *new[4:])
-    if xp.any(crashed):
-        # A state that was already crashed does not move at all.
-        new = [xp.where(crashed, old, cur) for old, cur in zip(y, new, strict=True)]
-    return tuple(new), xp.where(crashed, crashed, hit)
+_SCALAR = _Model(ScalarMath)
+_ARRAY = _Model(ArrayMath)
+_INF = math.inf
 
 
-def _check_dt(dt_s: float) -> None:
+def _check_dt(dt_s: float) -> float:
+    if type(dt_s) is float and 0.0 < dt_s < _INF:  # the common case, without the generic checks
+        return dt_s
     if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+    return float(dt_s)
 
 
-def _as_tuple(s: PlaneState | PlaneStates) -> tuple[Any, ...]:
-    return (
-        s.north_m, s.east_m, s.down_m, s.airspeed_m_s, s.gamma_rad, s.heading_rad, s.roll_rad,
-        s.pitch_rad,
-    )  # fmt: skip
+class _StateLayout:
+    """Same slots as :class:`PlaneState`, but writable: the integrator's fast constructor."""
+
+    __slots__ = PlaneState.__slots__
+
+
+def _integrated_state(n: float, e: float, d: float, v: float, gamma: float, heading: float,
+                      roll: float, pitch: float, crashed: bool) -> PlaneState:  # fmt: skip
+    """A :class:`PlaneState` from values the integrator produced from a valid state.
+
+    The integrator keeps V ≥ 0, so only finiteness needs checking, and ``x - x`` is 0 for every
+    finite float and NaN otherwise: a non-finite result (an overflow from an absurd but finite
+    input) goes to the validating constructor, which raises. Valid values skip the per-field
+    validation of ``__post_init__``: the slots are filled on an object of the same layout whose
+    class is then set to :class:`PlaneState` (Python allows it for identical slot layouts).
+    """
+    if (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading) + (
+        roll - roll
+    ) + (pitch - pitch) != 0.0:
+        return PlaneState(n, e, d, v, gamma, heading, roll, pitch, crashed)
+    s = _StateLayout()
+    s.north_m = n
+    s.east_m = e
+    s.down_m = d
+    s.airspeed_m_s = v
+    s.gamma_rad = gamma
+    s.heading_rad = heading
+    s.roll_rad = roll
+    s.pitch_rad = pitch
+    s.crashed = crashed
+    s.__class__ = PlaneState  # type: ignore[assignment]
+    return s  # type: ignore[return-value]
+
+
+def wrap_angle_rad(angle_rad: Any) -> Any:
+    """Wrap an angle (float or array) to [−π, π)."""
+    return (_ARRAY if isinstance(angle_rad, np.ndarray) else _SCALAR).wrap(angle_rad)
 
 
 # --------------------------------------------------------------------------- public API
@@ -345,18 +471,27 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
     PlaneState
         The state after the step; heading wrapped; ``crashed`` set on ground contact.
     """
-    _check_dt(dt_s)
+    dt = _check_dt(dt_s)
     if state.crashed:
         return state
-    y, crashed = _rk4_step(
-        ScalarMath,
-        airframe,
-        _as_tuple(state),
-        (cmd.roll_rad, cmd.pitch_rad, cmd.thrust_frac),
-        False,
-        float(dt_s),
+    return _integrated_state(
+        *_SCALAR.advance(
+            _constants(airframe),
+            state.north_m,
+            state.east_m,
+            state.down_m,
+            state.airspeed_m_s,
+            state.gamma_rad,
+            state.heading_rad,
+            state.roll_rad,
+            state.pitch_rad,
+            cmd.roll_rad,
+            cmd.pitch_rad,
+            cmd.thrust_frac,
+            False,
+            dt,
+        )
     )
-    return PlaneState(*y, crashed=crashed)
 
 
 def step_batch(
@@ -380,20 +515,29 @@ def step_batch(
     PlaneStates
         New arrays (the inputs are not modified).
     """
-    _check_dt(dt_s)
+    dt = _check_dt(dt_s)
     if cmds.roll_rad.shape != states.north_m.shape:
         raise ValueError(
             f"{cmds.roll_rad.shape[0]} commands for {states.north_m.shape[0]} aircraft"
         )
-    y, crashed = _rk4_step(
-        ArrayMath,
-        airframe,
-        _as_tuple(states),
-        (cmds.roll_rad, cmds.pitch_rad, cmds.thrust_frac),
-        states.crashed,
-        float(dt_s),
+    return PlaneStates(
+        *_ARRAY.advance(
+            _constants(airframe),
+            states.north_m,
+            states.east_m,
+            states.down_m,
+            states.airspeed_m_s,
+            states.gamma_rad,
+            states.heading_rad,
+            states.roll_rad,
+            states.pitch_rad,
+            cmds.roll_rad,
+            cmds.pitch_rad,
+            cmds.thrust_frac,
+            states.crashed,
+            dt,
+        )
     )
-    return PlaneStates(*y, crashed=crashed)
 
 
 def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> StateRates:
@@ -403,10 +547,19 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
     ``Airframe.ideal()`` a command encoding a desired (T, L, φ) yields Eq. 1's accelerations
     for that (T, L, φ).
     """
-    y, u = _prepare(
-        ScalarMath, airframe, _as_tuple(state), (cmd.roll_rad, cmd.pitch_rad, cmd.thrust_frac)
+    return StateRates(
+        *_SCALAR.rates(
+            _constants(airframe),
+            state.airspeed_m_s,
+            state.gamma_rad,
+            state.heading_rad,
+            state.roll_rad,
+            state.pitch_rad,
+            cmd.roll_rad,
+            cmd.pitch_rad,
+            cmd.thrust_frac,
+        )
     )
-    return StateRates(*_rhs(ScalarMath, airframe, y, u))
 
 
 def velocity_ned_m_s(state: PlaneState | PlaneStates) -> tuple[Any, Any, Any]:

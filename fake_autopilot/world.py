@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 
 __all__ = [
     "EARTH_RADIUS_M",
+    "PAIR_TREE_MIN_AIRCRAFT",
     "CollisionEvent",
     "CollisionKind",
     "Cylinder",
@@ -203,8 +204,74 @@ class Judgement:
     ongoing: frozenset[CollisionKey]
 
 
-def _point(p: np.ndarray) -> tuple[float, float, float]:
-    return (float(p[0]), float(p[1]), float(p[2]))
+#: From this many aircraft on, :func:`judge` finds close pairs with a ``cKDTree``; below it, by
+#: testing every pair on plain floats (cheaper up to about this size: docs/benchmarks.md).
+PAIR_TREE_MIN_AIRCRAFT = 16
+
+
+def _small_points(positions: Any) -> list[Any] | None:
+    """``positions`` itself when it is a short list/tuple of finite (north, east, down) floats.
+
+    That is what a scalar fleet passes; anything else (arrays, other numbers, bad shapes, NaN)
+    returns None and goes through NumPy, which converts it or raises.
+    """
+    if type(positions) not in _SEQUENCES or len(positions) >= PAIR_TREE_MIN_AIRCRAFT:
+        return None
+    check = 0.0
+    for row in positions:
+        if type(row) not in _SEQUENCES or len(row) != 3:
+            return None
+        n, e, d = row
+        if type(n) is not float or type(e) is not float or type(d) is not float:
+            return None
+        check += (n - n) + (e - e) + (d - d)  # 0 for finite floats, NaN otherwise
+    return positions if check == 0.0 else None
+
+
+_SEQUENCES = (list, tuple)
+
+
+def _checked_array(positions: ArrayLike) -> np.ndarray:
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions_ned_m must have shape (N, 3), got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions_ned_m must be finite")
+    return pos
+
+
+def _close_pairs_direct(points: list[Any], limit: float) -> list[tuple[int, int, float]]:
+    """(i, j, distance) with i < j for every pair closer than ``limit``, by testing all pairs."""
+    dist = math.dist
+    found = []
+    for i, p in enumerate(points):
+        north = p[0]
+        for j in range(i + 1, len(points)):
+            q = points[j]
+            # |Δnorth| ≤ distance, so a pair this far apart in north cannot be close.
+            if -limit < north - q[0] < limit:
+                distance = dist(p, q)
+                if distance < limit:
+                    found.append((i, j, distance))
+    return found
+
+
+def _close_pairs_tree(
+    points: list[Any], array: np.ndarray, limit: float
+) -> list[tuple[int, int, float]]:
+    """The same pairs as :func:`_close_pairs_direct`, the candidates found with a ``cKDTree``.
+
+    The tree is asked for a slightly larger radius and every candidate is decided with the same
+    ``math.dist(p, q) < limit`` as the direct test, so the two agree exactly, boundaries
+    included.
+    """
+    dist = math.dist
+    found = []
+    for i, j in sorted(cKDTree(array).query_pairs(limit * (1.0 + 1e-9))):
+        distance = dist(points[i], points[j])
+        if distance < limit:
+            found.append((i, j, distance))
+    return found
 
 
 def judge(
@@ -231,59 +298,113 @@ def judge(
     Judgement
         ``events``: collisions that are present now and were not in ``already`` (ordered:
         ground, obstacles, pairs; each by index); ``ongoing``: all collisions present now.
+
+    Notes
+    -----
+    Built for being called after every physics step: a short list of float triples (what a
+    scalar fleet passes) is judged on plain floats without NumPy, an obstacle is tested per
+    aircraft only when the fleet's bounding box reaches into it, and close pairs are found by
+    testing every pair below ``PAIR_TREE_MIN_AIRCRAFT`` aircraft and with a ``cKDTree`` from
+    there (both decide a pair with the same distance, so they agree exactly).
     """
-    pos = np.asarray(positions_ned_m, dtype=float)
-    if pos.ndim != 2 or pos.shape[1] != 3:
-        raise ValueError(f"positions_ned_m must have shape (N, 3), got {pos.shape}")
-    if not np.all(np.isfinite(pos)):
-        raise ValueError("positions_ned_m must be finite")
+    points = _small_points(positions_ned_m)
+    array = None
+    if points is None:
+        array = _checked_array(positions_ned_m)
+        points = array.tolist()
     found: list[CollisionEvent] = []
-    for i in np.flatnonzero(pos[:, 2] >= 0.0):
+    # With an array, NumPy picks the candidates and the rule below decides; without, all are.
+    for i in range(len(points)) if array is None else np.flatnonzero(array[:, 2] >= 0.0).tolist():
+        p = points[i]
+        if p[2] >= 0.0:
+            found.append(
+                CollisionEvent(
+                    CollisionKind.GROUND,
+                    (i,),
+                    None,
+                    t_s,
+                    (p[0], p[1], p[2]),
+                    None,
+                    f"Crash: vehicle {i + 1} hit the ground",
+                )
+            )
+    if world.obstacles and points:
+        found.extend(_obstacle_events(points, array, world.obstacles, t_s))
+    limit = world.collision_distance_m
+    if array is None or len(points) < PAIR_TREE_MIN_AIRCRAFT:
+        pairs = _close_pairs_direct(points, limit)
+    else:
+        pairs = _close_pairs_tree(points, array, limit)
+    for i, j, distance in pairs:
+        p, q = points[i], points[j]
         found.append(
             CollisionEvent(
-                CollisionKind.GROUND,
-                (int(i),),
+                CollisionKind.PAIR,
+                (i, j),
                 None,
                 t_s,
-                _point(pos[i]),
-                None,
-                f"Crash: vehicle {i + 1} hit the ground",
+                (0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2])),
+                distance,
+                f"Collision: vehicles {i + 1} and {j + 1} ({distance:.1f} m)",
             )
         )
-    altitude = -pos[:, 2]
-    for k, obstacle in enumerate(world.obstacles):
-        horizontal = np.hypot(pos[:, 0] - obstacle.north_m, pos[:, 1] - obstacle.east_m)
-        inside = (horizontal < obstacle.radius_m) & (altitude >= 0.0)
-        inside &= altitude <= obstacle.height_m
-        for i in np.flatnonzero(inside):
-            found.append(
-                CollisionEvent(
-                    CollisionKind.OBSTACLE,
-                    (int(i),),
-                    k,
-                    t_s,
-                    _point(pos[i]),
-                    None,
-                    f"Collision: vehicle {i + 1} hit obstacle {k + 1}",
-                )
-            )
-    if len(pos) > 1:
-        limit = world.collision_distance_m
-        for i, j in sorted(cKDTree(pos).query_pairs(limit)):
-            distance = float(np.linalg.norm(pos[i] - pos[j]))
-            if distance >= limit:  # query_pairs includes the boundary; "closer than" excludes it
-                continue
-            found.append(
-                CollisionEvent(
-                    CollisionKind.PAIR,
-                    (int(i), int(j)),
-                    None,
-                    t_s,
-                    _point(0.5 * (pos[i] + pos[j])),
-                    distance,
-                    f"Collision: vehicles {i + 1} and {j + 1} ({distance:.1f} m)",
-                )
-            )
+    if not found:
+        return _NO_COLLISION
     ongoing = frozenset(event.key for event in found)
     fresh = tuple(event for event in found if event.key not in already)
     return Judgement(fresh, ongoing)
+
+
+_NO_COLLISION = Judgement((), frozenset())
+
+
+def _obstacle_events(
+    points: list[Any], array: np.ndarray | None, obstacles: tuple[Cylinder, ...], t_s: float
+) -> list[CollisionEvent]:
+    """OBSTACLE events, by obstacle then aircraft; a far obstacle costs one bounding-box test.
+
+    Inside means hypot(Δnorth, Δeast) < radius and 0 ≤ altitude ≤ height, decided here on
+    floats. That needs |Δnorth| < radius and |Δeast| < radius, and the rounded differences are
+    monotonic in the position, so the fleet's extremes rule out an obstacle without missing a
+    boundary case, and with an array NumPy preselects the aircraft by the same two differences.
+    """
+    if array is None:
+        norths, easts, downs = zip(*points, strict=True)
+        n_min, n_max, e_min, e_max = min(norths), max(norths), min(easts), max(easts)
+        d_min, d_max = min(downs), max(downs)
+    else:
+        (n_min, e_min, d_min), (n_max, e_max, d_max) = array.min(0).tolist(), array.max(0).tolist()
+    hypot = math.hypot
+    found = []
+    for k, obstacle in enumerate(obstacles):
+        on, oe, r, h = obstacle.north_m, obstacle.east_m, obstacle.radius_m, obstacle.height_m
+        if not (
+            n_min - on < r
+            and n_max - on > -r
+            and e_min - oe < r
+            and e_max - oe > -r
+            and d_min <= 0.0
+            and -d_max <= h
+        ):
+            continue
+        if array is None:
+            candidates: Any = range(len(points))
+        else:
+            near = (np.abs(array[:, 0] - on) < r) & (np.abs(array[:, 1] - oe) < r)
+            candidates = np.flatnonzero(near).tolist()
+        for i in candidates:
+            p = points[i]
+            altitude = -p[2]
+            if altitude >= 0.0 and altitude <= h and hypot(p[0] - on, p[1] - oe) < r:
+                found.append(
+                    CollisionEvent(
+                        CollisionKind.OBSTACLE,
+                        (i,),
+                        k,
+                        t_s,
+                        (p[0], p[1], p[2]),
+                        None,
+                        f"Collision: vehicle {i + 1} hit obstacle {k + 1}",
+                    )
+                )
+    return found
