@@ -881,7 +881,12 @@ class Emulator:
 
     def _build_aircraft(self, i: int) -> Aircraft:
         spec = self.scenario.aircraft[i]
-        return Aircraft(self, i, spec.state, Vehicle.initial(spec.mode))
+        # A realtime run at speedup K sees a wall-clock setpoint stream K times sparser in
+        # simulated time: the offboard link timers stretch by K (PX4 SITL does the same).
+        # Lockstep waits for every answer, so its timers are plain simulated time.
+        scale = self.config.clock.speedup if self.config.clock_mode == "realtime" else 1.0
+        config = VehicleConfig(link_time_scale=scale)
+        return Aircraft(self, i, spec.state, Vehicle.initial(spec.mode, config=config))
 
     def _build_fleet(self) -> None:
         self.fleet = Fleet(
@@ -966,12 +971,14 @@ class Emulator:
         self.t_sim_s = t = self.steps * dt
         self._judge_world(t)
         for ac in self.aircraft:
-            gcs, api = ac.links
-            # A link nobody listens to skips its streams (they restart from now on contact).
-            if t >= gcs.telemetry.next_due_s and gcs.link.has_peers:
-                gcs.link.send(gcs.telemetry.poll(t, ac.sample(t)))
-            if stream_api and t >= api.telemetry.next_due_s and api.link.has_peers:
-                api.link.send(api.telemetry.poll(t, ac.sample(t)))
+            for services in ac.links if stream_api else ac.links[:1]:
+                telemetry = services.telemetry
+                if t < telemetry.next_due_s:
+                    continue
+                if services.link.has_peers:
+                    services.link.send(telemetry.poll(t, ac.sample(t)))
+                else:  # nobody listens: keep the schedule, build nothing
+                    telemetry.skip(t)
         if self.steps % self.config.clock.steps_per_period == 0 and self.truth.enabled:
             for ac in self.aircraft:
                 self.truth.write(ac.truth_row(t))

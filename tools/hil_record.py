@@ -102,14 +102,17 @@ def hil_record(
     n = len(scenario.aircraft)
     truth = _truth_rows(truth_path, n)
     cycles = _companion_cycles(companion_log_path)
-    # Truth row at t_k is the state the frame of period k carried; the companion cycle stamped
-    # t_k answered it. Both exist for every period the companion flew.
-    times_ms = sorted(
-        ms for ms in truth.keys() & cycles.keys()
-        if not offboard_only or all(r["mode"] == "OFFBOARD" for r in truth[ms])
-    )
+    cycle_ms = np.array(sorted(cycles), dtype=np.int64)
+    # Each truth row is paired with the companion cycle in force at its time: in lockstep the
+    # cycle stamped with the same period (it answered that very frame); in realtime the latest
+    # cycle at or before it, whose leader state is carried forward to the row's time.
+    times_ms = [
+        ms for ms in sorted(truth)
+        if cycle_ms.size and cycle_ms[0] <= ms <= cycle_ms[-1]
+        and (not offboard_only or all(r["mode"] == "OFFBOARD" for r in truth[ms]))
+    ]
     if not times_ms:
-        raise ValueError(f"{truth_path}: no control period shared with {companion_log_path}")
+        raise ValueError(f"{truth_path}: no control period flown by {companion_log_path}")
 
     shape = (len(times_ms), n)
     pos = np.empty((*shape, 3))
@@ -120,9 +123,12 @@ def hil_record(
     leader_pos = np.empty((len(times_ms), 3))
     leader_vel = np.empty((len(times_ms), 3))
     for k, ms in enumerate(times_ms):
-        cycle = cycles[ms]
-        leader_pos[k] = cycle["leader"]["pos_m"]
+        cycle_at = int(cycle_ms[np.searchsorted(cycle_ms, ms, side="right") - 1])
+        cycle = cycles[cycle_at]
         leader_vel[k] = cycle["leader"]["vel_m_s"]
+        leader_pos[k] = np.asarray(cycle["leader"]["pos_m"]) + leader_vel[k] * (
+            (ms - cycle_at) / 1000.0
+        )
         for i, row in enumerate(truth[ms]):
             ned = np.array([float(row["north_m"]), float(row["east_m"]), float(row["down_m"])])
             v, gamma, psi = (float(row[c]) for c in ("airspeed_m_s", "gamma_rad", "heading_rad"))
@@ -148,7 +154,7 @@ def hil_record(
         for c in scenario.world.obstacles
     ]
     towers = law_towers(obstacles, params.avoidance)
-    goal = np.asarray(cycles[times_ms[-1]]["target_m"], dtype=float)
+    goal = np.asarray(cycles[int(cycle_ms[-1])]["target_m"], dtype=float)
     # Load factor from the true state is not in the truth file; the emulator enforces n_max.
     load = np.full(shape, math.nan)
 
