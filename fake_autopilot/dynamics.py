@@ -418,20 +418,29 @@ class _StateLayout:
     __slots__ = PlaneState.__slots__
 
 
-def _integrated_state(n: float, e: float, d: float, v: float, gamma: float, heading: float,
-                      roll: float, pitch: float, crashed: bool) -> PlaneState:  # fmt: skip
-    """A :class:`PlaneState` from values the integrator produced from a valid state.
+def _integrated_state(
+    n: float,
+    e: float,
+    d: float,
+    v: float,
+    gamma: float,
+    heading: float,
+    roll: float,
+    pitch: float,
+    crashed: bool,
+) -> PlaneState | None:
+    """A :class:`PlaneState` from values the integrator produced from a valid state, or None.
 
     The integrator keeps V ≥ 0, so only finiteness needs checking, and ``x - x`` is 0 for every
     finite float and NaN otherwise: a non-finite result (an overflow from an absurd but finite
-    input) goes to the validating constructor, which raises. Valid values skip the per-field
-    validation of ``__post_init__``: the slots are filled on an object of the same layout whose
-    class is then set to :class:`PlaneState` (Python allows it for identical slot layouts).
+    input) gives None. Valid values skip the per-field validation of ``__post_init__``: the slots
+    are filled on an object of the same layout whose class is then set to :class:`PlaneState`
+    (Python allows that between classes with identical slots).
     """
     if (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading) + (
         roll - roll
     ) + (pitch - pitch) != 0.0:
-        return PlaneState(n, e, d, v, gamma, heading, roll, pitch, crashed)
+        return None
     s = _StateLayout()
     s.north_m = n
     s.east_m = e
@@ -474,24 +483,33 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
     dt = _check_dt(dt_s)
     if state.crashed:
         return state
-    return _integrated_state(
-        *_SCALAR.advance(
-            _constants(airframe),
-            state.north_m,
-            state.east_m,
-            state.down_m,
-            state.airspeed_m_s,
-            state.gamma_rad,
-            state.heading_rad,
-            state.roll_rad,
-            state.pitch_rad,
-            cmd.roll_rad,
-            cmd.pitch_rad,
-            cmd.thrust_frac,
-            False,
-            dt,
+    try:
+        new = _integrated_state(
+            *_SCALAR.advance(
+                _constants(airframe),
+                state.north_m,
+                state.east_m,
+                state.down_m,
+                state.airspeed_m_s,
+                state.gamma_rad,
+                state.heading_rad,
+                state.roll_rad,
+                state.pitch_rad,
+                cmd.roll_rad,
+                cmd.pitch_rad,
+                cmd.thrust_frac,
+                False,
+                dt,
+            )
         )
-    )
+    except (ValueError, OverflowError):  # math.sin/math.floor of an infinite or NaN value
+        new = None
+    if new is None:
+        raise ValueError(
+            "dynamics.step left the finite range (airspeed or position far outside the model's "
+            f"domain): state {state}, command {cmd}, dt_s {dt_s}"
+        )
+    return new
 
 
 def step_batch(

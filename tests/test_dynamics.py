@@ -16,12 +16,14 @@ from fake_autopilot.dynamics import (
     AttitudeCommands,
     PlaneState,
     PlaneStates,
+    _integrated_state,
     derivatives,
     load_factor,
     specific_energy_j_kg,
     step,
     step_batch,
     velocity_ned_m_s,
+    wrap_angle_rad,
 )
 
 DT = 0.004
@@ -373,3 +375,166 @@ def test_step_is_finite_wrapped_and_within_limits(
     assert abs(out.roll_rad) <= af.bank_max_rad * (1 + 1e-12)
     assert load_factor(out, af) <= af.load_factor_max * (1 + 1e-12)
     assert out.airspeed_m_s >= 0.0
+
+
+# --------------------------------------------------------------------------- fast paths
+def reference_step(
+    state: PlaneState, cmd: AttitudeCommand, af: Airframe, dt: float
+) -> tuple[list[float], bool]:
+    """Textbook RK4 of the module docstring's model on an 8-vector: an independent oracle."""
+
+    def clip(x: float, lo: float, hi: float) -> float:
+        return min(max(x, lo), hi)
+
+    roll_cmd = clip(cmd.roll_rad, -af.bank_max_rad, af.bank_max_rad)
+    pitch_cmd = clip(cmd.pitch_rad, -math.pi / 2, math.pi / 2)
+    thrust = clip(cmd.thrust_frac, 0.0, 1.0) * af.thrust_max_n
+    y = np.array(dataclasses.astuple(state)[:8], dtype=float)
+    if af.roll_tau_s == 0.0:
+        y[6] = roll_cmd
+    if af.pitch_tau_s == 0.0:
+        y[7] = pitch_cmd
+
+    def lag(error: float, tau: float, rate_max: float) -> float:
+        return 0.0 if tau == 0.0 else clip(error / tau, -rate_max, rate_max)
+
+    def f(y: np.ndarray) -> np.ndarray:
+        v, gamma, heading, roll, pitch = y[3:]
+        qbar_s = 0.5 * af.air_density_kg_m3 * v**2 * af.wing_area_m2
+        cl = clip(af.cl0 + af.cl_alpha_per_rad * (pitch - gamma), -af.cl_max, af.cl_max)
+        if qbar_s > 0.0:
+            cl_load = af.load_factor_max * af.mass_kg * af.g_m_s2 / qbar_s
+            cl = clip(cl, -cl_load, cl_load)
+        lift, drag = qbar_s * cl, qbar_s * (af.cd0 + af.cd_k * cl**2)
+        m, g = af.mass_kg, af.g_m_s2
+        v_den = max(v, 1.0)
+        return np.array(
+            [
+                v * math.cos(gamma) * math.cos(heading),
+                v * math.cos(gamma) * math.sin(heading),
+                -v * math.sin(gamma),
+                (thrust - drag) / m - g * math.sin(gamma),
+                (lift * math.cos(roll) - m * g * math.cos(gamma)) / (m * v_den),
+                lift * math.sin(roll) / (m * v_den * max(math.cos(gamma), 0.05)),
+                lag(roll_cmd - roll, af.roll_tau_s, af.roll_rate_max_rad_s),
+                lag(pitch_cmd - pitch, af.pitch_tau_s, af.pitch_rate_max_rad_s),
+            ]
+        )
+
+    k1 = f(y)
+    k2 = f(y + 0.5 * dt * k1)
+    k3 = f(y + 0.5 * dt * k2)
+    k4 = f(y + dt * k3)
+    y = y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    y[3] = max(y[3], 0.0)
+    y[4] = clip(y[4], -1.5, 1.5)
+    y[5] = (y[5] + math.pi) % (2.0 * math.pi) - math.pi
+    crashed = bool(y[2] >= 0.0)
+    if crashed:
+        y[2] = y[3] = 0.0
+    return y.tolist(), crashed
+
+
+def assert_states_close(got: list[float], want: list[float], tol: float) -> None:
+    """Element-wise within ``tol`` (relative and absolute); the heading modulo 2π."""
+    heading_error = (got[5] - want[5] + math.pi) % (2.0 * math.pi) - math.pi
+    assert abs(heading_error) <= tol * (1.0 + abs(want[5]))
+    others = [k for k in range(8) if k != 5]
+    np.testing.assert_allclose([got[k] for k in others], [want[k] for k in others], tol, tol)
+
+
+plane_states = st.builds(
+    PlaneState,
+    north_m=st.floats(-1e4, 1e4),
+    east_m=st.floats(-1e4, 1e4),
+    down_m=st.floats(-3000.0, -1.0),
+    airspeed_m_s=st.floats(0.0, 60.0),
+    gamma_rad=st.floats(-1.5, 1.5),
+    heading_rad=st.floats(-4.0, 4.0),
+    roll_rad=st.floats(-1.2, 1.2),
+    pitch_rad=st.floats(-1.5, 1.5),
+)
+commands = st.builds(
+    AttitudeCommand,
+    roll_rad=st.floats(-2.0, 2.0),
+    pitch_rad=st.floats(-2.0, 2.0),
+    thrust_frac=st.floats(-0.5, 1.5),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    state=plane_states,
+    cmd=commands,
+    dt=st.floats(1e-3, 0.05),
+    ideal=st.booleans(),
+)
+def test_step_matches_a_textbook_rk4_of_the_model(
+    state: PlaneState, cmd: AttitudeCommand, dt: float, ideal: bool
+) -> None:
+    af = IDEAL if ideal else DEFAULT
+    want, crashed = reference_step(state, cmd, af, dt)
+    got = step(state, cmd, af, dt)
+    assert got.crashed == crashed
+    assert_states_close(list(dataclasses.astuple(got)[:8]), want, 1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    pairs=st.lists(st.tuples(plane_states, commands), min_size=1, max_size=6),
+    crashed=st.lists(st.booleans(), min_size=6, max_size=6),
+    dt=st.floats(1e-3, 0.05),
+    ideal=st.booleans(),
+)
+def test_scalar_step_equals_batch_step_on_random_states(
+    pairs: list[tuple[PlaneState, AttitudeCommand]], crashed: list[bool], dt: float, ideal: bool
+) -> None:
+    af = IDEAL if ideal else DEFAULT
+    states = [dataclasses.replace(s, crashed=c) for (s, _), c in zip(pairs, crashed, strict=False)]
+    cmds = [c for _, c in pairs]
+    batch = step_batch(
+        PlaneStates.from_states(states), AttitudeCommands.from_commands(cmds), af, dt
+    ).to_states()
+    for state, cmd, got in zip(states, cmds, batch, strict=True):
+        want = step(state, cmd, af, dt)
+        assert got.crashed == want.crashed
+        if state.crashed:
+            assert got == state and want is state
+        assert_states_close(
+            list(dataclasses.astuple(got)[:8]), list(dataclasses.astuple(want)[:8]), 1e-12
+        )
+
+
+def test_integrated_states_are_ordinary_frozen_plane_states() -> None:
+    state = PlaneState(1.0, 2.0, -100.0, 18.0, 0.05, 3.1, 0.2, 0.1)
+    out = step(state, AttitudeCommand(0.3, 0.1, 0.4), DEFAULT, DT)
+    assert type(out) is PlaneState
+    assert out == PlaneState(*dataclasses.astuple(out)) and hash(out) == hash(
+        PlaneState(*dataclasses.astuple(out))
+    )
+    assert out != state and out.east_m > state.east_m
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        out.north_m = 0.0  # type: ignore[misc]
+
+
+def test_a_non_finite_result_is_rejected_not_returned() -> None:
+    # A finite but absurd airspeed overflows the dynamic pressure: no NaN state comes back.
+    state = PlaneState(0.0, 0.0, -100.0, 1e200, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="left the finite range"):
+        step(state, AttitudeCommand(0.0, 0.0, 0.5), DEFAULT, DT)
+    # The integrator's unvalidated constructor refuses every non-finite field.
+    finite = [1.0, 2.0, -3.0, 18.0, 0.1, 0.2, 0.3, 0.4]
+    assert _integrated_state(*finite, False) == PlaneState(*finite)
+    for k in range(8):
+        for bad in (math.nan, math.inf, -math.inf):
+            values = list(finite)
+            values[k] = bad
+            assert _integrated_state(*values, False) is None
+
+
+def test_wrap_angle_is_the_same_on_floats_and_arrays() -> None:
+    angles = np.array([-7.0, -math.pi, -1.0, 0.0, 1.0, math.pi, 7.0, 100.0])
+    wrapped = wrap_angle_rad(angles)
+    assert np.all((wrapped >= -math.pi) & (wrapped < math.pi))
+    assert wrapped.tolist() == [wrap_angle_rad(float(a)) for a in angles]
+    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)

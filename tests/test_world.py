@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from fake_autopilot import world as world_module
 from fake_autopilot.world import (
     EARTH_RADIUS_M,
     CollisionKind,
@@ -143,3 +144,86 @@ def test_pairs_match_brute_force(points: list[tuple[float, float, float]]) -> No
         if np.linalg.norm(positions[i] - positions[j]) < 4.0
     }
     assert got == want
+
+
+# --------------------------------------------------------------------------- fast paths
+# Coordinates on a 1 m lattice half of the time, so distances of exactly the collision distance,
+# exactly a radius and exactly a height (the boundaries) come up often.
+coordinate = st.one_of(st.floats(-6.0, 6.0), st.integers(-6, 6).map(float))
+height_down = st.one_of(st.floats(-7.0, 1.0), st.integers(-7, 1).map(float), st.just(-0.0))
+fleets = st.lists(st.tuples(coordinate, coordinate, height_down), max_size=40)
+cylinders = st.builds(
+    Cylinder,
+    north_m=st.integers(-4, 4).map(float),
+    east_m=st.integers(-4, 4).map(float),
+    radius_m=st.sampled_from([0.5, 1.0, 2.0, 3.0]),
+    height_m=st.sampled_from([1.0, 3.0, 5.0]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(points=fleets, limit=st.sampled_from([1.0, 2.0, 3.0]))
+def test_direct_pair_test_equals_the_kd_tree_pairs(
+    points: list[tuple[float, float, float]], limit: float
+) -> None:
+    array = np.array(points, dtype=float).reshape(-1, 3)
+    direct = world_module._close_pairs_direct(points, limit)
+    tree = world_module._close_pairs_tree(points, array, limit)
+    assert direct == tree
+    want = [
+        (i, j)
+        for i in range(len(points))
+        for j in range(i + 1, len(points))
+        if math.dist(points[i], points[j]) < limit
+    ]
+    assert [(i, j) for i, j, _ in direct] == want
+
+
+@settings(max_examples=300, deadline=None)
+@given(points=fleets, obstacles=st.lists(cylinders, max_size=3))
+def test_small_fleet_path_equals_the_array_and_tree_path(
+    points: list[tuple[float, float, float]], obstacles: list[Cylinder]
+) -> None:
+    world = World(HOME, tuple(obstacles), 2.0)
+    small = points[: world_module.PAIR_TREE_MIN_AIRCRAFT - 1]
+    fast = judge(small, world, 1.0)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(world_module, "PAIR_TREE_MIN_AIRCRAFT", 2)  # everything via NumPy + tree
+        slow = judge(small, world, 1.0)
+        large = judge(points, world, 1.0)
+    assert fast == slow
+    assert large == judge(np.array(points, dtype=float).reshape(-1, 3), world, 1.0)
+    # And both are what the definitions say, boundaries included.
+    ground = [i for i, p in enumerate(points) if p[2] >= 0.0]
+    inside = [
+        (i, k)
+        for k, c in enumerate(obstacles)
+        for i, (n, e, d) in enumerate(points)
+        if math.hypot(n - c.north_m, e - c.east_m) < c.radius_m and 0.0 <= -d <= c.height_m
+    ]
+    pairs = [
+        (i, j)
+        for i in range(len(points))
+        for j in range(i + 1, len(points))
+        if math.dist(points[i], points[j]) < 2.0
+    ]
+    kinds = [(e.kind, e.aircraft, e.obstacle) for e in large.events]
+    assert kinds == (
+        [(CollisionKind.GROUND, (i,), None) for i in ground]
+        + [(CollisionKind.OBSTACLE, (i,), k) for i, k in inside]
+        + [(CollisionKind.PAIR, ij, None) for ij in pairs]
+    )
+
+
+def test_far_obstacles_and_plain_inputs() -> None:
+    # Three aircraft far from both towers: nothing, whether passed as tuples, lists or an array.
+    points = [(500.0, 500.0, -100.0), (530.0, 500.0, -100.0), (500.0, 530.0, -90.0)]
+    for positions in (points, [list(p) for p in points], np.array(points)):
+        assert judge(positions, WORLD, 0.0) == judge(points, WORLD, 0.0)
+        assert judge(positions, WORLD, 0.0).events == ()
+    # Integers and NaN take the NumPy route: converted, or rejected with the usual message.
+    assert judge([(100, 5, -40)], WORLD, 0.0).events[0].kind is CollisionKind.OBSTACLE
+    with pytest.raises(ValueError, match="finite"):
+        judge([(0.0, 0.0, math.nan)], WORLD, 0.0)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        judge([(0.0, 0.0)], WORLD, 0.0)
