@@ -314,6 +314,17 @@ class _Stream:
     next_due_us: int
 
 
+def _advance(stream: _Stream, now_us: int) -> None:
+    """Move a stream's absolute deadline to the first one after ``now_us``.
+
+    After a stall the missed deadlines are dropped (no burst) and the phase is kept.
+    """
+    stream.next_due_us += stream.interval_us
+    if stream.next_due_us <= now_us:
+        missed = (now_us - stream.next_due_us) // stream.interval_us + 1
+        stream.next_due_us += missed * stream.interval_us
+
+
 class TelemetryService:
     """Per-link stream scheduler and on-request messages.
 
@@ -469,13 +480,23 @@ class TelemetryService:
                 msg = build_message(msg_id, sample, self.home, now_s, self.unix_epoch_s, self.sysid)
                 if msg is not None:
                     out.append(msg)
-                # Absolute deadlines; after a stall restart from now instead of bursting.
-                stream.next_due_us += stream.interval_us
-                if stream.next_due_us <= now_us:
-                    stream.next_due_us = now_us + stream.interval_us
+                _advance(stream, now_us)
             self._recompute_next_due()
         self.sent += len(out)
         return out
+
+    def skip(self, now_s: float) -> None:
+        """Pass the deadlines due at ``now_s`` without building anything (nobody listens).
+
+        The schedule keeps its phase, so when a peer appears the streams carry the same stamps
+        as if they had run all along (e.g. position on the control-period grid).
+        """
+        now_us = _time_usec(now_s)
+        if now_us >= self._next_due_us >= 0:
+            for stream in self._streams.values():
+                if stream.interval_us > 0 and now_us >= stream.next_due_us:
+                    _advance(stream, now_us)
+            self._recompute_next_due()
 
     def _recompute_next_due(self) -> None:
         dues = [s.next_due_us for s in self._streams.values() if s.interval_us > 0]
