@@ -85,7 +85,10 @@ class Link(asyncio.DatagramProtocol):
             if sysid != self.target_system:
                 self.foreign += 1
                 continue
-            self._on_message(self.index, msg)
+            try:
+                self._on_message(self.index, msg)
+            except Exception:  # a handler bug must not drop the rest of the datagram
+                log.exception("aircraft %d: error handling %s", self.index, msg.get_type())
 
     def error_received(self, exc: Exception) -> None:
         log.debug("aircraft %d: socket error %s", self.index, exc)
