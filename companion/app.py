@@ -80,6 +80,7 @@ from companion.services.params import (
     LINK_PARAMS,
     ParamReader,
     envelope_from_params,
+    with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
 
@@ -386,12 +387,22 @@ class Companion:
     async def _read_params(self, ac: _Aircraft) -> dict[str, float | int]:
         reader = ParamReader(ac.link.target_system, 1, ENVELOPE_PARAMS + LINK_PARAMS)
         await self._exchange(ac, reader)
-        missing_envelope = [name for name in reader.failed if name in ENVELOPE_PARAMS]
-        if missing_envelope:
-            raise StartupError(f"{ac.name}: cannot read parameter(s) {', '.join(missing_envelope)}")
-        for name in reader.failed:
-            log.warning("%s: parameter %s unreadable; using the companion's default", ac.name, name)
-        return reader.values
+        values, filled, missing = with_airframe_fallback(
+            reader.values, reader.failed, self.config.airframe
+        )
+        if missing:
+            raise StartupError(
+                f"{ac.name}: cannot read parameter(s) {', '.join(missing)}; an autopilot without "
+                "them (a real PX4 has no SIM_* lift-curve parameters) needs their values in the "
+                "scenario's [companion.airframe] table"
+            )
+        for name in filled:
+            log.info("%s: %s not on the autopilot; %s from [companion.airframe]",
+                     ac.name, name, values[name])
+        for name in set(reader.failed) - set(filled) - set(ENVELOPE_PARAMS):
+            log.warning("%s: parameter %s unreadable; using the companion's default",
+                        ac.name, name)
+        return values
 
     def _envelope(self, values: list[dict[str, float | int]]) -> Envelope:
         try:

@@ -43,6 +43,7 @@ from companion.law.params import (
     fixed_wing_scale,
     paper_scale,
 )
+from companion.services.params import ENVELOPE_PARAMS
 
 __all__ = ["CompanionConfig", "ConfigError", "load_scenario_tables"]
 
@@ -92,6 +93,11 @@ class CompanionConfig:
         ``"fixed_wing"`` or ``"paper"``: the law preset the overrides apply to.
     formation, leader, avoidance : mapping
         Field overrides of FormationParams, LeaderParams, AvoidanceParams.
+    airframe : mapping
+        Airframe parameter values (the names of docs/architecture.md, e.g. ``SIM_MASS``) used
+        for any envelope parameter the autopilot does not have. The emulator has them all; a
+        real PX4 or ArduPilot has no ``SIM_*`` lift-curve parameters, so flying one needs this
+        table (``[companion.airframe]`` in the scenario). The autopilot's own values win.
     """
 
     aircraft: int = 3
@@ -113,8 +119,19 @@ class CompanionConfig:
     formation: Mapping[str, Any] = field(default_factory=dict)
     leader: Mapping[str, Any] = field(default_factory=dict)
     avoidance: Mapping[str, Any] = field(default_factory=dict)
+    airframe: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name, value in self.airframe.items():
+            if name not in ENVELOPE_PARAMS:
+                raise ConfigError(
+                    f"[companion.airframe].{name} is not an airframe parameter "
+                    f"(one of {', '.join(ENVELOPE_PARAMS)})"
+                )
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"[companion.airframe].{name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ConfigError(f"[companion.airframe].{name} must be finite, got {value!r}")
         _check_int("aircraft", self.aircraft, 1, 254)
         _check_int("api_port_base", self.api_port_base, 1, 65535 - self.aircraft + 1)
         _check_int("sysid", self.sysid, 1, 255)
@@ -211,6 +228,9 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
         "leader",
         "avoidance",
     }
+    airframe = companion.get("airframe", {})
+    if not isinstance(airframe, dict):
+        raise ConfigError(f"{path}: [companion.airframe] must be a table")
     for key, value in companion.items():
         if key not in known:
             raise ConfigError(f"{path}: [companion].{key} is not a companion setting")
@@ -228,7 +248,7 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
         out[sub] = table
     out["formation"] = formation
     for key, value in companion.items():
-        if isinstance(value, dict):
+        if isinstance(value, dict) and key != "airframe":
             raise ConfigError(f"{path}: [companion].{key} must be a value, not a table")
     return out
 

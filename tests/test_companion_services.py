@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from pymavlink.generator.mavcrc import x25crc
 
 from companion.codec import Codec, mavlink
+from companion.config import CompanionConfig, ConfigError
 from companion.geo import EARTH_RADIUS_M, Home, enu_to_lla, lla_to_enu
 from companion.services.command import CommandRetry, CommandSender
 from companion.services.heartbeat import Px4Mode, mode_name, observe_heartbeat
@@ -43,6 +44,7 @@ from companion.services.params import (
     ParamRetry,
     decode_param_value,
     envelope_from_params,
+    with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
 
@@ -268,6 +270,30 @@ def test_envelope_needs_every_parameter_and_converts_degrees() -> None:
     assert math.isclose(env.gamma_max_rad, math.radians(20.0))  # the tighter pitch limit
     with pytest.raises(KeyError, match="SIM_CDK"):
         envelope_from_params({k: v for k, v in values.items() if k != "SIM_CDK"})
+
+
+def test_airframe_fallback_fills_only_what_the_autopilot_lacks(tmp_path) -> None:
+    """A real PX4 has the FW_* limits but no SIM_* lift curve: the scenario supplies those; the
+    autopilot's own values always win, and what neither gives is reported missing."""
+    read = {"FW_AIRSPD_MIN": 12.0, "FW_R_LIM": 35.0, "COM_OF_LOSS_T": 1.0}
+    failed = ["SIM_MASS", "SIM_CLA", "NAV_ACC_RAD"]
+    values, filled, missing = with_airframe_fallback(
+        read, failed, {"SIM_MASS": 2.5, "FW_AIRSPD_MIN": 99.0}
+    )
+    assert values["SIM_MASS"] == 2.5 and values["FW_AIRSPD_MIN"] == 12.0
+    assert filled == ["SIM_MASS"] and missing == ["SIM_CLA"]
+    assert "NAV_ACC_RAD" not in values  # not an envelope parameter: the companion's default
+
+    scenario = tmp_path / "px4.toml"
+    scenario.write_text("[companion.airframe]\nSIM_MASS = 2.5\nSIM_CLA = 4.8\n")
+    config = CompanionConfig.build(scenario, {})
+    assert dict(config.airframe) == {"SIM_MASS": 2.5, "SIM_CLA": 4.8}
+    scenario.write_text("[companion.airframe]\nSIM_WINGSPAN = 2.0\n")
+    with pytest.raises(ConfigError, match=r"px4.toml.*SIM_WINGSPAN"):
+        CompanionConfig.build(scenario, {})
+    scenario.write_text('[companion.airframe]\nSIM_MASS = "heavy"\n')
+    with pytest.raises(ConfigError, match=r"SIM_MASS must be a number"):
+        CompanionConfig.build(scenario, {})
 
 
 # --------------------------------------------------------------------------- commands

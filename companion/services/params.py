@@ -28,6 +28,7 @@ __all__ = [
     "ParamRetry",
     "decode_param_value",
     "envelope_from_params",
+    "with_airframe_fallback",
 ]
 
 ENVELOPE_PARAMS = (
@@ -234,3 +235,32 @@ def envelope_from_params(values: Mapping[str, float | int]) -> Envelope:
     v = {name: float(values[name]) for name in ENVELOPE_PARAMS}
     gamma_max_deg = min(v["FW_P_LIM_MAX"], -v["FW_P_LIM_MIN"])
     return Envelope.from_autopilot_params(v, gamma_max_rad=math.radians(gamma_max_deg))
+
+
+def with_airframe_fallback(
+    read: Mapping[str, float | int], failed: Iterable[str], fallback: Mapping[str, float]
+) -> tuple[dict[str, float | int], list[str], list[str]]:
+    """Complete the parameters read from an autopilot with configured airframe values.
+
+    The autopilot's own values always win; a configured value fills only a parameter the
+    autopilot could not give (a real PX4 has no ``SIM_*`` lift-curve parameters).
+
+    Returns
+    -------
+    values : dict
+        ``read`` plus the fallback value of every failed name that has one.
+    filled : list of str
+        Names taken from ``fallback``.
+    missing : list of str
+        Envelope parameters (:data:`ENVELOPE_PARAMS`) neither read nor configured.
+    """
+    values = dict(read)
+    filled: list[str] = []
+    missing: list[str] = []
+    for name in failed:
+        if name in fallback:
+            values[name] = fallback[name]
+            filled.append(name)
+        elif name in ENVELOPE_PARAMS:
+            missing.append(name)
+    return values, filled, missing
