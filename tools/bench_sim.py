@@ -39,13 +39,19 @@ COMPONENTS = {
 }
 
 
-def _pin_to_one_cpu() -> str:
-    """Run on a single CPU (the first allowed one) where the platform supports it."""
+def _pin_to_one_cpu(cpu: int | None) -> str:
+    """Run on a single CPU where the platform supports it (default: the last allowed one).
+
+    The last one, because the lockstep emulator pins itself and its companion to the first.
+    """
     if not hasattr(os, "sched_setaffinity"):
         return "not pinned (no sched_setaffinity)"
-    cpu = min(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpu})
-    return f"pinned to CPU {cpu}"
+    allowed = os.sched_getaffinity(0)
+    chosen = max(allowed) if cpu is None else cpu
+    if chosen not in allowed:
+        raise SystemExit(f"bench_sim: CPU {chosen} is not available (allowed: {sorted(allowed)})")
+    os.sched_setaffinity(0, {chosen})
+    return f"pinned to CPU {chosen}"
 
 
 def _cumulative_s(stats: pstats.Stats, file_suffix: str, name: str) -> float:
@@ -64,10 +70,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--top", type=int, default=15)
     parser.add_argument("--physics-rate-hz", type=float, default=250.0)
+    parser.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: last)")
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be ≥ 1")
-    pinned = _pin_to_one_cpu()
+    pinned = _pin_to_one_cpu(args.cpu)
     scenario = SCENARIOS[args.scenario]()
     config = SimConfig(physics_rate_hz=args.physics_rate_hz)
 

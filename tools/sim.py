@@ -481,6 +481,8 @@ def fly(
         followers = FollowerStates.from_ned(
             _f32(pos_ned, config.wire_float32), _f32(vel_ned, config.wire_float32)
         )
+        # The record keeps the true states; without the float32 wire they are the law's input.
+        truth = FollowerStates.from_ned(pos_ned, vel_ned) if config.wire_float32 else followers
         out = control_cycle(
             memory,
             followers,
@@ -494,8 +496,8 @@ def fly(
         roll = _f32(sp.roll_ned_rad, config.wire_float32)
         pitch = _f32(sp.pitch_rad, config.wire_float32)
         thrust = _f32(sp.thrust_frac, config.wire_float32)
-        _append_sample(cols, t, planes, out, roll, pitch, thrust, airframe)
-        centroid = frames.vec_enu_from_ned(pos_ned.mean(axis=0))
+        _append_sample(cols, t, planes, truth, out, roll, pitch, thrust, airframe)
+        centroid = truth.pos_m.mean(axis=0)
         if (
             config.stop_after_goal_s is not None
             and math.isinf(stop_at)
@@ -551,24 +553,27 @@ def _append_sample(
     cols: dict[str, list[Any]],
     t_s: float,
     planes: Sequence[PlaneState],
+    truth: FollowerStates,
     out: CycleOutput,
     roll: FloatArray,
     pitch: FloatArray,
     thrust: FloatArray,
     airframe: Airframe,
 ) -> None:
-    """Store one control-period sample (true states, ENU) and the setpoint answering it."""
-    pos_ned = np.array([(p.north_m, p.east_m, p.down_m) for p in planes])
-    vel_ned = np.array([velocity_ned_m_s(p) for p in planes])
+    """Store one control-period sample (true states) and the setpoint answering it.
+
+    Heading and roll are stored in NED here and converted to the law's ENU convention once,
+    for the whole run, by :func:`_build_record`.
+    """
     cols["time_s"].append(t_s)
     cols["leader_pos_m"].append(out.leader_pos_m)
     cols["leader_vel_m_s"].append(out.leader_vel_m_s)
-    cols["pos_m"].append(frames.vec_enu_from_ned(pos_ned))
-    cols["vel_m_s"].append(frames.vec_enu_from_ned(vel_ned))
+    cols["pos_m"].append(truth.pos_m)
+    cols["vel_m_s"].append(truth.vel_m_s)
     cols["airspeed_m_s"].append([p.airspeed_m_s for p in planes])
-    cols["heading_rad"].append(frames.heading_enu_from_heading_ned([p.heading_rad for p in planes]))
+    cols["heading_rad"].append([p.heading_rad for p in planes])
     cols["gamma_rad"].append([p.gamma_rad for p in planes])
-    cols["bank_rad"].append(frames.bank_enu_from_roll_ned([p.roll_rad for p in planes]))
+    cols["bank_rad"].append([p.roll_rad for p in planes])
     cols["load_factor"].append([load_factor(p, airframe) for p in planes])
     cols["roll_cmd_ned_rad"].append(roll)
     cols["pitch_cmd_rad"].append(pitch)
@@ -586,9 +591,11 @@ def _build_record(
     formation_radius_m: float,
     airframe: Airframe,
 ) -> TrajectoryRecord:
-    """Stack the sampled columns and the events into a record."""
+    """Stack the sampled columns and the events into a record (NED heading/roll → ENU)."""
     arrays = {k: np.asarray(v) for k, v in cols.items()}
     arrays["time_s"] = arrays["time_s"].astype(float)
+    arrays["heading_rad"] = frames.heading_enu_from_heading_ned(arrays["heading_rad"])
+    arrays["bank_rad"] = frames.bank_enu_from_roll_ned(arrays["bank_rad"])
     return TrajectoryRecord(
         **arrays,
         **_tower_arrays(towers),
