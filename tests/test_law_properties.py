@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ from companion.law.obstacles import (
     influence_field,
     rotational_tangents,
 )
-from companion.law.params import AvoidanceParams, FormationParams
+from companion.law.params import AvoidanceParams, FormationParams, ModeRule
 from tests.law_strategies import follower_swarm, obstacle, vec3
 
 CONIC_PAPER = dataclasses.replace(
@@ -326,3 +327,193 @@ def test_planarity_term_levels_the_formation() -> None:
     with_plane, _ = formation_force(pos, np.zeros(3), params)
     without, _ = formation_force(pos, np.zeros(3), dataclasses.replace(params, k_plane=0.0))
     np.testing.assert_allclose(with_plane - without, [[0.0, 0.0, -1.5], [0.0, 0.0, 1.5]])
+
+
+# --------------------------------------------------------------------------- golden scenes
+GOLDEN_PATH = Path(__file__).parent / "data" / "law_golden_cycles.npz"
+GOLDEN_CYCLES = 3
+_GOLDEN_FLOATS = (
+    "setpoints.roll_ned_rad",
+    "setpoints.pitch_rad",
+    "setpoints.thrust_frac",
+    "accel_cmd_m_s2",
+    "accel_achieved_m_s2",
+    "vel_cmd_m_s",
+    "thrust_n",
+    "lift_n",
+    "bank_rad",
+    "leader_pos_m",
+    "leader_vel_m_s",
+    "memory.leader.accel_m_s2",
+    "diagnostics.accel_lost_m_s2",
+    "diagnostics.dt_used_s",
+)
+_GOLDEN_INTS = (
+    "modes",
+    "memory.follower_modes",
+    "memory.leader_mode",
+    "diagnostics.coincident_pairs",
+)
+_GOLDEN_BOOLS = (
+    "diagnostics.invalid_state",
+    "diagnostics.target_replaced",
+    "diagnostics.dt_replaced",
+    "diagnostics.in_region",
+    "diagnostics.inside_obstacle",
+    "diagnostics.accel_saturated",
+    "diagnostics.speed_limited",
+    "diagnostics.gamma_limited",
+    "diagnostics.lift_limited",
+    "diagnostics.bank_limited",
+    "diagnostics.thrust_limited",
+    "diagnostics.nonfinite_output",
+)
+
+
+def _field(out, dotted: str):
+    for name in dotted.split("."):
+        out = getattr(out, name)
+    return np.asarray(out)
+
+
+def _golden_params(k: int):
+    """The parameter set of golden scene k: mostly the fixed-wing preset, every variant too."""
+    fw, paper = fixed_wing_scale(), paper_scale()
+    variant = k % 10
+    if variant == 7:
+        return paper
+    if variant == 8:
+        return CONIC_PAPER
+    base = fw
+    if variant == 1:
+        base = dataclasses.replace(
+            fw, avoidance=dataclasses.replace(fw.avoidance, mode_rule=ModeRule.PAPER)
+        )
+    elif variant == 2:
+        base = dataclasses.replace(
+            fw, avoidance=dataclasses.replace(fw.avoidance, method=AvoidanceMethod.GENERAL_APF)
+        )
+    elif variant == 3:
+        base = dataclasses.replace(fw, leader=dataclasses.replace(fw.leader, avoid_obstacles=True))
+    elif variant == 4:
+        base = dataclasses.replace(fw, formation=dataclasses.replace(fw.formation, k_plane=0.02))
+    elif variant == 5:
+        base = dataclasses.replace(
+            fw, avoidance=dataclasses.replace(fw.avoidance, horizontal_only=True)
+        )
+    elif variant == 6:
+        base = dataclasses.replace(
+            fw, avoidance=dataclasses.replace(fw.avoidance, method=AvoidanceMethod.NONE)
+        )
+    elif variant == 9:
+        base = dataclasses.replace(
+            CONIC_PAPER,
+            avoidance=dataclasses.replace(CONIC_PAPER.avoidance, forced_mode=AvoidanceMode.UP),
+        )
+    return base
+
+
+def _golden_scene(k: int):
+    """Inputs of golden scene k: params, obstacles, leader, and GOLDEN_CYCLES follower states.
+
+    Followers sit around the leader at 0.2–2.5 formation radii with random speeds (some below
+    the speed floor, some steep), obstacles are placed among them (so regions are entered,
+    modes latch and the braking acts), and some scenes carry a NaN state, a coincident pair,
+    a zero velocity, a bad target or a bad dt.
+    """
+    rng = np.random.default_rng(1000 + k)
+    params = _golden_params(k)
+    fixed_wing = params.leader.model.value == "fixed_wing"
+    scale = equilibrium_radius_m(params.formation, 3)
+    n = (0, 1, 2, 3, 3, 4, 5, 6, 8, 10, 3, 7, 50 if k % 26 == 12 else 9)[k % 13]
+    leader = np.array([0.0, 0.0, 100.0]) + rng.normal(size=3) * scale
+    leader_vel = np.array([18.0, 0.0, 0.0]) if fixed_wing else rng.normal(size=3)
+    target = leader + rng.normal(size=3) * 40.0 * scale
+    obstacles = [
+        Obstacle(
+            leader + rng.normal(size=3) * scale * rng.uniform(0.5, 3.0),
+            scale * rng.uniform(0.05, 0.5),
+            scale * rng.uniform(0.05, 1.5),
+        )
+        for _ in range(int(rng.integers(0, 4)))
+    ]
+    direction = rng.normal(size=(n, 3))
+    direction /= np.maximum(np.linalg.norm(direction, axis=1), 1e-12)[:, None]
+    pos = leader + direction * scale * rng.uniform(0.2, 2.5, size=(n, 1))
+    speed = rng.uniform(5.0, 30.0, size=(n, 1)) if fixed_wing else rng.uniform(0, 8, (n, 1))
+    heading = rng.normal(size=(n, 3)) * np.array([1.0, 1.0, rng.uniform(0.1, 1.5)])
+    heading /= np.maximum(np.linalg.norm(heading, axis=1), 1e-12)[:, None]
+    vel = heading * speed
+    if n >= 2 and k % 11 == 0:
+        pos[1] = pos[0]
+    if n >= 1 and k % 17 == 0:
+        vel[0] = 0.0
+    if n >= 3 and k % 19 == 0:
+        pos[2, 1] = math.nan
+    states, targets, dts = [], [], []
+    dt = 0.02 if fixed_wing else 0.05
+    for c in range(GOLDEN_CYCLES):
+        states.append((pos.copy(), vel.copy()))
+        targets.append(np.full(3, math.nan) if (k % 23 == 0 and c == 1) else target.copy())
+        dts.append({(29, 0): 0.0, (31, 2): math.inf, (37, 1): 1.0}.get((k % 41, c), dt))
+        # Move on roughly (the golden file stores the states, so only variety matters here).
+        pos = pos + vel * dt
+        vel = vel + rng.normal(size=(n, 3)) * 0.5
+    return params, obstacles, leader, leader_vel, states, targets, dts
+
+
+def _run_golden_scene(k: int):
+    params, obstacles, leader, leader_vel, states, targets, dts = _golden_scene(k)
+    memory = initial_memory(leader, leader_vel, states[0][0].shape[0], len(obstacles), params)
+    outs = []
+    for (pos, vel), target, dt in zip(states, targets, dts, strict=True):
+        out = control_cycle(memory, FollowerStates(pos, vel), target, obstacles, params, dt)
+        memory = out.memory
+        outs.append(out)
+    return outs
+
+
+GOLDEN_SCENES = 130
+
+
+def _packed(out) -> dict[str, np.ndarray]:
+    """One cycle's outputs flattened into a float, an int, a bool vector and the notes."""
+    return {
+        "f": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_FLOATS]),
+        "i": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_INTS]),
+        "b": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_BOOLS]),
+        "notes": np.array("\n".join(out.diagnostics.notes)),
+    }
+
+
+def _write_golden() -> None:
+    """Record the current law's outputs on the golden scenes (run only to re-baseline)."""
+    arrays = {}
+    for k in range(GOLDEN_SCENES):
+        for c, out in enumerate(_run_golden_scene(k)):
+            for key, value in _packed(out).items():
+                arrays[f"{k}/{c}/{key}"] = value
+    GOLDEN_PATH.parent.mkdir(exist_ok=True)
+    np.savez_compressed(GOLDEN_PATH, **arrays)
+
+
+def test_cycle_matches_the_recorded_outputs_of_the_reference_law() -> None:
+    """Every output of ``control_cycle`` on the golden scenes equals the one recorded from the
+    law before its fast paths existed (git 7e3799c), to round-off: floats to 1e-9, modes,
+    counts, flags and notes exactly. The scenes cover both presets and every method and mode
+    rule, obstacles entered and latched, envelope saturation, N from 0 to 50 and bad input."""
+    with np.load(GOLDEN_PATH) as golden:
+        for k in range(GOLDEN_SCENES):
+            for c, out in enumerate(_run_golden_scene(k)):
+                got = _packed(out)
+                where = f"scene {k}, cycle {c}"
+                np.testing.assert_allclose(
+                    got["f"], golden[f"{k}/{c}/f"], rtol=1e-9, atol=1e-9, err_msg=where
+                )
+                np.testing.assert_array_equal(got["i"], golden[f"{k}/{c}/i"], err_msg=where)
+                np.testing.assert_array_equal(got["b"], golden[f"{k}/{c}/b"], err_msg=where)
+                assert str(got["notes"]) == str(golden[f"{k}/{c}/notes"]), where
+
+
+if __name__ == "__main__":
+    _write_golden()
