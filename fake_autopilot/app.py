@@ -447,6 +447,7 @@ class Aircraft:
             on_reject=self._setpoint_rejected,
         )
         self.links: list[LinkServices] = []
+        self._services_of: dict[int, LinkServices] = {}
         self._mission_peers: dict[tuple[int, int], LinkServices] = {}
         self._pending_airframe = False
         self._sample_key: tuple[int, float] | None = None
@@ -488,9 +489,16 @@ class Aircraft:
             for msg_id in svc.handles:
                 services.routes.setdefault(msg_id, []).append((svc.handle, uses_wall))
         self.links.append(services)
+        self._services_of[id(link)] = services
         return services
 
     # -- inbound ----------------------------------------------------------------------------
+    def on_link_messages(
+        self, link: Link, messages: list[mavlink.MAVLink_message], _source: Address
+    ) -> None:
+        """Link callback: one datagram's valid messages (see :meth:`on_messages`)."""
+        self.on_messages(self._services_of[id(link)], messages)
+
     def on_messages(self, services: LinkServices, messages: list[mavlink.MAVLink_message]) -> None:
         """Route one datagram's messages to the services; answer on the same link."""
         t_sim, wall = self.emulator.t_sim_s, self.emulator.wall_s()
@@ -841,12 +849,11 @@ class Emulator:
                 ("gcs", ports.gcs_local(i), ports.gcs_remote(), "normal", {}),
                 ("api", ports.api_local(i), ports.api_remote(i), "onboard", onboard_overrides),
             ):
-                services_box: list[LinkServices] = []
                 link = Link(
                     f"{kind}{i}",
                     Codec(ac.sysid, COMPID),
                     remote,
-                    lambda _link, msgs, _src, ac=ac, box=services_box: ac.on_messages(box[0], msgs),
+                    ac.on_link_messages,
                     tlog=self.tlog,
                     accept_foreign=accept_foreign,
                 )
@@ -857,7 +864,7 @@ class Emulator:
                         f"cannot bind the {kind} link of aircraft {i} to {local}: {exc}"
                     ) from exc
                 self._links.append(link)
-                services_box.append(ac.add_link(link, profile, overrides))
+                ac.add_link(link, profile, overrides)
             gcs, api = ac.links
             described.append(
                 {
