@@ -27,10 +27,13 @@ This is a model for debugging guidance and control logic, not an aerodynamic sim
 no sideslip, no altitude-dependent air.
 
 Scalar and batch paths share one implementation: the right-hand side, RK4 and the post-step rules
-(and the force model, `fake_autopilot.airframe.aerodynamic_forces_n`) are written once against a
-tiny math namespace, used with `math` for one aircraft (:func:`step`) and with `numpy` for N
-aircraft held as struct-of-arrays (:func:`step_batch`).
-Below roughly ten aircraft the scalar path is faster (see docs/benchmarks.md).
+(and the force model, `fake_autopilot.airframe.force_model`) are written once against a tiny math
+namespace whose functions are bound as closure locals (:class:`_Model`), used with `math` on plain
+floats for one aircraft (:func:`step`) and with `numpy` for N aircraft held as struct-of-arrays
+(:func:`step_batch`). The scalar path carries no per-stage tuples or dataclasses, and the states
+it creates skip ``PlaneState``'s validation (a valid state and a finite result need none); states
+built from outside are validated as before. Below roughly 20–30 aircraft the scalar path is
+faster (see docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -283,8 +286,9 @@ class _Model:
             """Angle wrapped to [−π, π)."""
             return angle - two_pi * floor((angle + pi) / two_pi)
 
-        def prepare(c: _Constants, roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any,
-                    cmd_thrust: Any) -> tuple[Any, Any, Any, Any, Any]:  # fmt: skip
+        def prepare(
+            c: _Constants, roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any, cmd_thrust: Any
+        ) -> tuple[Any, Any, Any, Any, Any]:
             """Clamp the command; an ideal axis (τ = 0) takes its command now.
 
             Returns (φ, θ, φ_cmd, θ_cmd, T) with T in newtons.
@@ -299,8 +303,17 @@ class _Model:
                 pitch = pitch_cmd + 0.0 * pitch
             return roll, pitch, roll_cmd, pitch_cmd, thrust
 
-        def rates(c: _Constants, v: Any, gamma: Any, heading: Any, roll: Any, pitch: Any,
-                  roll_cmd: Any, pitch_cmd: Any, thrust: Any) -> tuple[Any, ...]:  # fmt: skip
+        def rates(
+            c: _Constants,
+            v: Any,
+            gamma: Any,
+            heading: Any,
+            roll: Any,
+            pitch: Any,
+            roll_cmd: Any,
+            pitch_cmd: Any,
+            thrust: Any,
+        ) -> tuple[Any, ...]:
             """Right-hand side of Eq. 1 plus the inner loop: (ṅ, ė, ḋ, V̇, γ̇, ψ̇, φ̇, θ̇).
 
             Roll and pitch follow first-order lags with rate limits; an ideal axis has rate 0.
@@ -328,9 +341,22 @@ class _Model:
                 else 0.0 * pitch_error,
             )
 
-        def advance(c: _Constants, n: Any, e: Any, d: Any, v: Any, gamma: Any, heading: Any,
-                    roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any, cmd_thrust: Any,
-                    crashed: Any, dt: float) -> tuple[Any, ...]:  # fmt: skip
+        def advance(
+            c: _Constants,
+            n: Any,
+            e: Any,
+            d: Any,
+            v: Any,
+            gamma: Any,
+            heading: Any,
+            roll: Any,
+            pitch: Any,
+            cmd_roll: Any,
+            cmd_pitch: Any,
+            cmd_thrust: Any,
+            crashed: Any,
+            dt: float,
+        ) -> tuple[Any, ...]:
             """One RK4 step plus the post-step rules; returns (n, e, d, V, γ, ψ, φ, θ, crashed)."""
             roll0, pitch0, roll_cmd, pitch_cmd, thrust = prepare(
                 c, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust

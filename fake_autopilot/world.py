@@ -11,7 +11,8 @@ when its horizontal distance to the axis is below ``radius_m`` and its altitude 
 in [0, ``height_m``]. :func:`judge` finds, for N aircraft positions, who is inside an obstacle,
 which pairs are closer than the collision distance and who touched the ground; an ongoing
 collision is reported once, when it starts: the caller passes back the ``ongoing`` set of the
-previous call.
+previous call. It runs after every physics step, so a few aircraft are judged on plain floats
+without NumPy and far obstacles cost one bounding-box test each.
 """
 
 from __future__ import annotations
@@ -205,8 +206,9 @@ class Judgement:
 
 
 #: From this many aircraft on, :func:`judge` finds close pairs with a ``cKDTree``; below it, by
-#: testing every pair on plain floats (cheaper up to about this size: docs/benchmarks.md).
-PAIR_TREE_MIN_AIRCRAFT = 16
+#: testing every pair on plain floats, which is cheaper up to about this size for a formation
+#: (measured crossover 16–24 aircraft; docs/benchmarks.md).
+PAIR_TREE_MIN_AIRCRAFT = 20
 
 
 def _small_points(positions: Any) -> list[Any] | None:
@@ -235,7 +237,7 @@ def _checked_array(positions: ArrayLike) -> np.ndarray:
     pos = np.asarray(positions, dtype=float)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise ValueError(f"positions_ned_m must have shape (N, 3), got {pos.shape}")
-    if not np.all(np.isfinite(pos)):
+    if not np.isfinite(pos).all():
         raise ValueError("positions_ned_m must be finite")
     return pos
 

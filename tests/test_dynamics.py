@@ -399,8 +399,8 @@ def reference_step(
         return 0.0 if tau == 0.0 else clip(error / tau, -rate_max, rate_max)
 
     def f(y: np.ndarray) -> np.ndarray:
-        v, gamma, heading, roll, pitch = y[3:]
-        qbar_s = 0.5 * af.air_density_kg_m3 * v**2 * af.wing_area_m2
+        v, gamma, heading, roll, pitch = y[3:].tolist()
+        qbar_s = 0.5 * af.air_density_kg_m3 * v * v * af.wing_area_m2
         cl = clip(af.cl0 + af.cl_alpha_per_rad * (pitch - gamma), -af.cl_max, af.cl_max)
         if qbar_s > 0.0:
             cl_load = af.load_factor_max * af.mass_kg * af.g_m_s2 / qbar_s
