@@ -374,7 +374,7 @@ class Fleet:
     def step(self, airframes: list[Airframe], shared: Airframe | None, dt_s: float) -> None:
         """Advance every aircraft one physics step (``shared``: the common airframe, if any)."""
         if shared is not None and len(self._commands) >= BATCH_MIN_AIRCRAFT:
-            if self._unpacked or self._arrays is None:
+            if self._arrays is None:  # coming from the scalar path (unpacking keeps arrays)
                 self._arrays = PlaneStates.from_states(self._states)
             if self._command_arrays is None:
                 self._command_arrays = AttitudeCommands.from_commands(self._commands)
