@@ -136,7 +136,7 @@ def heading_ned_from_heading_enu(heading_enu_rad: ArrayLike) -> FloatArray:
     return wrap_pi(0.5 * np.pi - np.asarray(heading_enu_rad, dtype=np.float64))
 
 
-def roll_ned_from_bank_enu(bank_enu_rad: ArrayLike) -> FloatArray:
+def roll_ned_from_bank_enu(bank_enu_rad: ArrayLike) -> FloatArray | float:
     """roll_ned = −bank_enu (a left turn is a positive ENU bank and a negative NED roll).
 
     Parameters
@@ -146,9 +146,12 @@ def roll_ned_from_bank_enu(bank_enu_rad: ArrayLike) -> FloatArray:
 
     Returns
     -------
-    ndarray
-        MAVLink roll (right wing down positive), radians.
+    ndarray or float
+        MAVLink roll (right wing down positive), radians; a float for a Python float (the
+        law's per-follower float path).
     """
+    if isinstance(bank_enu_rad, float):
+        return -bank_enu_rad
     return -np.asarray(bank_enu_rad, dtype=np.float64)
 
 

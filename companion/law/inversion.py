@@ -33,12 +33,15 @@ The commanded (T, L, φ) becomes a ``SET_ATTITUDE_TARGET`` through the lift curv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from companion.frames import roll_ned_from_bank_enu
+from companion.law.elementwise import ArrayMath
 from companion.law.params import Envelope
 
 FloatArray = NDArray[np.float64]
@@ -49,10 +52,13 @@ __all__ = [
     "EnvelopeResult",
     "FlightPathBasis",
     "attitude_setpoints",
+    "basis_components",
     "drag_n",
+    "envelope_components",
     "eq3_controls",
     "flight_path_basis",
     "invert_within_envelope",
+    "setpoint_components",
 ]
 
 _SPEED_EPS_M_S = 1e-6
@@ -115,23 +121,55 @@ def flight_path_basis(
     FlightPathBasis
     """
     vel = np.asarray(vel_m_s, dtype=np.float64)
-    speed = np.sqrt((vel * vel).sum(axis=1))
+    fb = _unit_fallback(fallback_dir)
+    parts = basis_components(ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], *fb)
+    return _basis(parts)
+
+
+def _unit_fallback(fallback_dir: FloatArray | None) -> tuple[Any, Any, Any]:
+    """Components of the unit fallback direction (floats for one [3] vector, else columns)."""
+    if fallback_dir is None:
+        return 1.0, 0.0, 0.0
+    fb = np.asarray(fallback_dir, dtype=np.float64)
+    fb = fb / np.linalg.norm(fb, axis=-1, keepdims=True)
+    if fb.ndim == 1:
+        return float(fb[0]), float(fb[1]), float(fb[2])
+    return fb[..., 0], fb[..., 1], fb[..., 2]
+
+
+BasisParts = tuple[Any, Any, Any, Any, Any, Any, Any]
+"""(V, γ, cos γ, sin γ, cos ψ, sin ψ, degenerate) of :func:`basis_components`."""
+
+
+def basis_components(
+    xp: Any, vx: Any, vy: Any, vz: Any, fbx: Any, fby: Any, fbz: Any
+) -> BasisParts:
+    """Speed, flight-path angle and the angles' cosines and sines of velocity components.
+
+    ``xp`` is :class:`~companion.law.elementwise.ScalarMath` (floats) or
+    :class:`~companion.law.elementwise.ArrayMath` ([N] columns); (fbx, fby, fbz) is the unit
+    direction used where the speed is below 1e-6 m/s (see :func:`flight_path_basis`).
+    """
+    speed = xp.sqrt(vx * vx + vy * vy + vz * vz)
     degenerate = speed < _SPEED_EPS_M_S
-    direction = vel
-    norm = speed
-    if degenerate.any():
-        fb = np.array([1.0, 0.0, 0.0]) if fallback_dir is None else np.asarray(fallback_dir, float)
-        fb = np.broadcast_to(fb / np.linalg.norm(fb, axis=-1, keepdims=True), vel.shape)
-        direction = np.where(degenerate[:, None], fb, vel)
-        norm = np.where(degenerate, 1.0, speed)
-    horiz = np.hypot(direction[:, 0], direction[:, 1])
+    dx, dy, dz, norm = vx, vy, vz, speed
+    if xp.any(degenerate):
+        dx = xp.where(degenerate, fbx, vx)
+        dy = xp.where(degenerate, fby, vy)
+        dz = xp.where(degenerate, fbz, vz)
+        norm = xp.where(degenerate, 1.0, speed)
+    horiz = xp.hypot(dx, dy)
     flat = horiz > 0.0
-    safe_h = np.where(flat, horiz, 1.0)
-    cp = np.where(flat, direction[:, 0] / safe_h, 1.0)
-    sp = np.where(flat, direction[:, 1] / safe_h, 0.0)
-    cg = horiz / norm
-    sg = direction[:, 2] / norm
-    frame = np.empty((vel.shape[0], 3, 3))
+    safe_h = xp.where(flat, horiz, 1.0)
+    cp = xp.where(flat, dx / safe_h, 1.0)
+    sp = xp.where(flat, dy / safe_h, 0.0)
+    return speed, xp.arctan2(dz, horiz), horiz / norm, dz / norm, cp, sp, degenerate
+
+
+def _basis(parts: BasisParts) -> FlightPathBasis:
+    """The :class:`FlightPathBasis` of :func:`basis_components` on [N] columns."""
+    speed, gamma, cg, sg, cp, sp, degenerate = parts
+    frame = np.empty((speed.shape[0], 3, 3))
     frame[:, 0, 0] = cg * cp
     frame[:, 0, 1] = cg * sp
     frame[:, 0, 2] = sg
@@ -141,7 +179,7 @@ def flight_path_basis(
     frame[:, 2, 0] = -sp
     frame[:, 2, 1] = cp
     frame[:, 2, 2] = 0.0
-    return FlightPathBasis(speed, np.arctan2(direction[:, 2], horiz), frame, degenerate)
+    return FlightPathBasis(speed, gamma, frame, np.asarray(degenerate))
 
 
 def eq3_controls(
@@ -169,19 +207,23 @@ def eq3_controls(
     thrust_n, lift_n, bank_rad : ndarray, [N]
         T, L ≥ 0 and φ ∈ (−π, π].
     """
-    along, den, num = _projections(accel_m_s2, flight_path_basis(vel_m_s), g_m_s2)
+    mu = np.asarray(accel_m_s2, dtype=np.float64)
+    vel = np.asarray(vel_m_s, dtype=np.float64)
+    _, _, cg, sg, cp, sp, _ = basis_components(
+        ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], 1.0, 0.0, 0.0
+    )
+    along, den, num = _projections(mu[:, 0], mu[:, 1], mu[:, 2], cg, sg, cp, sp, g_m_s2)
     thrust = mass_kg * along + drag_force_n
     return thrust, mass_kg * np.hypot(num, den), np.arctan2(num, den)
 
 
 def _projections(
-    accel_m_s2: FloatArray, basis: FlightPathBasis, g_m_s2: float
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+    mux: Any, muy: Any, muz: Any, cg: Any, sg: Any, cp: Any, sp: Any, g_m_s2: float
+) -> tuple[Any, Any, Any]:
     """(a·ê_V, a·ê_γ, a·ê_ψ) with a = μ + g ẑ: the three lines of Eq. 3 before m and D."""
-    a = np.array(accel_m_s2, dtype=np.float64)
-    a[:, 2] += g_m_s2
-    proj = np.matmul(basis.frame, a[:, :, None])
-    return proj[:, 0, 0], proj[:, 1, 0], proj[:, 2, 0]
+    az = muz + g_m_s2
+    horiz = mux * cp + muy * sp
+    return horiz * cg + az * sg, az * cg - horiz * sg, muy * cp - mux * sp
 
 
 def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArray:
@@ -197,9 +239,12 @@ def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArr
     ndarray, [N]
         Drag in newtons (finite also at zero speed, where it is 0).
     """
-    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * np.asarray(speed_m_s) ** 2
-    qs_safe = np.maximum(qs, 1e-12)
-    return qs * env.cd0 + env.cd_k * np.asarray(lift_n) ** 2 / qs_safe
+    return _drag(ArrayMath, np.asarray(speed_m_s), np.asarray(lift_n), env)
+
+
+def _drag(xp: Any, speed: Any, lift: Any, env: Envelope) -> Any:
+    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
+    return qs * env.cd0 + env.cd_k * lift**2 / xp.maximum(qs, 1e-12)
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,65 +302,94 @@ def invert_within_envelope(
     EnvelopeResult
     """
     mu = np.asarray(accel_m_s2, dtype=np.float64)
-    b = flight_path_basis(vel_m_s, fallback_dir)
+    vel = np.asarray(vel_m_s, dtype=np.float64)
+    parts = basis_components(
+        ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], *_unit_fallback(fallback_dir)
+    )
+    thrust, lift, bank, ax, ay, az, *limited = envelope_components(
+        ArrayMath, mu[:, 0], mu[:, 1], mu[:, 2], parts, env
+    )
+    achieved = np.stack((ax, ay, az), axis=1)
+    return EnvelopeResult(thrust, lift, bank, achieved, mu - achieved, *limited, _basis(parts))
+
+
+def envelope_components(
+    xp: Any, mux: Any, muy: Any, muz: Any, basis: BasisParts, env: Envelope
+) -> tuple[Any, ...]:
+    """Eq. 3 within the envelope on components (floats or [N] columns; module docstring).
+
+    Parameters
+    ----------
+    xp : ScalarMath or ArrayMath
+    mux, muy, muz : float or ndarray, [N]
+        Requested μ.
+    basis : tuple
+        From :func:`basis_components` of the current velocity.
+    env : Envelope
+
+    Returns
+    -------
+    tuple
+        (T, L, φ, achieved μ_x, μ_y, μ_z, speed_limited, gamma_limited, lift_limited,
+        bank_limited, thrust_limited).
+    """
+    speed, gamma, cg, sg, cp, sp, _ = basis
     g, m = env.g_m_s2, env.mass_kg
-    speed = b.speed_m_s
-    cg, sg = b.frame[:, 1, 2], b.frame[:, 0, 2]
 
     # (T − D)/m, L cos φ / m, L sin φ / m as requested.
-    along_req, den_req, num_req = _projections(mu, b, g)
+    along_req, den_req, num_req = _projections(mux, muy, muz, cg, sg, cp, sp, g)
 
     # Flight-path barrier on V γ̇ = den − g cos γ.
     kg = env.gamma_gain_per_s
-    den_lo = g * cg - kg * (env.gamma_max_rad + b.gamma_rad) * speed
-    den_hi = g * cg + kg * (env.gamma_max_rad - b.gamma_rad) * speed
-    den = np.minimum(np.maximum(den_req, den_lo), den_hi)
+    den_lo = g * cg - kg * (env.gamma_max_rad + gamma) * speed
+    den_hi = g * cg + kg * (env.gamma_max_rad - gamma) * speed
+    den = xp.minimum(xp.maximum(den_req, den_lo), den_hi)
     gamma_limited = den != den_req
 
     # Lift: n_min g ≤ den ≤ ℓ_max, then |num| within the bank cone and the lift disc.
     qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
-    lift_max_per_kg = np.minimum(env.load_factor_max * g, qs * env.cl_max / m)
-    den_clamped = np.minimum(np.maximum(den, env.load_factor_min * g), lift_max_per_kg)
+    lift_max_per_kg = xp.minimum(env.load_factor_max * g, qs * env.cl_max / m)
+    den_clamped = xp.minimum(xp.maximum(den, env.load_factor_min * g), lift_max_per_kg)
     lift_limited = den_clamped != den
     den = den_clamped
-    num_cap_bank = den * np.tan(env.bank_max_rad)
-    num_cap_lift = np.sqrt(np.maximum(lift_max_per_kg**2 - den**2, 0.0))
-    num = np.minimum(np.maximum(num_req, -num_cap_bank), num_cap_bank)
+    num_cap_bank = den * math.tan(env.bank_max_rad)
+    num_cap_lift = xp.sqrt(xp.maximum(lift_max_per_kg**2 - den**2, 0.0))
+    num = xp.minimum(xp.maximum(num_req, -num_cap_bank), num_cap_bank)
     bank_limited = num != num_req
-    num_lift = np.minimum(np.maximum(num, -num_cap_lift), num_cap_lift)
-    lift_limited |= num_lift != num
+    num_lift = xp.minimum(xp.maximum(num, -num_cap_lift), num_cap_lift)
+    lift_limited = lift_limited | (num_lift != num)
     num = num_lift
 
-    lift = m * np.hypot(num, den)
-    drag = drag_n(speed, lift, env)
+    lift = m * xp.hypot(num, den)
+    drag = _drag(xp, speed, lift, env)
 
     # Speed barrier on V̇ = along − g sin γ, then the thrust range (physical, so it wins).
     kv = env.speed_gain_per_s
     vdot_req = along_req - g * sg
-    vdot = np.minimum(
-        np.maximum(vdot_req, -kv * (speed - env.speed_floor_m_s)),
+    vdot = xp.minimum(
+        xp.maximum(vdot_req, -kv * (speed - env.speed_floor_m_s)),
         kv * (env.airspeed_max_m_s - speed),
     )
     speed_limited = vdot != vdot_req
     thrust_req = m * (vdot + g * sg) + drag
-    thrust = np.minimum(np.maximum(thrust_req, 0.0), env.thrust_max_n)
+    thrust = xp.minimum(xp.maximum(thrust_req, 0.0), env.thrust_max_n)
     thrust_limited = thrust != thrust_req
     along = (thrust - drag) / m
 
-    achieved = along[:, None] * b.e_v + den[:, None] * b.e_gamma + num[:, None] * b.e_psi
-    achieved[:, 2] -= g
-    return EnvelopeResult(
-        thrust_n=thrust,
-        lift_n=lift,
-        bank_rad=np.arctan2(num, den),
-        accel_achieved_m_s2=achieved,
-        accel_lost_m_s2=mu - achieved,
-        speed_limited=speed_limited,
-        gamma_limited=gamma_limited,
-        lift_limited=lift_limited,
-        bank_limited=bank_limited,
-        thrust_limited=thrust_limited,
-        basis=b,
+    # achieved = along ê_V + den ê_γ + num ê_ψ − g ẑ
+    horiz = along * cg - den * sg
+    return (
+        thrust,
+        lift,
+        xp.arctan2(num, den),
+        horiz * cp - num * sp,
+        horiz * sp + num * cp,
+        along * sg + den * cg - g,
+        speed_limited,
+        gamma_limited,
+        lift_limited,
+        bank_limited,
+        thrust_limited,
     )
 
 
@@ -363,11 +437,24 @@ def attitude_setpoints(
     -------
     AttitudeSetpoints
     """
-    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * np.asarray(speed_m_s) ** 2
-    cl = np.minimum(np.asarray(lift_n) / np.maximum(qs, 1e-12), env.cl_max)
-    alpha = (cl - env.cl0) / env.cl_alpha_per_rad
-    return AttitudeSetpoints(
-        roll_ned_rad=roll_ned_from_bank_enu(bank_rad),
-        pitch_rad=np.asarray(gamma_rad) + alpha,
-        thrust_frac=np.minimum(np.maximum(np.asarray(thrust_n) / env.thrust_max_n, 0.0), 1.0),
+    roll, pitch, frac = setpoint_components(
+        ArrayMath,
+        np.asarray(thrust_n),
+        np.asarray(lift_n),
+        np.asarray(bank_rad),
+        np.asarray(speed_m_s),
+        np.asarray(gamma_rad),
+        env,
     )
+    return AttitudeSetpoints(roll_ned_rad=roll, pitch_rad=pitch, thrust_frac=frac)
+
+
+def setpoint_components(
+    xp: Any, thrust: Any, lift: Any, bank: Any, speed: Any, gamma: Any, env: Envelope
+) -> tuple[Any, Any, Any]:
+    """(roll_ned, pitch, thrust_frac) of :func:`attitude_setpoints` on floats or [N] columns."""
+    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
+    cl = xp.minimum(lift / xp.maximum(qs, 1e-12), env.cl_max)
+    alpha = (cl - env.cl0) / env.cl_alpha_per_rad
+    thrust_frac = xp.minimum(xp.maximum(thrust / env.thrust_max_n, 0.0), 1.0)
+    return roll_ned_from_bank_enu(bank), gamma + alpha, thrust_frac
