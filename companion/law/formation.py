@@ -20,24 +20,34 @@ shifted, k_r q² (1/d² − 1/d_c²), so it goes to zero continuously at the cut
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from companion.law.elementwise import ArrayMath, ScalarMath
 from companion.law.params import FormationParams
 
 FloatArray = NDArray[np.float64]
+Vec = tuple[Any, Any, Any]
+"""Three components: floats, or [N] columns of the same length."""
 
 __all__ = [
     "THOMSON_ENERGY",
+    "attraction_components",
     "coulomb_repulsion",
     "equilibrium_radius_m",
     "formation_force",
+    "formation_force_rows",
     "neighbour_cutoff_m",
+    "nominal_components",
     "nominal_velocity",
+    "pair_components",
     "planarity_force",
+    "saturate_components",
     "saturate_norm",
     "sphere_attraction",
 ]
@@ -61,8 +71,17 @@ def saturate_norm(vec: FloatArray, max_norm: float) -> FloatArray:
     """
     if math.isinf(max_norm):
         return vec
-    norm = np.sqrt((vec * vec).sum(axis=-1))[..., None]
-    return vec * np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
+    return np.stack(
+        saturate_components(ArrayMath, vec[..., 0], vec[..., 1], vec[..., 2], max_norm), axis=-1
+    )
+
+
+def saturate_components(xp: Any, x: Any, y: Any, z: Any, max_norm: float) -> Vec:
+    """:func:`saturate_norm` on components (floats or [N] columns, ``xp`` their namespace)."""
+    if math.isinf(max_norm):
+        return x, y, z
+    scale = xp.minimum(1.0, max_norm / xp.maximum(xp.sqrt(x * x + y * y + z * z), 1e-300))
+    return x * scale, y * scale, z * scale
 
 
 def sphere_attraction(rel_m: FloatArray, k_s: float, r_a_m: float, max_norm: float) -> FloatArray:
@@ -81,8 +100,20 @@ def sphere_attraction(rel_m: FloatArray, k_s: float, r_a_m: float, max_norm: flo
     ndarray, [N, 3]
         −k_s Δ (|Δ|² − r_a²), attracting from outside and repelling from inside.
     """
-    d2 = (rel_m * rel_m).sum(axis=1)
-    return saturate_norm(-k_s * rel_m * (d2 - r_a_m**2)[:, None], max_norm)
+    return np.stack(
+        attraction_components(
+            ArrayMath, rel_m[:, 0], rel_m[:, 1], rel_m[:, 2], k_s, r_a_m, max_norm
+        ),
+        axis=1,
+    )
+
+
+def attraction_components(
+    xp: Any, rx: Any, ry: Any, rz: Any, k_s: float, r_a_m: float, max_norm: float
+) -> Vec:
+    """:func:`sphere_attraction` (Eq. 6) on components of Δ = p_n − p_l."""
+    gain = -k_s * (rx * rx + ry * ry + rz * rz - r_a_m**2)
+    return saturate_components(xp, gain * rx, gain * ry, gain * rz, max_norm)
 
 
 def neighbour_cutoff_m(params: FormationParams, n: int) -> float:
@@ -127,21 +158,11 @@ def coulomb_repulsion(
             return np.zeros_like(pos_m), 0
         i, j = pairs[:, 0], pairs[:, 1]
     diff = pos_m[i] - pos_m[j]
-    dist = np.sqrt((diff * diff).sum(axis=1))
-    close = dist < floor_m
+    fx, fy, fz, close = pair_components(
+        ArrayMath, diff[:, 0], diff[:, 1], diff[:, 2], k_r_q2, floor_m, cutoff_m
+    )
     n_close = int(np.count_nonzero(close))
-    if n_close:
-        identical = dist == 0.0
-        diff[identical] = (1.0, 0.0, 0.0)
-        dist = np.where(identical, 1.0, dist)
-        # Direction of the pair kept, magnitude that of the floor distance.
-        unit = diff / dist[:, None]
-        dist = np.maximum(dist, floor_m)
-        diff = np.where(close[:, None], unit * dist[:, None], diff)
-    mag = k_r_q2 / dist**2
-    if cutoff_m is not None:
-        mag = np.maximum(mag - k_r_q2 / cutoff_m**2, 0.0)
-    f_pair = diff * (mag / dist)[:, None]
+    f_pair = np.stack((fx, fy, fz), axis=1)
     if incidence is not None:
         return incidence @ f_pair, n_close
     force = np.empty_like(pos_m)
@@ -163,6 +184,88 @@ def _all_pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
     for arr in (i, j, incidence):
         arr.setflags(write=False)
     return i, j, incidence
+
+
+def pair_components(
+    xp: Any,
+    dx: Any,
+    dy: Any,
+    dz: Any,
+    k_r_q2: float,
+    floor_m: float,
+    cutoff_m: float | None,
+) -> tuple[Any, Any, Any, Any]:
+    """Force on i from j (Eq. 7 as a vector) of pair offsets p_i − p_j, and which are close.
+
+    Floats or [P] columns (``xp`` their namespace); see :func:`coulomb_repulsion` for the
+    separation floor and the cutoff.
+    """
+    dist = xp.sqrt(dx * dx + dy * dy + dz * dz)
+    close = dist < floor_m
+    if xp.any(close):
+        identical = dist == 0.0
+        dx = xp.where(identical, 1.0, dx)
+        dy = xp.where(identical, 0.0, dy)
+        dz = xp.where(identical, 0.0, dz)
+        dist = xp.where(identical, 1.0, dist)
+        # Direction of the pair kept, magnitude that of the floor distance.
+        floored = xp.maximum(dist, floor_m)
+        stretch = xp.where(close, floored / dist, 1.0)
+        dx, dy, dz, dist = dx * stretch, dy * stretch, dz * stretch, floored
+    mag = k_r_q2 / dist**2
+    if cutoff_m is not None:
+        mag = xp.maximum(mag - k_r_q2 / cutoff_m**2, 0.0)
+    scale = mag / dist
+    return dx * scale, dy * scale, dz * scale, close
+
+
+def formation_force_rows(
+    pos_m: Sequence[Sequence[float]], leader_pos_m: Sequence[float], params: FormationParams
+) -> tuple[list[Vec], int]:
+    """:func:`formation_force` for a few followers held as rows of floats (exact pairs).
+
+    Parameters
+    ----------
+    pos_m : sequence of (x, y, z)
+        Follower positions (finite), fewer than ``params.neighbour_min_n``.
+    leader_pos_m : (x, y, z)
+    params : FormationParams
+
+    Returns
+    -------
+    force : list of (F_x, F_y, F_z)
+    n_coincident : int
+    """
+    xp = ScalarMath
+    lx, ly, lz = leader_pos_m
+    force = []
+    for x, y, z in pos_m:
+        rx, ry, rz = x - lx, y - ly, z - lz
+        fx, fy, fz = attraction_components(
+            xp, rx, ry, rz, params.k_s, params.r_a_m, params.attraction_max
+        )
+        if params.k_plane:
+            fz = fz - params.k_plane * rz
+        force.append([fx, fy, fz])
+    n_close = 0
+    n = len(force)
+    for i in range(n):
+        xi, yi, zi = pos_m[i]
+        fi = force[i]
+        for j in range(i + 1, n):
+            xj, yj, zj = pos_m[j]
+            px, py, pz, close = pair_components(
+                xp, xi - xj, yi - yj, zi - zj, params.k_r_q2, params.separation_floor_m, None
+            )
+            fj = force[j]
+            fi[0] += px
+            fi[1] += py
+            fi[2] += pz
+            fj[0] -= px
+            fj[1] -= py
+            fj[2] -= pz
+            n_close += close
+    return [(f[0], f[1], f[2]) for f in force], n_close
 
 
 def planarity_force(rel_m: FloatArray, k_plane: float) -> FloatArray:
@@ -220,19 +323,56 @@ def nominal_velocity(
     -------
     ndarray, [N, 3]
     """
-    rel_vel = saturate_norm(params.k_f_s * force, params.rel_speed_max_m_s)
-    v = leader_vel_m_s + rel_vel
+
+    def fallback() -> Vec:
+        lead = leader_vel_m_s if leader_vel_m_s.any() else np.array([1.0, 0.0, 0.0])
+        x, y, z = (lead / math.sqrt(float(lead @ lead))).tolist()
+        return x, y, z
+
+    lvx, lvy, lvz = leader_vel_m_s.tolist()
+    return np.stack(
+        nominal_components(
+            ArrayMath, lvx, lvy, lvz, force[:, 0], force[:, 1], force[:, 2], params, fallback
+        ),
+        axis=1,
+    )
+
+
+def nominal_components(
+    xp: Any,
+    lvx: float,
+    lvy: float,
+    lvz: float,
+    fx: Any,
+    fy: Any,
+    fz: Any,
+    params: FormationParams,
+    fallback: Callable[[], Vec],
+) -> Vec:
+    """:func:`nominal_velocity` on components (floats or [N] columns, ``xp`` their namespace).
+
+    ``fallback()`` gives the unit direction of a follower whose v_d0 is exactly zero (the
+    leader's direction, +x if the leader is at rest); it is called only if one is.
+    """
+    ux, uy, uz = saturate_components(
+        xp, params.k_f_s * fx, params.k_f_s * fy, params.k_f_s * fz, params.rel_speed_max_m_s
+    )
+    vx, vy, vz = lvx + ux, lvy + uy, lvz + uz
     if params.speed_min_m_s <= 0.0 and math.isinf(params.speed_max_m_s):
-        return v
-    speed = np.sqrt((v * v).sum(axis=1))
-    clipped = np.minimum(np.maximum(speed, params.speed_min_m_s), params.speed_max_m_s)
+        return vx, vy, vz
+    speed = xp.sqrt(vx * vx + vy * vy + vz * vz)
+    clipped = xp.minimum(xp.maximum(speed, params.speed_min_m_s), params.speed_max_m_s)
     moving = speed > 0.0
-    if moving.all():
-        return v * (clipped / speed)[:, None]
-    fallback = leader_vel_m_s if leader_vel_m_s.any() else np.array([1.0, 0.0, 0.0])
-    fallback = fallback / math.sqrt(float(fallback @ fallback))
-    direction = np.where(moving[:, None], v / np.where(moving, speed, 1.0)[:, None], fallback)
-    return direction * clipped[:, None]
+    if xp.all(moving):
+        scale = clipped / speed
+        return vx * scale, vy * scale, vz * scale
+    fbx, fby, fbz = fallback()
+    safe = xp.where(moving, speed, 1.0)
+    return (
+        xp.where(moving, vx / safe, fbx) * clipped,
+        xp.where(moving, vy / safe, fby) * clipped,
+        xp.where(moving, vz / safe, fbz) * clipped,
+    )
 
 
 def equilibrium_radius_m(params: FormationParams, n: int) -> float:

@@ -55,11 +55,13 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.frames import wrap_pi
+from companion.law.elementwise import ArrayMath
 from companion.law.params import AvoidanceMode, AvoidanceParams, ModeRule
 
 FloatArray = NDArray[np.float64]
@@ -77,6 +79,7 @@ __all__ = [
     "ellipsoid_level",
     "influence_field",
     "influence_semi_axes",
+    "level_components",
     "modulate_normal",
     "normal_braking",
     "reaction_distance_m",
@@ -262,7 +265,9 @@ def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray
     """
     delta = pos_m[:, None, :] - field.center_m[None, :, :]
     scaled = delta * field.inv_axes2[None, :, :]
-    rho = np.sqrt((delta * scaled).sum(axis=2))
+    inv_a2 = field.inv_axes2[None, :, 0]
+    inv_b2 = field.inv_axes2[None, :, 2]
+    rho = level_components(ArrayMath, delta[..., 0], delta[..., 1], delta[..., 2], inv_a2, inv_b2)
     at_centre = rho < 1e-12
     grad = scaled / np.maximum(rho, 1e-12)[:, :, None]
     if at_centre.any():
@@ -270,6 +275,11 @@ def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray
         fallback[:, 0] = 1.0 / field.semi_axis_h_m
         grad = np.where(at_centre[:, :, None], fallback[None, :, :], grad)
     return rho, grad
+
+
+def level_components(xp: Any, dx: Any, dy: Any, dz: Any, inv_a2: Any, inv_b2: Any) -> Any:
+    """ρ_E of offsets Δ = p − c on components: √((Δx² + Δy²)/A² + Δz²/B²) (Eq. 27, §A.6)."""
+    return xp.sqrt((dx * dx + dy * dy) * inv_a2 + dz * dz * inv_b2)
 
 
 def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
