@@ -242,7 +242,22 @@ def _checked_array(positions: ArrayLike) -> np.ndarray:
     return pos
 
 
-def _close_pairs_direct(points: list[Any], limit: float) -> list[tuple[int, int, float]]:
+class _ArrayRows:
+    """The rows of an (N, 3) array as lists of floats, each converted when it is read."""
+
+    __slots__ = ("_array",)
+
+    def __init__(self, array: np.ndarray) -> None:
+        self._array = array
+
+    def __len__(self) -> int:
+        return len(self._array)
+
+    def __getitem__(self, i: int) -> list[float]:
+        return self._array[i].tolist()  # type: ignore[no-any-return]
+
+
+def _close_pairs_direct(points: Any, limit: float) -> list[tuple[int, int, float]]:
     """(i, j, distance) with i < j for every pair closer than ``limit``, by testing all pairs."""
     dist = math.dist
     found = []
@@ -258,9 +273,7 @@ def _close_pairs_direct(points: list[Any], limit: float) -> list[tuple[int, int,
     return found
 
 
-def _close_pairs_tree(
-    points: list[Any], array: np.ndarray, limit: float
-) -> list[tuple[int, int, float]]:
+def _close_pairs_tree(points: Any, array: np.ndarray, limit: float) -> list[tuple[int, int, float]]:
     """The same pairs as :func:`_close_pairs_direct`, the candidates found with a ``cKDTree``.
 
     The tree is asked for a slightly larger radius and every candidate is decided with the same
@@ -309,11 +322,12 @@ def judge(
     testing every pair below ``PAIR_TREE_MIN_AIRCRAFT`` aircraft and with a ``cKDTree`` from
     there (both decide a pair with the same distance, so they agree exactly).
     """
-    points = _small_points(positions_ned_m)
+    points: Any = _small_points(positions_ned_m)
     array = None
     if points is None:
         array = _checked_array(positions_ned_m)
-        points = array.tolist()
+        # A long fleet's rows are converted only where a candidate needs its floats.
+        points = array.tolist() if len(array) < PAIR_TREE_MIN_AIRCRAFT else _ArrayRows(array)
     found: list[CollisionEvent] = []
     # With an array, NumPy picks the candidates and the rule below decides; without, all are.
     for i in range(len(points)) if array is None else np.flatnonzero(array[:, 2] >= 0.0).tolist():
@@ -361,7 +375,7 @@ _NO_COLLISION = Judgement((), frozenset())
 
 
 def _obstacle_events(
-    points: list[Any], array: np.ndarray | None, obstacles: tuple[Cylinder, ...], t_s: float
+    points: Any, array: np.ndarray | None, obstacles: tuple[Cylinder, ...], t_s: float
 ) -> list[CollisionEvent]:
     """OBSTACLE events, by obstacle then aircraft; a far obstacle costs one bounding-box test.
 
