@@ -23,22 +23,45 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.frames import vec_enu_from_ned
 from companion.law.baseline import khatib_repulsion
+from companion.law.elementwise import ArrayMath, ScalarMath
 from companion.law.formation import (
+    Vec,
     equilibrium_radius_m,
     formation_force,
+    formation_force_rows,
+    nominal_components,
     nominal_velocity,
+    saturate_components,
     saturate_norm,
 )
-from companion.law.inversion import AttitudeSetpoints, attitude_setpoints, invert_within_envelope
+from companion.law.inversion import (
+    AttitudeSetpoints,
+    basis_components,
+    envelope_components,
+    setpoint_components,
+)
 from companion.law.leader import LeaderState, leader_force, step_double_integrator, step_fixed_wing
-from companion.law.obstacles import Obstacle, avoid, influence_field, normal_braking
-from companion.law.params import AvoidanceMethod, AvoidanceMode, LawParams, LeaderModel
+from companion.law.obstacles import (
+    Obstacle,
+    avoid,
+    influence_field,
+    level_components,
+    normal_braking,
+)
+from companion.law.params import (
+    AvoidanceMethod,
+    AvoidanceMode,
+    FormationParams,
+    LawParams,
+    LeaderModel,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -46,6 +69,7 @@ IntArray = NDArray[np.int8]
 
 __all__ = [
     "POSITION_ABS_MAX_M",
+    "SCALAR_MAX_FOLLOWERS",
     "VELOCITY_ABS_MAX_M_S",
     "CycleOutput",
     "Diagnostics",
@@ -53,6 +77,7 @@ __all__ = [
     "LawMemory",
     "control_cycle",
     "initial_memory",
+    "velocity_tracking",
 ]
 
 POSITION_ABS_MAX_M = 1.0e7
@@ -301,6 +326,63 @@ def _advance_leader(
     return step_fixed_wing(state, direction, lp, dt), mode
 
 
+def velocity_tracking(
+    xp: Any,
+    vel_cmd: Vec,
+    vel: Vec,
+    leader_accel: tuple[float, float, float],
+    params: FormationParams,
+) -> tuple[Any, Any, Any, Any]:
+    """μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2) on components, and whether |μ| was saturated.
+
+    Parameters
+    ----------
+    xp : ScalarMath or ArrayMath
+        Namespace of the components (:mod:`companion.law.elementwise`).
+    vel_cmd, vel : (x, y, z)
+        v_d and v_n: floats or [N] columns.
+    leader_accel : (float, float, float)
+        v̇_l.
+    params : FormationParams
+
+    Returns
+    -------
+    (μ_x, μ_y, μ_z, saturated)
+    """
+    k_v = params.k_v_per_s
+    rx = k_v * (vel_cmd[0] - vel[0]) + leader_accel[0]
+    ry = k_v * (vel_cmd[1] - vel[1]) + leader_accel[1]
+    rz = k_v * (vel_cmd[2] - vel[2]) + leader_accel[2]
+    mx, my, mz = saturate_components(xp, rx, ry, rz, params.accel_max_m_s2)
+    return mx, my, mz, (mx != rx) | (my != ry) | (mz != rz)
+
+
+@dataclass(frozen=True, slots=True)
+class _FollowerCommands:
+    """Steps 3–4 for every follower, as either path computes them."""
+
+    mu: FloatArray
+    achieved: FloatArray
+    vel_cmd: FloatArray
+    thrust_n: FloatArray
+    lift_n: FloatArray
+    bank_rad: FloatArray
+    setpoints: AttitudeSetpoints
+    modes: IntArray
+    invalid: BoolArray
+    in_region: BoolArray
+    inside: BoolArray
+    accel_saturated: BoolArray
+    limited: tuple[BoolArray, BoolArray, BoolArray, BoolArray, BoolArray]
+    n_close: int
+    nonfinite: bool
+    notes: list[str]
+
+
+SCALAR_MAX_FOLLOWERS = 8
+"""Up to this many followers the cycle runs on plain floats (docs/benchmarks.md)."""
+
+
 def control_cycle(
     memory: LawMemory,
     followers: FollowerStates,
@@ -310,6 +392,10 @@ def control_cycle(
     dt_s: float,
 ) -> CycleOutput:
     """Run one cycle of the law (module docstring).
+
+    Up to :data:`SCALAR_MAX_FOLLOWERS` valid followers outside every influence region are
+    computed on plain floats, otherwise on NumPy arrays; both paths run the same per-follower
+    functions, so the results agree to round-off.
 
     Parameters
     ----------
@@ -340,7 +426,6 @@ def control_cycle(
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
     notes: list[str] = []
-    fp, ap, env = params.formation, params.avoidance, params.envelope
 
     dt, dt_replaced = _sanitise_dt(dt_s, params.dt_max_s)
     if dt_replaced:
@@ -358,13 +443,180 @@ def control_cycle(
             (target - memory.target_m) / dt, params.leader.target_speed_max_m_s
         )
 
+    leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
+    cmd = None
+    if 0 < n <= SCALAR_MAX_FOLLOWERS:
+        cmd = _followers_on_floats(pos, vel, memory.follower_modes, leader, obstacles, params)
+    if cmd is None:
+        cmd = _followers_on_arrays(pos, vel, memory.follower_modes, leader, obstacles, params)
+
+    diagnostics = Diagnostics(
+        invalid_state=cmd.invalid,
+        target_replaced=bool(target_replaced),
+        dt_used_s=dt,
+        dt_replaced=dt_replaced,
+        coincident_pairs=cmd.n_close,
+        in_region=cmd.in_region,
+        inside_obstacle=cmd.inside,
+        accel_saturated=cmd.accel_saturated,
+        accel_lost_m_s2=cmd.mu - cmd.achieved,
+        speed_limited=cmd.limited[0],
+        gamma_limited=cmd.limited[1],
+        lift_limited=cmd.limited[2],
+        bank_limited=cmd.limited[3],
+        thrust_limited=cmd.limited[4],
+        nonfinite_output=cmd.nonfinite,
+        notes=tuple(notes + cmd.notes),
+    )
+    new_memory = LawMemory(
+        leader=leader,
+        leader_mode=leader_mode,
+        follower_modes=cmd.modes,
+        target_m=target,
+        n_obstacles=len(obstacles),
+    )
+    return CycleOutput(
+        memory=new_memory,
+        setpoints=cmd.setpoints,
+        accel_cmd_m_s2=cmd.mu,
+        accel_achieved_m_s2=cmd.achieved,
+        vel_cmd_m_s=cmd.vel_cmd,
+        thrust_n=cmd.thrust_n,
+        lift_n=cmd.lift_n,
+        bank_rad=cmd.bank_rad,
+        modes=cmd.modes,
+        leader_pos_m=leader.pos_m,
+        leader_vel_m_s=leader.vel_m_s,
+        diagnostics=diagnostics,
+    )
+
+
+def _unit_leader_dir(leader: LeaderState) -> tuple[float, float, float]:
+    """Unit direction of the leader's velocity (+x at rest): the zero-speed fallback."""
+    x, y, z = leader.vel_m_s.tolist()
+    speed = math.sqrt(x * x + y * y + z * z)
+    return (x / speed, y / speed, z / speed) if speed > 0.0 else (1.0, 0.0, 0.0)
+
+
+def _followers_on_floats(
+    pos: FloatArray,
+    vel: FloatArray,
+    modes: IntArray,
+    leader: LeaderState,
+    obstacles: Sequence[Obstacle],
+    params: LawParams,
+) -> _FollowerCommands | None:
+    """Steps 3–4 for a few followers on plain floats, one follower at a time.
+
+    The same component functions as :func:`_followers_on_arrays`, with
+    :class:`~companion.law.elementwise.ScalarMath`. This covers the common case only and
+    returns None otherwise (the batched path then runs): a follower with an invalid state or
+    inside an influence region (blend, modulation, braking), the general APF, or a non-finite
+    output.
+    """
+    fp, ap, env = params.formation, params.avoidance, params.envelope
+    if ap.method is AvoidanceMethod.GENERAL_APF:
+        return None
+    pos_rows, vel_rows = pos.tolist(), vel.tolist()
+    p_max, v_max = POSITION_ABS_MAX_M, VELOCITY_ABS_MAX_M_S
+    for (x, y, z), (vx, vy, vz) in zip(pos_rows, vel_rows, strict=True):
+        # NaN compares False, so one bound check also catches NaN and ±inf.
+        if not (
+            abs(x) <= p_max
+            and abs(y) <= p_max
+            and abs(z) <= p_max
+            and abs(vx) <= v_max
+            and abs(vy) <= v_max
+            and abs(vz) <= v_max
+        ):
+            return None
+    n = len(pos_rows)
+    if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
+        field = influence_field(obstacles, ap)
+        regions = list(zip(field.center_m.tolist(), field.inv_axes2.tolist(), strict=True))
+        release = 1.0 + ap.exit_hysteresis
+        latched = modes.tolist()
+        for k, (x, y, z) in enumerate(pos_rows):
+            rho_min = min(
+                level_components(ScalarMath, x - cx, y - cy, z - cz, inv[0], inv[2])
+                for (cx, cy, cz), inv in regions
+            )
+            if rho_min < 1.0:
+                return None
+            if rho_min > release:
+                latched[k] = int(AvoidanceMode.NONE)
+        new_modes = np.array(latched, dtype=np.int8)
+    else:
+        new_modes = np.zeros(n, dtype=np.int8)
+
+    force, n_close = formation_force_rows(pos_rows, leader.pos_m.tolist(), fp)
+    lvx, lvy, lvz = leader.vel_m_s.tolist()
+    leader_accel = tuple(leader.accel_m_s2.tolist())
+    lead_dir = _unit_leader_dir(leader)
+    xp = ScalarMath
+    values, flags = [], []
+    for (fx, fy, fz), v in zip(force, vel_rows, strict=True):
+        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
+        mux, muy, muz, saturated = velocity_tracking(xp, vc, v, leader_accel, fp)
+        basis = basis_components(xp, v[0], v[1], v[2], *lead_dir)
+        thrust, lift, bank, ax, ay, az, *limited = envelope_components(
+            xp, mux, muy, muz, basis, env
+        )
+        roll, pitch, frac = setpoint_components(xp, thrust, lift, bank, basis[0], basis[1], env)
+        row = (mux, muy, muz, ax, ay, az, *vc, thrust, lift, bank, roll, pitch, frac)
+        if not math.isfinite(math.fsum(row)):
+            return None
+        values.append(row)
+        flags.append((saturated, *limited))
+    table = np.array(values)
+    flag_table = np.array(flags, dtype=bool)
+    none = np.zeros((3, n), dtype=bool)
+    return _FollowerCommands(
+        mu=table[:, 0:3],
+        achieved=table[:, 3:6],
+        vel_cmd=table[:, 6:9],
+        thrust_n=table[:, 9],
+        lift_n=table[:, 10],
+        bank_rad=table[:, 11],
+        setpoints=AttitudeSetpoints(table[:, 12], table[:, 13], table[:, 14]),
+        modes=new_modes,
+        invalid=none[0],
+        in_region=none[1],
+        inside=none[2],
+        accel_saturated=flag_table[:, 0],
+        limited=(
+            flag_table[:, 1],
+            flag_table[:, 2],
+            flag_table[:, 3],
+            flag_table[:, 4],
+            flag_table[:, 5],
+        ),
+        n_close=n_close,
+        nonfinite=False,
+        notes=[f"{n_close} coincident follower pair(s)"] if n_close else [],
+    )
+
+
+def _followers_on_arrays(
+    pos: FloatArray,
+    vel: FloatArray,
+    modes: IntArray,
+    leader: LeaderState,
+    obstacles: Sequence[Obstacle],
+    params: LawParams,
+) -> _FollowerCommands:
+    """Steps 1 (follower states) and 3–4 for any number of followers on NumPy arrays.
+
+    ``pos`` and ``vel`` are this cycle's own copies (invalid rows are overwritten).
+    """
+    fp, ap, env = params.formation, params.avoidance, params.envelope
+    n = pos.shape[0]
+    notes: list[str] = []
     # NaN compares False, so one bound check also catches NaN and ±inf.
     invalid = ~((np.abs(pos) <= POSITION_ABS_MAX_M) & (np.abs(vel) <= VELOCITY_ABS_MAX_M_S)).all(
         axis=1
     )
     any_invalid = bool(invalid.any())
-
-    leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
     if any_invalid:
         notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
         pos[invalid] = leader.pos_m
@@ -383,7 +635,6 @@ def control_cycle(
         force += khatib_repulsion(pos, field, ap.khatib_eta)
     v_nominal = nominal_velocity(leader.vel_m_s, force, fp)
 
-    modes = memory.follower_modes
     if ap.method is AvoidanceMethod.ROTATIONAL:
         res = avoid(v_nominal, pos, vel, modes, field, ap)
         vel_cmd, modes = res.vel_cmd_m_s, res.modes
@@ -396,9 +647,15 @@ def control_cycle(
     if inside.any():
         notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
 
-    mu_raw = fp.k_v_per_s * (vel_cmd - vel) + leader.accel_m_s2
-    mu = saturate_norm(mu_raw, fp.accel_max_m_s2)
-    accel_saturated = (mu != mu_raw).any(axis=1)
+    vel_cols = (vel[:, 0], vel[:, 1], vel[:, 2])
+    *mu_cols, accel_saturated = velocity_tracking(
+        ArrayMath,
+        (vel_cmd[:, 0], vel_cmd[:, 1], vel_cmd[:, 2]),
+        vel_cols,
+        tuple(leader.accel_m_s2.tolist()),
+        fp,
+    )
+    mu = np.stack(mu_cols, axis=1)
     if ap.method is AvoidanceMethod.ROTATIONAL:
         mu, braked = normal_braking(mu, vel, res, ap, fp.accel_max_m_s2)
         accel_saturated &= ~braked
@@ -407,77 +664,44 @@ def control_cycle(
         vel_cmd = np.where(invalid[:, None], vel, vel_cmd)
         modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)
 
-    leader_dir = leader.vel_m_s if leader.vel_m_s.any() else np.array([1.0, 0.0, 0.0])
-    inv = invert_within_envelope(mu, vel, env, fallback_dir=leader_dir)
-    sp = attitude_setpoints(
-        inv.thrust_n, inv.lift_n, inv.bank_rad, inv.basis.speed_m_s, inv.basis.gamma_rad, env
+    basis = basis_components(ArrayMath, *vel_cols, *_unit_leader_dir(leader))
+    thrust, lift, bank, ax, ay, az, *limited = envelope_components(
+        ArrayMath, mu[:, 0], mu[:, 1], mu[:, 2], basis, env
     )
+    achieved = np.stack((ax, ay, az), axis=1)
+    roll, pitch, frac = setpoint_components(ArrayMath, thrust, lift, bank, basis[0], basis[1], env)
 
     # One sum per follower is non-finite iff one of its outputs is (or, harmlessly, overflows).
-    row_sum = (
-        mu.sum(axis=1)
-        + vel_cmd.sum(axis=1)
-        + inv.thrust_n
-        + inv.lift_n
-        + inv.bank_rad
-        + sp.pitch_rad
-    )
+    row_sum = mu.sum(axis=1) + vel_cmd.sum(axis=1) + thrust + lift + bank + pitch
     bad_rows = ~np.isfinite(row_sum)
     nonfinite = bool(bad_rows.any())
     if nonfinite:
         vel_cmd = vel_cmd.copy()
         notes.append(f"followers {np.flatnonzero(bad_rows).tolist()}: non-finite output replaced")
-        safe = _level_flight(params)
         mu[bad_rows] = 0.0
         vel_cmd[bad_rows] = 0.0
+        achieved[bad_rows] = 0.0
         for arr, value in zip(
-            (inv.thrust_n, inv.lift_n, inv.bank_rad, sp.roll_ned_rad, sp.pitch_rad, sp.thrust_frac),
-            safe,
-            strict=True,
+            (thrust, lift, bank, roll, pitch, frac), _level_flight(params), strict=True
         ):
             arr[bad_rows] = value
-
-    achieved = inv.accel_achieved_m_s2
-    if nonfinite:
-        achieved = np.where(bad_rows[:, None], 0.0, achieved)
-    diagnostics = Diagnostics(
-        invalid_state=invalid,
-        target_replaced=bool(target_replaced),
-        dt_used_s=dt,
-        dt_replaced=dt_replaced,
-        coincident_pairs=n_close,
-        in_region=in_region,
-        inside_obstacle=inside,
-        accel_saturated=accel_saturated,
-        accel_lost_m_s2=mu - achieved,
-        speed_limited=inv.speed_limited,
-        gamma_limited=inv.gamma_limited,
-        lift_limited=inv.lift_limited,
-        bank_limited=inv.bank_limited,
-        thrust_limited=inv.thrust_limited,
-        nonfinite_output=nonfinite,
-        notes=tuple(notes),
-    )
-    new_memory = LawMemory(
-        leader=leader,
-        leader_mode=leader_mode,
-        follower_modes=modes,
-        target_m=target,
-        n_obstacles=len(obstacles),
-    )
-    return CycleOutput(
-        memory=new_memory,
-        setpoints=sp,
-        accel_cmd_m_s2=mu,
-        accel_achieved_m_s2=achieved,
-        vel_cmd_m_s=vel_cmd,
-        thrust_n=inv.thrust_n,
-        lift_n=inv.lift_n,
-        bank_rad=inv.bank_rad,
+    return _FollowerCommands(
+        mu=mu,
+        achieved=achieved,
+        vel_cmd=vel_cmd,
+        thrust_n=thrust,
+        lift_n=lift,
+        bank_rad=bank,
+        setpoints=AttitudeSetpoints(roll, pitch, frac),
         modes=modes,
-        leader_pos_m=leader.pos_m,
-        leader_vel_m_s=leader.vel_m_s,
-        diagnostics=diagnostics,
+        invalid=invalid,
+        in_region=in_region,
+        inside=inside,
+        accel_saturated=accel_saturated,
+        limited=tuple(limited),
+        n_close=n_close,
+        nonfinite=nonfinite,
+        notes=notes,
     )
 
 

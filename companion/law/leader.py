@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from companion.law.elementwise import ArrayMath, ScalarMath
 from companion.law.params import LeaderForce, LeaderParams
 
 FloatArray = NDArray[np.float64]
@@ -30,6 +32,7 @@ FloatArray = NDArray[np.float64]
 __all__ = [
     "LeaderState",
     "conic_attraction",
+    "conic_components",
     "damping_force",
     "leader_force",
     "section_vi_attraction",
@@ -74,9 +77,19 @@ def conic_attraction(
     ndarray, [..., 3]
     """
     delta = np.asarray(pos_m, dtype=np.float64) - np.asarray(target_m, dtype=np.float64)
-    dist = np.sqrt((delta * delta).sum(axis=-1, keepdims=True))
-    scale = np.where(dist <= r_t_m, 1.0, r_t_m / np.maximum(dist, 1e-300))
-    return -k_t * scale * delta
+    return np.stack(
+        conic_components(ArrayMath, delta[..., 0], delta[..., 1], delta[..., 2], k_t, r_t_m),
+        axis=-1,
+    )
+
+
+def conic_components(
+    xp: Any, dx: Any, dy: Any, dz: Any, k_t: float, r_t_m: float
+) -> tuple[Any, Any, Any]:
+    """:func:`conic_attraction` of the offsets p − p_t on components (floats or arrays)."""
+    dist = xp.sqrt(dx * dx + dy * dy + dz * dz)
+    gain = -k_t * xp.where(dist <= r_t_m, 1.0, r_t_m / xp.maximum(dist, 1e-300))
+    return gain * dx, gain * dy, gain * dz
 
 
 def damping_force(vel_m_s: FloatArray, target_vel_m_s: FloatArray, k_m: float) -> FloatArray:
@@ -129,10 +142,15 @@ def leader_force(
     """
     if params.force is LeaderForce.SECTION_VI:
         attraction = section_vi_attraction(state.pos_m, params)
-        target_vel_m_s = np.zeros(3)
-    else:
-        attraction = conic_attraction(state.pos_m, target_m, params.k_t, params.r_t_m)
-    return attraction + damping_force(state.vel_m_s, target_vel_m_s, params.k_m)
+        return attraction + damping_force(state.vel_m_s, np.zeros(3), params.k_m)
+    px, py, pz = np.asarray(state.pos_m, dtype=np.float64).tolist()
+    tx, ty, tz = np.asarray(target_m, dtype=np.float64).tolist()
+    vx, vy, vz = np.asarray(state.vel_m_s, dtype=np.float64).tolist()
+    wx, wy, wz = np.asarray(target_vel_m_s, dtype=np.float64).tolist()
+    ax, ay, az = conic_components(ScalarMath, px - tx, py - ty, pz - tz, params.k_t, params.r_t_m)
+    k_m = params.k_m
+    # + damping_force(v, v_t, k_m) = −k_m (v − v_t), on floats
+    return np.array((ax - k_m * (vx - wx), ay - k_m * (vy - wy), az - k_m * (vz - wz)))
 
 
 def step_double_integrator(
@@ -179,11 +197,10 @@ def step_fixed_wing(
     LeaderState
     """
     speed = params.speed_m_s
-    vel = state.vel_m_s
-    vx, vy, vz = float(vel[0]), float(vel[1]), float(vel[2])
+    vx, vy, vz = np.asarray(state.vel_m_s, dtype=np.float64).tolist()
     psi = math.atan2(vy, vx)
     gamma = math.atan2(vz, math.hypot(vx, vy))
-    dx, dy, dz = (float(c) for c in desired_dir)
+    dx, dy, dz = np.asarray(desired_dir, dtype=np.float64).tolist()
     g_max = params.gamma_max_rad
     if math.hypot(dx, dy) > 0.0:
         psi_d = math.atan2(dy, dx)
@@ -195,14 +212,13 @@ def step_fixed_wing(
     psi_new = psi + min(max(turn, -max_turn), max_turn)
     gamma_new = gamma + min(max(gamma_d - gamma, -max_turn), max_turn)
     cg = math.cos(gamma_new)
-    vel_new = np.array(
-        (
-            speed * cg * math.cos(psi_new),
-            speed * cg * math.sin(psi_new),
-            speed * math.sin(gamma_new),
-        )
-    )
-    accel = (vel_new - vel) / dt_s if dt_s > 0.0 else np.zeros(3)
-    return LeaderState(
-        pos_m=state.pos_m + 0.5 * (vel + vel_new) * dt_s, vel_m_s=vel_new, accel_m_s2=accel
-    )
+    nx = speed * cg * math.cos(psi_new)
+    ny = speed * cg * math.sin(psi_new)
+    nz = speed * math.sin(gamma_new)
+    if dt_s > 0.0:
+        accel = np.array(((nx - vx) / dt_s, (ny - vy) / dt_s, (nz - vz) / dt_s))
+    else:
+        accel = np.zeros(3)
+    px, py, pz = np.asarray(state.pos_m, dtype=np.float64).tolist()
+    pos = (px + 0.5 * (vx + nx) * dt_s, py + 0.5 * (vy + ny) * dt_s, pz + 0.5 * (vz + nz) * dt_s)
+    return LeaderState(pos_m=np.array(pos), vel_m_s=np.array((nx, ny, nz)), accel_m_s2=accel)
