@@ -509,10 +509,10 @@ def _followers_on_floats(
     """Steps 3–4 for a few followers on plain floats, one follower at a time.
 
     The same component functions as :func:`_followers_on_arrays`, with
-    :class:`~companion.law.elementwise.ScalarMath`. This covers the common case only and
-    returns None otherwise (the batched path then runs): a follower with an invalid state or
-    inside an influence region (blend, modulation, braking), the general APF, or a non-finite
-    output.
+    :class:`~companion.law.elementwise.ScalarMath`; only the obstacle term and the braking,
+    needed while somebody is inside an influence region, run on arrays (:func:`avoid`,
+    :func:`normal_braking`). Returns None where the batched path must run instead: a follower
+    with an invalid state, the general APF, or a non-finite output.
     """
     fp, ap, env = params.formation, params.avoidance, params.envelope
     if ap.method is AvoidanceMethod.GENERAL_APF:
@@ -531,6 +531,7 @@ def _followers_on_floats(
         ):
             return None
     n = len(pos_rows)
+    entered = False
     if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
         field = influence_field(obstacles, ap)
         regions = list(zip(field.center_m.tolist(), field.inv_axes2.tolist(), strict=True))
@@ -541,8 +542,7 @@ def _followers_on_floats(
                 level_components(ScalarMath, x - cx, y - cy, z - cz, inv[0], inv[2])
                 for (cx, cy, cz), inv in regions
             )
-            if rho_min < 1.0:
-                return None
+            entered = entered or rho_min < 1.0
             if rho_min > release:
                 latched[k] = int(AvoidanceMode.NONE)
         new_modes = np.array(latched, dtype=np.int8)
@@ -551,13 +551,38 @@ def _followers_on_floats(
 
     force, n_close = formation_force_rows(pos_rows, leader.pos_m.tolist(), fp)
     lvx, lvy, lvz = leader.vel_m_s.tolist()
-    leader_accel = tuple(leader.accel_m_s2.tolist())
     lead_dir = _unit_leader_dir(leader)
     xp = ScalarMath
+    vel_cmd = [
+        nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
+        for fx, fy, fz in force
+    ]
+    notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
+    none = np.zeros((3, n), dtype=bool)
+    in_region, inside = none[1], none[2]
+    if entered:
+        # Somebody is in a region: the obstacle term and the braking run on arrays.
+        res = avoid(np.array(vel_cmd), pos, vel, modes, field, ap)
+        vel_cmd = res.vel_cmd_m_s.tolist()
+        new_modes, in_region, inside = res.modes, res.in_region, res.inside_obstacle
+        if inside.any():
+            notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
+
+    leader_accel = tuple(leader.accel_m_s2.tolist())
+    tracked = [
+        velocity_tracking(xp, vc, v, leader_accel, fp)
+        for vc, v in zip(vel_cmd, vel_rows, strict=True)
+    ]
+    if entered:
+        mu, braked = normal_braking(
+            np.array([t[:3] for t in tracked]), vel, res, ap, fp.accel_max_m_s2
+        )
+        tracked = [
+            (*row, sat and not brk)
+            for row, (*_, sat), brk in zip(mu.tolist(), tracked, braked.tolist(), strict=True)
+        ]
     values, flags = [], []
-    for (fx, fy, fz), v in zip(force, vel_rows, strict=True):
-        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
-        mux, muy, muz, saturated = velocity_tracking(xp, vc, v, leader_accel, fp)
+    for (mux, muy, muz, saturated), vc, v in zip(tracked, vel_cmd, vel_rows, strict=True):
         basis = basis_components(xp, v[0], v[1], v[2], *lead_dir)
         thrust, lift, bank, ax, ay, az, *limited = envelope_components(
             xp, mux, muy, muz, basis, env
@@ -570,7 +595,6 @@ def _followers_on_floats(
         flags.append((saturated, *limited))
     table = np.array(values)
     flag_table = np.array(flags, dtype=bool)
-    none = np.zeros((3, n), dtype=bool)
     return _FollowerCommands(
         mu=table[:, 0:3],
         achieved=table[:, 3:6],
@@ -581,8 +605,8 @@ def _followers_on_floats(
         setpoints=AttitudeSetpoints(table[:, 12], table[:, 13], table[:, 14]),
         modes=new_modes,
         invalid=none[0],
-        in_region=none[1],
-        inside=none[2],
+        in_region=in_region,
+        inside=inside,
         accel_saturated=flag_table[:, 0],
         limited=(
             flag_table[:, 1],
@@ -593,7 +617,7 @@ def _followers_on_floats(
         ),
         n_close=n_close,
         nonfinite=False,
-        notes=[f"{n_close} coincident follower pair(s)"] if n_close else [],
+        notes=notes,
     )
 
 
