@@ -383,7 +383,7 @@ def choose_modes(
     codes = np.array([int(m) for m in _MODE_ORDER], dtype=np.int8)
     if params.mode_rule is ModeRule.PAPER:
         return _paper_rule(vel_dir, tangents, pos_m, nearest_center_m, params)
-    score = np.einsum("nki,ni->nk", tangents, vel_dir)
+    score = (tangents * vel_dir[:, None, :]).sum(axis=2)
     score[:, 2:] -= params.vertical_penalty
     if params.horizontal_only:
         score[:, 2:] = -np.inf
@@ -414,7 +414,7 @@ def _paper_rule(
     vert = np.where(up[:, None], tangents[:, 2], tangents[:, 3])
     chi = np.arctan2(horiz[:, 1], horiz[:, 0])
     e_h = np.stack((np.cos(phi), np.sin(phi)), axis=1)
-    zeta = np.arctan2(vert[:, 2], np.einsum("ni,ni->n", vert[:, :2], e_h))
+    zeta = np.arctan2(vert[:, 2], (vert[:, :2] * e_h).sum(axis=1))
     # Strict "<" as printed: a tie takes the "else" branch (Eq. 38, the vertical field).
     use_xy = np.abs(wrap_pi(gamma - zeta)) < np.abs(wrap_pi(phi - chi)) - tol
     if params.horizontal_only:
