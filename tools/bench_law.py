@@ -14,53 +14,121 @@ this thread's CPU time per cycle (``time.thread_time``: on a shared host the wal
 counts the time other jobs hold the CPU). A baseline, 100 element-wise NumPy operations on
 (3, 3) arrays, is timed alternately with every row, and each row also gives the median of the
 per-repeat ratios to it, which is what to compare across machines and runs.
+
+``--baseline REV`` also times the law as it was at git revision REV (``companion/law`` and
+``companion/frames.py`` read with ``git show`` and imported under other names), alternately
+with the current one in every repeat, and prints the before/after speed-ups of that same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.abc
+import importlib.util
 import math
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
+import types
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from companion.law import FollowerStates, Obstacle, control_cycle, fixed_wing_scale, initial_memory
-from companion.law.formation import equilibrium_radius_m
+import companion.law as law_now
+import companion.law.formation  # noqa: F401  (``law.formation`` is read by the scenes)
 
 SIZES = (3, 10, 100, 1000, 5000)
 LEADER = np.array([0.0, 0.0, 100.0])
 TARGET = np.array([1600.0, 0.0, 100.0])
+_ROOT = Path(__file__).resolve().parents[1]
 
 
-def _scene(n: int, avoiding: bool) -> tuple[FollowerStates, list[Obstacle]]:
-    params = fixed_wing_scale()
+def load_baseline(rev: str) -> types.ModuleType:
+    """The law package (``companion/law/*.py`` and ``companion/frames.py``) at git revision REV.
+
+    The files are read with ``git show`` and imported under other names (``_baseline_law``,
+    ``_baseline_frames``), with their imports of each other pointed there, so both versions
+    live in one process and are timed alternately.
+    """
+    short = _git("rev-parse", "--short", rev).strip()
+    names = _git("ls-tree", "--name-only", rev, "companion/law/").split()
+    sources = {"_baseline_frames": _git("show", f"{rev}:companion/frames.py")}
+    for path in names:
+        if path.endswith(".py"):
+            stem = Path(path).stem
+            key = "_baseline_law" if stem == "__init__" else f"_baseline_law.{stem}"
+            sources[key] = _git("show", f"{rev}:{path}")
+    for key, text in sources.items():
+        text = text.replace("companion.law.", "_baseline_law.").replace(
+            "companion.law ", "_baseline_law "
+        )
+        sources[key] = text.replace("companion.frames", "_baseline_frames")
+    sys.meta_path.insert(0, _SourceFinder(sources, short))
+    return importlib.import_module("_baseline_law")
+
+
+class _SourceFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Imports modules from source text held in memory (the baseline revision's files)."""
+
+    def __init__(self, sources: dict[str, str], label: str) -> None:
+        self.sources = sources
+        self.label = label
+
+    def find_spec(self, name: str, path: object, target: object = None) -> object:
+        if name not in self.sources:
+            return None
+        return importlib.util.spec_from_loader(
+            name, self, is_package=name == "_baseline_law", origin=f"<{self.label}:{name}>"
+        )
+
+    def create_module(self, spec: object) -> None:
+        return None
+
+    def exec_module(self, module: types.ModuleType) -> None:
+        code = compile(self.sources[module.__name__], f"<{self.label}:{module.__name__}>", "exec")
+        exec(code, module.__dict__)
+
+
+def _git(*args: str) -> str:
+    done = subprocess.run(
+        ["git", "-C", str(_ROOT), *args], capture_output=True, text=True, check=False
+    )
+    if done.returncode != 0:
+        raise ValueError(f"git {' '.join(args)}: {done.stderr.strip()}")
+    return done.stdout
+
+
+def _scene(law: Any, n: int, avoiding: bool) -> tuple[Any, list[Any]]:
+    params = law.fixed_wing_scale()
     rng = np.random.default_rng(n)
     direction = rng.normal(size=(n, 3))
     direction /= np.linalg.norm(direction, axis=1)[:, None]
-    radius = equilibrium_radius_m(params.formation, 3) * math.sqrt(max(n, 3) / 3.0)
+    radius = law.formation.equilibrium_radius_m(params.formation, 3) * math.sqrt(max(n, 3) / 3.0)
     pos = LEADER + radius * direction
     vel = np.array([params.envelope.airspeed_cruise_m_s, 0.0, 0.0]) + rng.normal(size=(n, 3))
     if avoiding:
         # A tower inside the formation sphere: every follower is outside the solid but inside
         # the influence region (A, B ≥ 1.2·√3·R/2 > R).
-        tower = Obstacle(LEADER, 0.5 * radius, 0.5 * radius)
+        tower = law.Obstacle(LEADER, 0.5 * radius, 0.5 * radius)
     else:
-        tower = Obstacle(np.array([700.0 + 2.0 * radius, 0.0, 100.0]), 30.0, 100.0)
-    return FollowerStates(pos, vel), [tower]
+        tower = law.Obstacle(np.array([700.0 + 2.0 * radius, 0.0, 100.0]), 30.0, 100.0)
+    return law.FollowerStates(pos, vel), [tower]
 
 
-def _cycle_runner(n: int, avoiding: bool) -> Callable[[], object]:
-    params = fixed_wing_scale()
-    followers, obstacles = _scene(n, avoiding)
-    memory = initial_memory(LEADER, [18.0, 0.0, 0.0], n, len(obstacles), params)
-    out = control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
+def _cycle_runner(law: Any, n: int, avoiding: bool) -> Callable[[], object]:
+    params = law.fixed_wing_scale()
+    followers, obstacles = _scene(law, n, avoiding)
+    memory = law.initial_memory(LEADER, [18.0, 0.0, 0.0], n, len(obstacles), params)
+    out = law.control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
     if avoiding and not out.diagnostics.in_region.all():
         raise RuntimeError("the avoiding scene must put every follower in the region")
-    return lambda: control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
+    return lambda: law.control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
 
 
 def _numpy_baseline() -> None:
@@ -81,17 +149,23 @@ def _per_call_s(fn: Callable[[], object], loops: int) -> float:
     return (time.thread_time() - start) / loops
 
 
-def time_row(n: int, repeats: int, budget_s: float) -> dict[str, float]:
-    """Median CPU time (s) per call of the baseline and both scenes, and the median ratios."""
+def time_row(n: int, repeats: int, budget_s: float, before: Any | None = None) -> dict[str, float]:
+    """Median CPU time (s) per call of the baseline and both scenes, and the median ratios.
+
+    With ``before`` (a law package from :func:`load_baseline`) both scenes are also timed on
+    it, alternately with the current law, and ``<scene>_speedup`` is the median of the
+    per-repeat ratios before / now.
+    """
     runners = {
         "baseline": _numpy_baseline,
-        "clear": _cycle_runner(n, False),
-        "avoiding": _cycle_runner(n, True),
+        "clear": _cycle_runner(law_now, n, False),
+        "avoiding": _cycle_runner(law_now, n, True),
     }
-    loops = {
-        k: max(1, int(budget_s / repeats / 3 / max(_per_call_s(f, 3), 1e-7)))
-        for k, f in runners.items()
-    }
+    if before is not None:
+        runners["clear_before"] = _cycle_runner(before, n, False)
+        runners["avoiding_before"] = _cycle_runner(before, n, True)
+    per_row = budget_s / repeats / len(runners)
+    loops = {k: max(1, int(per_row / max(_per_call_s(f, 3), 1e-7))) for k, f in runners.items()}
     samples: dict[str, list[float]] = {k: [] for k in runners}
     for _ in range(repeats):
         for key, fn in runners.items():
@@ -100,6 +174,9 @@ def time_row(n: int, repeats: int, budget_s: float) -> dict[str, float]:
     for key in ("clear", "avoiding"):
         ratios = [c / b for c, b in zip(samples[key], samples["baseline"], strict=True)]
         result[f"{key}_ratio"] = statistics.median(ratios)
+        if before is not None:
+            gains = [b / c for c, b in zip(samples[key], samples[f"{key}_before"], strict=True)]
+            result[f"{key}_speedup"] = statistics.median(gains)
     return result
 
 
@@ -114,29 +191,41 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--budget-s", type=float, default=1.5, help="CPU time per row")
+    parser.add_argument("--baseline", metavar="REV", help="git revision to compare against")
     args = parser.parse_args(argv)
     if any(n < 1 for n in args.sizes) or args.repeats < 1 or not args.budget_s > 0.0:
         parser.error("sizes and repeats must be ≥ 1 and the budget > 0")
+    before = None if args.baseline is None else load_baseline(args.baseline)
 
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}, NumPy {np.__version__}; "
         f"load average {os.getloadavg()[0]:.2f}"
     )
-    print(
-        "| N | clear (µs) | avoiding (µs) | baseline (µs) | clear / baseline "
-        "| avoiding / baseline | clear µs per follower |"
-    )
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    header = "| N | clear (µs) | avoiding (µs) | baseline (µs) | clear / baseline "
+    header += "| avoiding / baseline | clear µs per follower |"
+    rule = "|---:|---:|---:|---:|---:|---:|---:|"
+    if before is not None:
+        header += f" clear at {args.baseline} (µs) | avoiding at {args.baseline} (µs) "
+        header += "| clear speed-up | avoiding speed-up |"
+        rule += "---:|---:|---:|---:|"
+    print(header)
+    print(rule)
     clear_times = []
     for n in args.sizes:
-        row = time_row(n, args.repeats, args.budget_s)
+        row = time_row(n, args.repeats, args.budget_s, before)
         clear_times.append(row["clear"])
-        print(
+        line = (
             f"| {n} | {row['clear'] * 1e6:.0f} | {row['avoiding'] * 1e6:.0f} "
             f"| {row['baseline'] * 1e6:.1f} | {row['clear_ratio']:.1f} "
             f"| {row['avoiding_ratio']:.1f} | {row['clear'] / n * 1e6:.2f} |"
         )
+        if before is not None:
+            line += (
+                f" {row['clear_before'] * 1e6:.0f} | {row['avoiding_before'] * 1e6:.0f} "
+                f"| {row['clear_speedup']:.2f} | {row['avoiding_speedup']:.2f} |"
+            )
+        print(line)
     large = [(n, t) for n, t in zip(args.sizes, clear_times, strict=True) if n >= 100]
     if len(large) >= 2:
         exponent = scaling_exponent([n for n, _ in large], [t for _, t in large])
