@@ -501,10 +501,10 @@ def _write_golden() -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    swarm=follower_swarm(1, 8, spread_m=300.0, speed_max_m_s=30.0, min_separation_m=0.0),
+    swarm=follower_swarm(1, 10, spread_m=300.0, speed_max_m_s=30.0, min_separation_m=0.0),
     obstacles=st.lists(obstacle(250.0), max_size=3),
     target=vec3(2000.0),
-    latched=st.lists(st.sampled_from([int(m) for m in AvoidanceMode]), min_size=8, max_size=8),
+    latched=st.lists(st.sampled_from([int(m) for m in AvoidanceMode]), min_size=10, max_size=10),
     preset=st.sampled_from(["fixed_wing", "paper", "paper_rule", "no_avoidance"]),
     dt=st.sampled_from([0.0, 0.02, 0.3]),
 )

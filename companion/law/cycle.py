@@ -13,6 +13,11 @@ Per cycle (PAPER_NOTES A.6), all in ENU:
    μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2), with the inward braking of the rotational method.
 4. μ → (T, L, φ) by Eq. 3 within the envelope, then the ``SET_ATTITUDE_TARGET`` fields.
 
+Up to :data:`SCALAR_MAX_FOLLOWERS` followers run on plain floats, one follower at a time, and
+larger formations on NumPy arrays: NumPy's fixed cost per call dominates a handful of followers.
+Both paths call the same per-follower functions, written once on vector components against a
+small math namespace (:mod:`companion.law.elementwise`), so they agree to round-off.
+
 Nothing here raises on bad *values*: every output is finite and the :class:`Diagnostics`
 record says what was sanitised or clamped. Wrong *shapes* (a programming error) raise
 ``ValueError``.
@@ -379,7 +384,7 @@ class _FollowerCommands:
     notes: list[str]
 
 
-SCALAR_MAX_FOLLOWERS = 8
+SCALAR_MAX_FOLLOWERS = 10
 """Up to this many followers the cycle runs on plain floats (docs/benchmarks.md)."""
 
 
