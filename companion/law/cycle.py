@@ -44,7 +44,6 @@ from companion.law.formation import (
     nominal_components,
     nominal_velocity,
     saturate_components,
-    saturate_norm,
 )
 from companion.law.inversion import (
     AttitudeSetpoints,
@@ -444,8 +443,9 @@ def control_cycle(
     if memory.target_m is None or dt == 0.0:
         target_vel = np.zeros(3)
     else:
-        target_vel = saturate_norm(
-            (target - memory.target_m) / dt, params.leader.target_speed_max_m_s
+        tvx, tvy, tvz = ((target - memory.target_m) / dt).tolist()
+        target_vel = np.array(
+            saturate_components(ScalarMath, tvx, tvy, tvz, params.leader.target_speed_max_m_s)
         )
 
     leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
