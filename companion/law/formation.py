@@ -36,6 +36,7 @@ Vec = tuple[Any, Any, Any]
 """Three components: floats, or [N] columns of the same length."""
 
 __all__ = [
+    "PAIRS_ON_FLOATS_MAX_N",
     "THOMSON_ENERGY",
     "attraction_components",
     "coulomb_repulsion",
@@ -219,6 +220,10 @@ def pair_components(
     return dx * scale, dy * scale, dz * scale, close
 
 
+PAIRS_ON_FLOATS_MAX_N = 8
+"""Up to this many followers :func:`formation_force_rows` sums the pairs on floats."""
+
+
 def formation_force_rows(
     pos_m: Sequence[Sequence[float]], leader_pos_m: Sequence[float], params: FormationParams
 ) -> tuple[list[Vec], int]:
@@ -227,7 +232,8 @@ def formation_force_rows(
     Parameters
     ----------
     pos_m : sequence of (x, y, z)
-        Follower positions (finite), fewer than ``params.neighbour_min_n``.
+        Follower positions (finite), fewer than ``params.neighbour_min_n``. Above
+        :data:`PAIRS_ON_FLOATS_MAX_N` the pairs are summed by :func:`coulomb_repulsion`.
     leader_pos_m : (x, y, z)
     params : FormationParams
 
@@ -247,8 +253,18 @@ def formation_force_rows(
         if params.k_plane:
             fz = fz - params.k_plane * rz
         force.append([fx, fy, fz])
-    n_close = 0
     n = len(force)
+    if n > PAIRS_ON_FLOATS_MAX_N:
+        # The pair loop grows like N²: from here one batched call is cheaper.
+        rep, n_close = coulomb_repulsion(
+            np.array(pos_m, dtype=np.float64), params.k_r_q2, params.separation_floor_m
+        )
+        for f, (px, py, pz) in zip(force, rep.tolist(), strict=True):
+            f[0] += px
+            f[1] += py
+            f[2] += pz
+        return [(f[0], f[1], f[2]) for f in force], n_close
+    n_close = 0
     for i in range(n):
         xi, yi, zi = pos_m[i]
         fi = force[i]
