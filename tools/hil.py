@@ -176,8 +176,10 @@ class _LineReader:
         self._thread.join(timeout_s)
 
 
-def _python_module(module: str, *args: str) -> list[str]:
-    return [sys.executable, "-m", module, *args]
+def _python_module(module: str, *args: str, profile_to: Path | None = None) -> list[str]:
+    """The command running ``python -m module args``, under cProfile when ``profile_to`` is set."""
+    profiler = ["-m", "cProfile", "-o", str(profile_to)] if profile_to is not None else []
+    return [sys.executable, *profiler, "-m", module, *args]
 
 
 def fly(
@@ -191,6 +193,7 @@ def fly(
     progress: Callable[[dict[str, Any], GroundStation], None] | None = None,
     progress_interval_s: float = 0.5,
     timeout_s: float = 1800.0,
+    profile: bool = False,
 ) -> FlightResult:
     """Fly ``scenario_path`` with both programs over UDP; return when the companion has exited.
 
@@ -209,6 +212,9 @@ def fly(
         and the ground station (whose ``latest`` holds each aircraft's newest telemetry).
     timeout_s : float
         Wall-clock limit of the whole flight; the programs are stopped when it passes.
+    profile : bool
+        Run both programs under cProfile, writing ``emulator.prof`` and ``companion.prof``
+        into ``out_dir`` (slower; for finding where the time goes).
     """
     scenario_path = Path(scenario_path).resolve()
     files = FlightFiles(Path(out_dir).resolve())
@@ -226,6 +232,7 @@ def fly(
             "--api-port", str(api_base), "--local-port-base", "0", "--gcs-local-port-base", "0",
             "--tlog", str(files.tlog), "--events", str(files.events),
             "--truth", str(files.truth), "--quiet",
+            profile_to=files.directory / "emulator.prof" if profile else None,
         )
         with files.emulator_stderr.open("w") as emu_err:
             emu = subprocess.Popen(emu_cmd, stdout=subprocess.PIPE, stderr=emu_err, text=True)
@@ -248,6 +255,7 @@ def fly(
                 "--scenario", str(scenario_path), "--log", str(files.companion_log), "-q",
                 *(("--max-sim-time", str(max_sim_time_s)) if max_sim_time_s else ()),
                 *companion_args,
+                profile_to=files.directory / "companion.prof" if profile else None,
             )
             with files.companion_stderr.open("w") as comp_err:
                 companion = subprocess.Popen(comp_cmd, stdout=comp_err, stderr=subprocess.STDOUT)
