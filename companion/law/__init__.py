@@ -9,7 +9,9 @@ hold one group of terms each, named for what they are:
 * :mod:`.obstacles` — influence ellipsoids and rotational fields (Eq. 21–39, corrected);
 * :mod:`.baseline` — the general APF (radial repulsion) the paper compares against;
 * :mod:`.inversion` — Eq. 3 within the flight envelope, and the attitude setpoint;
-* :mod:`.cycle` — one control cycle.
+* :mod:`.cycle` — one control cycle;
+* :mod:`.elementwise` — the float / array math namespaces the per-follower terms are written
+  against (plain floats for a few followers, NumPy columns for many).
 """
 
 from companion.law.cycle import (
