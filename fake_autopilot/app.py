@@ -338,7 +338,7 @@ class Summary:
 # --------------------------------------------------------------------------- true states
 #: From this many aircraft on, physics runs as one numpy batch (when they share an airframe);
 #: below it the scalar path is faster (docs/benchmarks.md, "Physics").
-BATCH_MIN_AIRCRAFT = 20
+BATCH_MIN_AIRCRAFT = 30
 
 
 class Fleet:
