@@ -9,6 +9,12 @@ into one datagram, as MAVProxy and MAVSDK accept). Hostile input never raises: e
 is not a well-formed MAVLink 2 message of the ``common`` dialect is counted in
 :class:`DecodeCounters` and dropped, and whatever is left of a datagram that ends inside a frame
 is counted as truncated and discarded, so one bad datagram cannot poison the next.
+
+The hot messages of a lockstep cycle (the four telemetry messages of the frame out,
+SET_ATTITUDE_TARGET in) go through :mod:`fake_autopilot.fastframes`, a ``struct`` codec that
+gives the same bytes and the same message objects as pymavlink in a fraction of the time; every
+other message, and every frame that codec does not take (signed, MAVLink 1, bad CRC...), is
+handled by pymavlink exactly as before.
 """
 
 from __future__ import annotations
@@ -17,6 +23,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from fake_autopilot import fastframes
 
 MAVLINK_V2_MARKER = 0xFD
 MAVLINK_V1_MARKER = 0xFE
@@ -91,10 +99,15 @@ class Codec:
 
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:
         """Pack one message as a MAVLink 2 frame and advance the link's sequence number."""
-        frame = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
-        self.mav.total_packets_sent += 1
-        self.mav.total_bytes_sent += len(frame)
+        mav = self.mav
+        frame = None
+        if not mav.signing.sign_outgoing:
+            frame = fastframes.encode(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        if frame is None:
+            frame = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
         return frame
 
     def encode_frames(self, msgs: Iterable[mavlink.MAVLink_message]) -> list[bytes]:
@@ -117,9 +130,22 @@ class Codec:
             Everything else is counted in :attr:`counters` and dropped.
         """
         out: list[mavlink.MAVLink_message] = []
+        counters, mav = self.counters, self.mav
+        for part in fastframes.split(datagram):
+            if isinstance(part, mavlink.MAVLink_message):
+                counters.frames_ok += 1
+                mav.total_packets_received += 1  # what pymavlink's parser would have counted
+                mav.total_bytes_received += len(part.get_msgbuf())
+                out.append(part)
+            else:
+                self._decode_slow(part, out)
+        return out
+
+    def _decode_slow(self, chunk: bytes | bytearray, out: list[mavlink.MAVLink_message]) -> None:
+        """Run pymavlink's parser over ``chunk`` and reset it (a chunk stands alone)."""
         mav = self.mav
         try:
-            parsed = mav.parse_buffer(datagram)
+            parsed = mav.parse_buffer(chunk)
         except Exception:  # pymavlink may raise on inputs it never anticipated
             self.counters.bad_crc += 1
             parsed = None
@@ -132,7 +158,6 @@ class Codec:
         mav.have_prefix_error = False
         for msg in parsed or ():
             self._classify(msg, out)
-        return out
 
     def _classify(self, msg: mavlink.MAVLink_message, out: list[mavlink.MAVLink_message]) -> None:
         msg_id = msg.get_msgId()

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink import mavutil
 
-from fake_autopilot.codec import Codec, mavlink
+from fake_autopilot.codec import Codec, DecodeCounters, mavlink
 from fake_autopilot.link import MAX_PEERS, Link
 from fake_autopilot.services.heartbeat import HeartbeatFields, HeartbeatService
 from fake_autopilot.services.telemetry import (
@@ -338,3 +338,204 @@ def test_link_drops_foreign_sources_and_learns_only_valid_mavlink_peers():
     )
     bound_anywhere.datagram_received(frame, ("192.0.2.7", 5000))
     assert bound_anywhere.peers == (("192.0.2.7", 5000),)
+
+
+# -- hot-message fast path (fake_autopilot.fastframes) ------------------------------------------
+# The struct codec must be invisible: the same bytes out as pymavlink, and, in, the same messages
+# and the same counts as pymavlink's parser over the whole datagram (the path every datagram took
+# before the fast path existed, still in the codec as ``_decode_slow``).
+
+F32 = st.floats(width=32)
+U8, U16, U32 = st.integers(0, 2**8 - 1), st.integers(0, 2**16 - 1), st.integers(0, 2**32 - 1)
+I16, I32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)
+#: Values that make trailing payload bytes zero (MAVLink 2 cuts them) come up often.
+F32Z = st.one_of(st.just(0.0), F32)
+
+HOT_TELEMETRY = st.one_of(
+    st.builds(mavlink.MAVLink_local_position_ned_message, U32, *[F32Z] * 6),
+    st.builds(mavlink.MAVLink_attitude_message, U32, *[F32Z] * 6),
+    st.builds(
+        mavlink.MAVLink_attitude_quaternion_message,
+        U32,
+        *[F32Z] * 7,
+        st.one_of(st.just((0, 0, 0, 0)), st.lists(F32Z, min_size=4, max_size=4)),
+    ),
+    st.builds(
+        mavlink.MAVLink_global_position_int_message, U32, I32, I32, I32, I32, I16, I16, I16, U16
+    ),
+)
+SETPOINT = st.builds(
+    mavlink.MAVLink_set_attitude_target_message,
+    U32,
+    U8,
+    U8,
+    U8,
+    st.lists(F32Z, min_size=4, max_size=4),
+    F32Z,
+    F32Z,
+    F32Z,
+    F32Z,
+)
+
+
+def _canon(value):
+    """Exact, NaN-safe form of a decoded value for comparison."""
+    if isinstance(value, float):
+        return ("f", struct.pack("<d", value))
+    if isinstance(value, (list, tuple)):
+        return [_canon(v) for v in value]
+    return value
+
+
+def _snapshot(msg) -> tuple:
+    """Everything a decoded message carries: class, fields, raw frame, CRC, header."""
+    fields = {k: _canon(v) for k, v in vars(msg).items() if k != "_header"}
+    return type(msg), fields, vars(msg.get_header())
+
+
+def _reference(datagram: bytes) -> tuple[list, DecodeCounters]:
+    """pymavlink's parser over the whole datagram, as the codec decoded before the fast path."""
+    ref = _client()
+    out: list = []
+    ref._decode_slow(datagram, out)
+    ref.counters.frames_ok = len(out)
+    return out, ref.counters
+
+
+def _assert_same_as_reference(datagram: bytes) -> list:
+    rx = _client()
+    got = rx.decode(datagram)
+    want, counters = _reference(datagram)
+    assert [_snapshot(m) for m in got] == [_snapshot(m) for m in want]
+    assert rx.counters == counters
+    return got
+
+
+def _sender(sysid: int, compid: int, seq: int) -> mavlink.MAVLink:
+    mav = mavlink.MAVLink(None, sysid, compid)
+    mav.seq = seq
+    return mav
+
+
+def _with_crc(header_and_payload: bytes, crc_extra: int) -> bytes:
+    """Close a frame with a checksum computed by pymavlink's pure-Python CRC."""
+    crc = mavlink._x25crc_slow(header_and_payload[1:])
+    crc.accumulate(bytes((crc_extra,)))
+    return header_and_payload + struct.pack("<H", crc.crc)
+
+
+@settings(max_examples=400, deadline=None)
+@given(HOT_TELEMETRY, st.integers(1, 255), U8, U8)
+def test_hot_telemetry_frames_are_byte_identical_to_pymavlink(msg, sysid, compid, seq):
+    codec = Codec(sysid, compid)
+    codec.mav.seq = seq
+    fast = codec.encode(msg)
+    assert fast == msg.pack(_sender(sysid, compid, seq))
+    assert codec.mav.seq == (seq + 1) % 256
+
+
+def test_an_all_zero_payload_keeps_one_byte_as_pymavlink_does():
+    msg = mavlink.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    frame = Codec(1, 1).encode(msg)
+    assert frame[1] == 1 and frame == msg.pack(_sender(1, 1, 0))
+
+
+@pytest.mark.parametrize(
+    ("msg", "error"),
+    [
+        (mavlink.MAVLink_attitude_message(0, 1e39, 0.0, 0.0, 0.0, 0.0, 0.0), OverflowError),
+        (mavlink.MAVLink_global_position_int_message(0, 2**31, 0, 0, 0, 0, 0, 0, 0), struct.error),
+    ],
+)
+def test_values_that_do_not_fit_fail_as_in_pymavlink(msg, error):
+    codec = Codec(1, 1)
+    with pytest.raises(error):
+        msg.pack(_sender(1, 1, 0))
+    with pytest.raises(error):
+        codec.encode(msg)
+    assert codec.mav.seq == 0  # nothing was sent
+
+
+def test_signing_link_falls_back_to_pymavlink():
+    codec, ref = Codec(1, 1), _sender(1, 1, 0)
+    for mav in (codec.mav, ref):
+        mav.signing.secret_key = bytes(range(32))
+        mav.signing.sign_outgoing = True
+        mav.signing.timestamp = 123456
+    msg = mavlink.MAVLink_attitude_message(5, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+    frame = codec.encode(msg)
+    assert frame == msg.pack(ref) and frame[2] & 0x01  # signed
+
+
+@settings(max_examples=300, deadline=None)
+@given(SETPOINT, st.integers(1, 255), U8, U8)
+def test_setpoint_decodes_exactly_as_pymavlink(msg, sysid, compid, seq):
+    (got,) = _assert_same_as_reference(msg.pack(_sender(sysid, compid, seq)))
+    assert got.get_type() == "SET_ATTITUDE_TARGET" and got.get_seq() == seq
+
+
+@settings(max_examples=200, deadline=None)
+@given(SETPOINT, st.binary(max_size=20), U8)
+def test_setpoint_with_extension_bytes_or_compat_flags_decodes_as_pymavlink(msg, extra, compat):
+    frame = bytearray(msg.pack(_sender(7, 1, 3)))
+    body = frame[:-2] + extra
+    body[1] = len(body) - 10
+    body[3] = compat
+    (got,) = _assert_same_as_reference(_with_crc(bytes(body), msg.crc_extra))
+    assert got.get_header().compat_flags == compat
+
+
+def _signed_setpoint(msg) -> bytes:
+    mav = _sender(9, 1, 4)
+    mav.signing.secret_key = bytes(32)
+    mav.signing.sign_outgoing = True
+    return msg.pack(mav)
+
+
+PARTS = st.one_of(
+    SETPOINT.map(lambda m: ("hot", m.pack(_sender(1, 1, 0)))),
+    SETPOINT.map(lambda m: ("signed", _signed_setpoint(m))),
+    SETPOINT.map(lambda m: ("bad_crc", m.pack(_sender(1, 1, 0))[:-1] + b"\x00")),
+    st.sampled_from(
+        [
+            ("other", mavlink.MAVLink_ping_message(5, 6, 0, 0).pack(_sender(2, 1, 1))),
+            ("other", mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(_sender(2, 1, 2))),
+            (
+                "v1",
+                mavlink.MAVLink_ping_message(1, 2, 0, 0).pack(
+                    _sender(2, 1, 3), force_mavlink1=True
+                ),
+            ),
+        ]
+    ),
+    st.binary(min_size=1, max_size=12).map(lambda b: ("garbage", b)),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(PARTS, max_size=8), st.integers(0, 30))
+def test_mixed_batches_decode_exactly_as_pymavlink(parts, cut):
+    datagram = b"".join(raw for _, raw in parts)
+    _assert_same_as_reference(datagram)
+    _assert_same_as_reference(datagram[: max(0, len(datagram) - cut)])  # a truncated tail
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(SETPOINT, min_size=1, max_size=4), st.booleans(), st.data())
+def test_bit_flips_are_accepted_or_rejected_as_pymavlink_does(setpoints, with_ping, data):
+    tx = Codec(191, 191)
+    frames = [tx.encode(m) for m in setpoints]
+    if with_ping:
+        frames.insert(1, tx.encode(mavlink.MAVLink_ping_message(1, 2, 0, 0)))
+    datagram = bytearray(b"".join(frames))
+    bit = data.draw(st.integers(0, 8 * len(datagram) - 1))
+    datagram[bit // 8] ^= 1 << (bit % 8)
+    _assert_same_as_reference(bytes(datagram))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200), SETPOINT)
+def test_random_bytes_around_a_setpoint_decode_as_pymavlink(blob, msg):
+    frame = msg.pack(_sender(1, 1, 0))
+    _assert_same_as_reference(blob)
+    _assert_same_as_reference(blob + frame + blob)
