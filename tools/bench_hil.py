@@ -108,17 +108,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ceiling = measure_ceiling(3, args.frames, 0)
     with tempfile.TemporaryDirectory() as tmp:
-        result = fly(SCENARIO, Path(tmp) / "flight", max_sim_time_s=args.sim_time)
-        rate, sim_s, wall_s = offboard_rate(result.files.events)
-        rows = [
-            ("UDP + pymavlink ping-pong (ceiling, pinned)", ceiling.cycles_per_s),
-            ("HIL flight: emulator + companion (lockstep)", rate),
-        ]
+        rows = [("UDP + pymavlink ping-pong (ceiling, pinned)", ceiling.cycles_per_s)]
+        for pinned in (True, False):
+            result = fly(SCENARIO, Path(tmp) / f"flight-{pinned}", max_sim_time_s=args.sim_time,
+                         pin_cpu=pinned)
+            rate, sim_s, _ = offboard_rate(result.files.events)
+            label = "pinned to one CPU" if pinned else "unpinned"
+            rows.append((f"HIL flight, lockstep, {label}", rate))
         print(f"{'run':48s} {'cycles/s':>9s} {'x real time':>12s} {'/ ceiling':>10s}")
         for label, cycles in rows:
             print(f"{label:48s} {cycles:9.0f} {cycles / CONTROL_RATE_HZ:12.1f} "
                   f"{cycles / ceiling.cycles_per_s:10.0%}")
-        print(f"(flight: {sim_s:.1f} s simulated in {wall_s:.1f} s wall while in OFFBOARD)")
+        print(f"(each flight: {sim_s:.1f} s simulated in OFFBOARD; rates over that span)")
         if args.profile:
             prof = fly(SCENARIO, Path(tmp) / "profiled", max_sim_time_s=args.sim_time,
                        profile=True)

@@ -194,6 +194,7 @@ def fly(
     progress_interval_s: float = 0.5,
     timeout_s: float = 1800.0,
     profile: bool = False,
+    pin_cpu: bool = True,
 ) -> FlightResult:
     """Fly ``scenario_path`` with both programs over UDP; return when the companion has exited.
 
@@ -212,6 +213,9 @@ def fly(
         and the ground station (whose ``latest`` holds each aircraft's newest telemetry).
     timeout_s : float
         Wall-clock limit of the whole flight; the programs are stopped when it passes.
+    pin_cpu : bool
+        In lockstep, run both programs on one CPU (the emulator's default; the companion is
+        pinned to the CPU the emulator reports). False lets the scheduler place them.
     profile : bool
         Run both programs under cProfile, writing ``emulator.prof`` and ``companion.prof``
         into ``out_dir`` (slower; for finding where the time goes).
@@ -232,6 +236,7 @@ def fly(
             "--api-port", str(api_base), "--local-port-base", "0", "--gcs-local-port-base", "0",
             "--tlog", str(files.tlog), "--events", str(files.events),
             "--truth", str(files.truth), "--quiet",
+            *(() if pin_cpu else ("--no-pin-cpu",)),
             profile_to=files.directory / "emulator.prof" if profile else None,
         )
         with files.emulator_stderr.open("w") as emu_err:
@@ -259,7 +264,7 @@ def fly(
             )
             with files.companion_stderr.open("w") as comp_err:
                 companion = subprocess.Popen(comp_cmd, stdout=comp_err, stderr=subprocess.STDOUT)
-            if clock == "lockstep" and ready.get("cpu") is not None:
+            if pin_cpu and clock == "lockstep" and ready.get("cpu") is not None:
                 _pin(companion.pid, int(ready["cpu"]))
             _watch(companion, gcs, files.companion_log, progress, progress_interval_s,
                    started + timeout_s)
