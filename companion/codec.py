@@ -9,11 +9,18 @@ into the next datagram, because UDP never splits a frame across datagrams.
 
 Decoding never raises on hostile bytes: bad prefixes, bad CRCs, unknown message ids, truncated
 frames and MAVLink 1 frames are counted in :attr:`Codec.bad_frames` and skipped.
+
+SET_ATTITUDE_TARGET out and the per-cycle telemetry in (LOCAL_POSITION_NED, ATTITUDE,
+ATTITUDE_QUATERNION, GLOBAL_POSITION_INT) take a ``struct`` fast path
+(:mod:`companion.fastframes`) that yields the same bytes and the same message objects as
+pymavlink; pymavlink handles every other message and every frame the fast path declines.
 """
 
 from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from companion import fastframes
 
 __all__ = ["Codec", "mavlink"]
 
@@ -42,10 +49,13 @@ class Codec:
 
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:
         """Pack one message into a MAVLink 2 frame with this link's ids and next sequence."""
-        frame = msg.pack(self._mav)
-        self._mav.seq = (
-            self._mav.seq + 1
-        ) % 256  # pack() stamps the sequence; send() would bump it
+        mav = self._mav
+        frame = None
+        if not mav.signing.sign_outgoing:
+            frame = fastframes.encode(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        if frame is None:
+            frame = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256  # pack() stamps the sequence; send() would bump it
         return frame
 
     def decode(self, datagram: bytes) -> list[mavlink.MAVLink_message]:
@@ -62,8 +72,21 @@ class Codec:
             The valid frames; everything else is counted in :attr:`bad_frames`.
         """
         out: list[mavlink.MAVLink_message] = []
+        mav = self._mav
+        for part in fastframes.split(datagram):
+            if isinstance(part, mavlink.MAVLink_message):
+                mav.total_packets_received += 1  # as pymavlink's parser would count it
+                mav.total_bytes_received += len(part.get_msgbuf())
+                out.append(part)
+            else:
+                self._decode_slow(part, out)
+        self.frames_in += len(out)
+        return out
+
+    def _decode_slow(self, chunk: bytes | bytearray, out: list[mavlink.MAVLink_message]) -> None:
+        """Let pymavlink parse ``chunk`` (whole frames, or a cut-off tail) and reset it."""
         try:
-            parsed = self._mav.parse_buffer(datagram) or []
+            parsed = self._mav.parse_buffer(chunk) or []
         except Exception:  # pymavlink may still raise on pathological input
             parsed = []
             self.bad_frames += 1
@@ -77,8 +100,6 @@ class Codec:
             # A frame cut off at the end of the datagram: UDP never continues it.
             self.bad_frames += 1
         self._reset_parser()
-        self.frames_in += len(out)
-        return out
 
     def _reset_parser(self) -> None:
         self._mav.buf = bytearray()

@@ -383,7 +383,7 @@ def _canon(value):
     if isinstance(value, float):
         return ("f", struct.pack("<d", value))
     if isinstance(value, (list, tuple)):
-        return [_canon(v) for v in value]
+        return (type(value), [_canon(v) for v in value])  # list vs tuple matters too
     return value
 
 
