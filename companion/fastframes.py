@@ -52,7 +52,7 @@ def encode(msg: mavlink.MAVLink_message, seq: int, sysid: int, compid: int) -> b
         _STX_V2, len(payload), 0, 0, seq, sysid, compid, _SET_ATTITUDE_TARGET_ID, 0
     )
     frame = head + payload
-    crc = mcrf4xx(_SET_ATTITUDE_TARGET_EXTRA, mcrf4xx(frame[1:], 0xFFFF))
+    crc = mcrf4xx(_SET_ATTITUDE_TARGET_EXTRA, mcrf4xx(frame[1:]))
     return frame + _CHECKSUM.pack(crc)
 
 
@@ -63,40 +63,53 @@ _ATTITUDE_QUATERNION = struct.Struct("<Ifffffff4f")
 _GLOBAL_POSITION_INT = struct.Struct("<IiiiihhhH")
 
 
-def _attitude_quaternion(payload: bytes) -> mavlink.MAVLink_message:
-    *head, r0, r1, r2, r3 = _ATTITUDE_QUATERNION.unpack(payload)
+def _attitude_quaternion(fields: tuple) -> mavlink.MAVLink_message:
+    *head, r0, r1, r2, r3 = fields
     return mavlink.MAVLink_attitude_quaternion_message(*head, [r0, r1, r2, r3])
 
 
-def _plain(
-    cls: type[mavlink.MAVLink_message], layout: struct.Struct
-) -> Callable[[bytes], mavlink.MAVLink_message]:
-    unpack = layout.unpack
-    return lambda payload: cls(*unpack(payload))
-
-
-#: message id → (message from its full-size payload, payload size, CRC extra byte)
-_DECODERS: dict[int, tuple[Callable[[bytes], Any], int, bytes]] = {
-    cls.id: (build, layout.size, bytes((cls.crc_extra,)))
+#: message id → (payload layout, message from the unpacked payload, CRC extra byte)
+_DECODERS: dict[int, tuple[struct.Struct, Callable[[tuple], Any], bytes]] = {
+    cls.id: (layout, build, bytes((cls.crc_extra,)))
     for cls, layout, build in (
         (
             mavlink.MAVLink_local_position_ned_message,
             _SEVEN,
-            _plain(mavlink.MAVLink_local_position_ned_message, _SEVEN),
+            lambda f: mavlink.MAVLink_local_position_ned_message(*f),
         ),
-        (
-            mavlink.MAVLink_attitude_message,
-            _SEVEN,
-            _plain(mavlink.MAVLink_attitude_message, _SEVEN),
-        ),
+        (mavlink.MAVLink_attitude_message, _SEVEN, lambda f: mavlink.MAVLink_attitude_message(*f)),
         (mavlink.MAVLink_attitude_quaternion_message, _ATTITUDE_QUATERNION, _attitude_quaternion),
         (
             mavlink.MAVLink_global_position_int_message,
             _GLOBAL_POSITION_INT,
-            _plain(mavlink.MAVLink_global_position_int_message, _GLOBAL_POSITION_INT),
+            lambda f: mavlink.MAVLink_global_position_int_message(*f),
         ),
     )
 }
+
+
+def _decode_frame(data: bytes | bytearray, pos: int, end: int) -> Any:
+    """Message of the unsigned MAVLink 2 frame at ``data[pos:end]``, or None (not hot, bad CRC)."""
+    _, mlen, _, compat, seq, sysid, compid, id_lo, id_hi = _FRAME_HEAD.unpack_from(data, pos)
+    msg_id = id_lo | id_hi << 16
+    entry = _DECODERS.get(msg_id)
+    if entry is None:
+        return None
+    layout, build, extra = entry
+    crc = mcrf4xx(extra, mcrf4xx(data[pos + 1 : end - 2]))
+    if crc != data[end - 2] | data[end - 1] << 8:
+        return None
+    if mlen < layout.size:  # trailing zeros were cut: put them back
+        fields = layout.unpack(data[pos + 10 : end - 2] + bytes(layout.size - mlen))
+    else:  # full size, or longer with extension fields this dialect lacks (ignored)
+        fields = layout.unpack_from(data, pos + 10)
+    msg = build(fields)
+    raw = bytearray(data[pos:end])
+    msg._msgbuf = raw
+    msg._payload = raw[6:-2]  # pymavlink's slice of a received frame
+    msg._crc = crc
+    msg._header = mavlink.MAVLink_header(msg_id, 0, compat, mlen, seq, sysid, compid)
+    return msg
 
 
 def _frame_end(data: bytes | bytearray, start: int, n: int) -> int:
@@ -139,30 +152,14 @@ def split(data: bytes | bytearray) -> list[Any]:
         end = _frame_end(data, pos, n)
         if end < 0:
             break  # cut off: pymavlink keeps it pending and the codec counts it
-        entry = None
-        if data[pos] == _STX_V2 and data[pos + 2] == 0:
-            msg_id = data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16
-            entry = _DECODERS.get(msg_id)
-        if entry is not None:
-            build, size, extra = entry
-            crc = data[end - 2] | data[end - 1] << 8
-            if mcrf4xx(extra, mcrf4xx(data[pos + 1 : end - 2], 0xFFFF)) == crc:
-                if pending >= 0:
-                    out.append(data[pending:pos])
-                    pending = -1
-                mlen = data[pos + 1]
-                payload = data[pos + 10 : end - 2]
-                msg = build(payload + bytes(size - mlen) if mlen < size else payload[:size])
-                raw = bytearray(data[pos:end])
-                msg._msgbuf = raw
-                msg._payload = raw[6:-2]  # pymavlink's slice of a received frame
-                msg._crc = crc
-                msg._header = mavlink.MAVLink_header(
-                    msg_id, 0, data[pos + 3], mlen, data[pos + 4], data[pos + 5], data[pos + 6]
-                )
-                out.append(msg)
-                pos = end
-                continue
+        msg = _decode_frame(data, pos, end) if data[pos] == _STX_V2 and data[pos + 2] == 0 else None
+        if msg is not None:
+            if pending >= 0:
+                out.append(data[pending:pos])
+                pending = -1
+            out.append(msg)
+            pos = end
+            continue
         pending = pos if pending < 0 else pending
         pos = end
     if pending < 0 and pos < n:

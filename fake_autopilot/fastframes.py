@@ -89,26 +89,48 @@ def encode(msg: mavlink.MAVLink_message, seq: int, sysid: int, compid: int) -> b
     pack, msg_id, extra = entry
     payload = pack(msg).rstrip(b"\0") or b"\0"  # MAVLink 2 cuts trailing zeros, keeps one byte
     frame = _HEADER.pack(_V2, len(payload), 0, 0, seq, sysid, compid, msg_id, 0) + payload
-    return frame + _CRC.pack(mcrf4xx(extra, mcrf4xx(frame[1:], 0xFFFF)))
+    return frame + _CRC.pack(mcrf4xx(extra, mcrf4xx(frame[1:])))
 
 
-def _set_attitude_target(payload: bytes) -> mavlink.MAVLink_message:
-    t, q0, q1, q2, q3, rr, pr, yr, thrust, sysid, compid, mask = _SET_ATTITUDE_TARGET.unpack(
-        payload
-    )
+def _set_attitude_target(values: tuple) -> mavlink.MAVLink_message:
+    t, q0, q1, q2, q3, rr, pr, yr, thrust, sysid, compid, mask = values
     return mavlink.MAVLink_set_attitude_target_message(
         t, sysid, compid, mask, [q0, q1, q2, q3], rr, pr, yr, thrust
     )
 
 
-#: message id → (builder from the full-size payload, payload size, CRC extra as one byte)
-_DECODERS: dict[int, tuple[Callable[[bytes], mavlink.MAVLink_message], int, bytes]] = {
+#: message id → (payload layout, message from the unpacked payload, CRC extra as one byte)
+_DECODERS: dict[int, tuple[struct.Struct, Callable[[tuple], mavlink.MAVLink_message], bytes]] = {
     mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: (
+        _SET_ATTITUDE_TARGET,
         _set_attitude_target,
-        _SET_ATTITUDE_TARGET.size,
         bytes((mavlink.MAVLink_set_attitude_target_message.crc_extra,)),
     ),
 }
+
+
+def _hot_message(data: bytes | bytearray, i: int, end: int) -> mavlink.MAVLink_message | None:
+    """The message of the unsigned MAVLink 2 frame ``data[i:end]``; None if not hot or bad CRC."""
+    _, mlen, _, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(data, i)
+    msg_id = id_low | id_high << 16
+    entry = _DECODERS.get(msg_id)
+    if entry is None:
+        return None
+    layout, build, extra = entry
+    crc = mcrf4xx(extra, mcrf4xx(data[i + 1 : end - 2]))
+    if crc != data[end - 2] | data[end - 1] << 8:
+        return None
+    if mlen >= layout.size:  # a longer payload carries extensions this dialect does not know
+        values = layout.unpack_from(data, i + 10)
+    else:  # MAVLink 2 cut the trailing zeros
+        values = layout.unpack(data[i + 10 : end - 2] + bytes(layout.size - mlen))
+    msg = build(values)
+    frame = bytearray(data[i:end])
+    msg._msgbuf = frame
+    msg._payload = frame[6:-2]  # what pymavlink stores (it starts at byte 6)
+    msg._crc = crc
+    msg._header = mavlink.MAVLink_header(msg_id, 0, compat, mlen, seq, sysid, compid)
+    return msg
 
 
 def split(data: bytes | bytearray) -> list[mavlink.MAVLink_message | bytes | bytearray]:
@@ -149,29 +171,14 @@ def split(data: bytes | bytearray) -> list[mavlink.MAVLink_message | bytes | byt
             end = i + mlen + 12 + (_SIGNATURE_LEN if flags & _SIGNED else 0)
         if end > n:
             break
-        msg_id = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16 if marker == _V2 else -1
-        entry = _DECODERS.get(msg_id) if flags == 0 else None
-        if entry is not None:
-            build, size, extra = entry
-            body = data[i + 1 : end - 2]
-            crc = data[end - 2] | data[end - 1] << 8
-            if mcrf4xx(extra, mcrf4xx(body, 0xFFFF)) == crc:
-                if slow >= 0:
-                    out.append(data[slow:i])
-                    slow = -1
-                frame = bytearray(data[i:end])
-                payload = data[i + 10 : end - 2]
-                payload = payload + bytes(size - mlen) if mlen < size else payload[:size]
-                msg = build(payload)
-                msg._msgbuf = frame
-                msg._payload = frame[6:-2]  # what pymavlink stores (it starts at byte 6)
-                msg._crc = crc
-                msg._header = mavlink.MAVLink_header(
-                    msg_id, 0, data[i + 3], mlen, data[i + 4], data[i + 5], data[i + 6]
-                )
-                out.append(msg)
-                i = end
-                continue
+        msg = _hot_message(data, i, end) if marker == _V2 and flags == 0 else None
+        if msg is not None:
+            if slow >= 0:
+                out.append(data[slow:i])
+                slow = -1
+            out.append(msg)
+            i = end
+            continue
         if slow < 0:
             slow = i
         i = end
