@@ -14,11 +14,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.scenario import load_scenario
+from tools import sim
+from tools.fw_scenarios import Tower
 from tools.hil import fly
-from tools.hil_record import hil_record
+from tools.hil_record import companion_law_params, hil_record
 from tools.metrics import summarize
 
 pytestmark = pytest.mark.slow
@@ -41,7 +45,18 @@ def _events(out: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
 
 
-def test_readme_first_command_flies_fw3_tower(tmp_path):
+@pytest.fixture(scope="module")
+def readme_flight(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
+    """One run of the README's first command, `python -m tools.fly` (the default mission, FW-3)."""
+    out = tmp_path_factory.mktemp("readme") / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.fly", "--out", str(out), "--quiet"],
+        cwd=REPO, capture_output=True, text=True, timeout=900,
+    )
+    return proc, out
+
+
+def test_readme_first_command_flies_fw3_tower(readme_flight):
     """`python -m tools.fly` (the README's first command) flies the default mission: FW-3.
 
     FW-3(a) criteria (each follower avoids the 30 m tower on its own, the leader flies
@@ -49,11 +64,7 @@ def test_readme_first_command_flies_fw3_tower(tmp_path):
     re-formation ≤ 30 s; plus: no collision by the emulator's judgement, no setpoint rejected,
     no lockstep timeout, exit status 0, and the summary and plots written.
     """
-    out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", "--out", str(out), "--quiet"],
-        cwd=REPO, capture_output=True, text=True, timeout=900,
-    )
+    proc, out = readme_flight
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] and summary["verdict"] == "goal reached"
@@ -67,6 +78,62 @@ def test_readme_first_command_flies_fw3_tower(tmp_path):
     assert "SUCCESS" in (out / "summary.txt").read_text()
     plots = [Path(p) for p in summary["plots"]]
     assert len(plots) == 6 and all(p.stat().st_size > 10_000 for p in plots)
+
+
+# Largest position difference between the flight over UDP and its in-process replay: measured
+# 3.6 mm over the 86 s FW-3 flight (docs/benchmarks.md, "Hardware-in-the-loop flight"). The
+# bound leaves room for float32 round-off to grow differently through the avoidance manoeuvre
+# on another machine, and is still three orders of magnitude below the formation's scale
+# (R* = 29 m): anything but round-off (a lost or late setpoint, a frame answered twice, a
+# different mode choice) moves the aircraft by metres.
+REPLAY_POSITION_BOUND_M = 0.05
+
+
+def test_flight_over_udp_matches_its_in_process_replay(readme_flight):
+    """The wire changes nothing but float32 round-off.
+
+    From the first period where every aircraft flies OFFBOARD, the same flight is replayed in
+    process (``tools.sim.fly``: the law driving the emulator's own dynamics and inner loop, no
+    sockets) from the emulator's true states and the companion's virtual leader at that
+    moment, with telemetry and setpoints rounded to float32 as on the wire. Both runs must stay
+    together to within REPLAY_POSITION_BOUND_M for the whole flight, tower avoidance included,
+    and take the same avoidance decisions.
+    """
+    proc, out = readme_flight
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    scenario = load_scenario(FW3)
+    hil = hil_record(scenario, FW3, out / "truth.csv", out / "companion.jsonl",
+                     out / "events.jsonl")
+    t0_ms = round(hil.time_s[0] * 1000.0)
+    rows = [r.split(",") for r in (out / "truth.csv").read_text().splitlines()[1:]]
+    start = sorted((r for r in rows if round(float(r[0]) * 1000.0) == t0_ms),
+                   key=lambda r: int(r[1]))
+    states = [
+        PlaneState(*(float(v) for v in r[2:10]), crashed=False) for r in start
+    ]
+    cycle = next(
+        json.loads(line) for line in (out / "companion.jsonl").read_text().splitlines()
+        if round(json.loads(line)["t_s"] * 1000.0) == t0_ms
+    )
+    _, params = companion_law_params(scenario, FW3)
+    replay = sim.fly(
+        hil.pos_m[0], hil.vel_m_s[0], cycle["leader"]["pos_m"], cycle["leader"]["vel_m_s"],
+        [Tower(tuple(c), r, h, a, b) for c, r, h, (a, b) in zip(
+            hil.obstacle_center_m, hil.obstacle_radius_m, hil.obstacle_half_height_m,
+            hil.obstacle_semi_axes_m, strict=True)],
+        sim.fixed_target(cycle["target_m"]), params, scenario.airframe,
+        duration_s=hil.time_s[-1] - hil.time_s[0], goal_m=hil.goal_m,
+        goal_radius_m=hil.goal_radius_m,
+        config=sim.SimConfig(wire_float32=True), initial_states=states,
+    )
+    n = min(len(replay.time_s), len(hil.time_s))
+    assert n > 0.95 * len(hil.time_s)
+    np.testing.assert_allclose(replay.time_s[:n], hil.time_s[:n] - hil.time_s[0], atol=1e-9)
+    deviation = np.linalg.norm(replay.pos_m[:n] - hil.pos_m[:n], axis=2).max()
+    print(f"largest HIL/in-process position difference: {deviation:.2e} m")
+    assert deviation < REPLAY_POSITION_BOUND_M
+    assert (replay.mode[:n] != 0).any()  # the avoidance manoeuvre is part of the comparison
+    assert (replay.mode[:n] == hil.mode[:n]).mean() > 0.999
 
 
 def test_fw1_assembly_over_udp(tmp_path):

@@ -423,6 +423,7 @@ def fly(
     goal_m: Sequence[float],
     goal_radius_m: float,
     config: SimConfig = SimConfig(),
+    initial_states: Sequence[PlaneState] | None = None,
 ) -> TrajectoryRecord:
     """Fly the law against the emulator's dynamics in process and record the run.
 
@@ -454,6 +455,10 @@ def fly(
     goal_m, goal_radius_m
         Goal sphere of the formation centroid (for the early stop and the metrics).
     config : SimConfig
+    initial_states : sequence of PlaneState, optional
+        The aircraft's full initial states (inner-loop attitude included), e.g. taken from a
+        HIL flight's truth to replay it in process; ``follower_pos_m``/``follower_vel_m_s``
+        must then describe the same states. Default: trimmed wings-level states built from them.
 
     Returns
     -------
@@ -463,7 +468,13 @@ def fly(
     dt_control = 1.0 / config.control_rate_hz
     dt_physics = dt_control / substeps
     n = int(np.shape(follower_pos_m)[0])
-    planes = trimmed_states(follower_pos_m, follower_vel_m_s, airframe).to_states()
+    planes = (
+        list(initial_states)
+        if initial_states is not None
+        else trimmed_states(follower_pos_m, follower_vel_m_s, airframe).to_states()
+    )
+    if len(planes) != n:
+        raise ValueError(f"{len(planes)} initial states for {n} followers")
     obstacles = law_obstacles(towers)
     world = World(SIM_HOME, world_cylinders(towers))
     ongoing: frozenset[CollisionKey] = frozenset()
