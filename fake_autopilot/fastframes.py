@@ -64,7 +64,7 @@ def _global_position_int(m: Any) -> bytes:
     )
 
 
-#: message class → (payload packer, header id bytes, CRC extra as one byte)
+#: message class → (payload packer, message id (all below 2**16), CRC extra as one byte)
 _ENCODERS: dict[type, tuple[Callable[[Any], bytes], int, bytes]] = {
     cls: (pack, cls.id, bytes((cls.crc_extra,)))
     for cls, pack in (
