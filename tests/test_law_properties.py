@@ -76,8 +76,15 @@ def test_permutation_equivariance(swarm, target, obs, seed) -> None:
 @settings(max_examples=60, deadline=None)
 @given(swarm=follower_swarm(1, 6), target=vec3(100.0), obs=obstacle(40.0), shift=vec3(500.0))
 def test_translation_invariance(swarm, target, obs, shift) -> None:
-    """Moving the whole scene (followers, leader, target, obstacles) changes no command."""
+    """Moving the whole scene (followers, leader, target, obstacles) changes no command.
+
+    Followers on the obstacle's axis are left out: there the outward horizontal direction is
+    undefined (the law picks one, and the round-off of the shift decides which); that point
+    is covered by the bad-input tests, which only ask for finite, clamped commands.
+    """
     pos, vel = swarm
+    axis_offset = np.hypot(pos[:, 0] - obs.center_m[0], pos[:, 1] - obs.center_m[1])
+    assume(bool(np.all(axis_offset > 1e-6)))
     leader = np.array([5.0, -3.0, 20.0])
     moved = Obstacle(obs.center_m + shift, obs.radius_m, obs.half_height_m)
     a = _cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
@@ -531,10 +538,20 @@ def test_float_path_equals_the_batched_path(swarm, obstacles, target, latched, p
     )
     args = (memory, FollowerStates(pos, vel), target, obstacles, params, dt)
     with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
-        fast = _packed(control_cycle(*args))
+        fast_out = control_cycle(*args)
     with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
-        batched = _packed(control_cycle(*args))
-    np.testing.assert_allclose(fast["f"], batched["f"], rtol=1e-9, atol=1e-9)
+        batched_out = control_cycle(*args)
+    # Two evaluation orders of the same maths agree to round-off relative to each output's
+    # scale: 1e-9 of its largest magnitude (coincident followers at rest, which the strategy
+    # allows, make some sums ill-conditioned, so an element-wise 1e-9 would judge the
+    # conditioning of the scene, not the equality of the two paths).
+    for name in _GOLDEN_FLOATS:
+        want = _field(batched_out, name)
+        scale = max(1.0, float(np.max(np.abs(want), initial=0.0)))
+        np.testing.assert_allclose(
+            _field(fast_out, name), want, rtol=1e-9, atol=1e-9 * scale, err_msg=name
+        )
+    fast, batched = _packed(fast_out), _packed(batched_out)
     np.testing.assert_array_equal(fast["i"], batched["i"])
     np.testing.assert_array_equal(fast["b"], batched["b"])
     assert str(fast["notes"]) == str(batched["notes"])
