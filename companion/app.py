@@ -397,11 +397,14 @@ class Companion:
                 "scenario's [companion.airframe] table"
             )
         for name in filled:
-            log.info("%s: %s not on the autopilot; %s from [companion.airframe]",
-                     ac.name, name, values[name])
+            log.info(
+                "%s: %s not on the autopilot; %s from [companion.airframe]",
+                ac.name,
+                name,
+                values[name],
+            )
         for name in set(reader.failed) - set(filled) - set(ENVELOPE_PARAMS):
-            log.warning("%s: parameter %s unreadable; using the companion's default",
-                        ac.name, name)
+            log.warning("%s: parameter %s unreadable; using the companion's default", ac.name, name)
         return values
 
     def _envelope(self, values: list[dict[str, float | int]]) -> Envelope:

@@ -35,8 +35,11 @@ FW3 = MISSIONS / "fw3_tower.toml"
 
 def _summary(scenario_path: Path, out: Path) -> dict[str, Any]:
     record = hil_record(
-        load_scenario(scenario_path), scenario_path, out / "truth.csv",
-        out / "companion.jsonl", out / "events.jsonl",
+        load_scenario(scenario_path),
+        scenario_path,
+        out / "truth.csv",
+        out / "companion.jsonl",
+        out / "events.jsonl",
     )
     return summarize(record)
 
@@ -51,7 +54,10 @@ def readme_flight(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], P
     out = tmp_path_factory.mktemp("readme") / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "tools.fly", "--out", str(out), "--quiet"],
-        cwd=REPO, capture_output=True, text=True, timeout=900,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
     return proc, out
 
@@ -102,29 +108,44 @@ def test_flight_over_udp_matches_its_in_process_replay(readme_flight):
     proc, out = readme_flight
     assert proc.returncode == 0, proc.stdout + proc.stderr
     scenario = load_scenario(FW3)
-    hil = hil_record(scenario, FW3, out / "truth.csv", out / "companion.jsonl",
-                     out / "events.jsonl")
+    hil = hil_record(
+        scenario, FW3, out / "truth.csv", out / "companion.jsonl", out / "events.jsonl"
+    )
     t0_ms = round(hil.time_s[0] * 1000.0)
     rows = [r.split(",") for r in (out / "truth.csv").read_text().splitlines()[1:]]
-    start = sorted((r for r in rows if round(float(r[0]) * 1000.0) == t0_ms),
-                   key=lambda r: int(r[1]))
-    states = [
-        PlaneState(*(float(v) for v in r[2:10]), crashed=False) for r in start
-    ]
+    start = sorted(
+        (r for r in rows if round(float(r[0]) * 1000.0) == t0_ms), key=lambda r: int(r[1])
+    )
+    states = [PlaneState(*(float(v) for v in r[2:10]), crashed=False) for r in start]
     cycle = next(
-        json.loads(line) for line in (out / "companion.jsonl").read_text().splitlines()
+        json.loads(line)
+        for line in (out / "companion.jsonl").read_text().splitlines()
         if round(json.loads(line)["t_s"] * 1000.0) == t0_ms
     )
     _, params = companion_law_params(scenario, FW3)
     replay = sim.fly(
-        hil.pos_m[0], hil.vel_m_s[0], cycle["leader"]["pos_m"], cycle["leader"]["vel_m_s"],
-        [Tower(tuple(c), r, h, a, b) for c, r, h, (a, b) in zip(
-            hil.obstacle_center_m, hil.obstacle_radius_m, hil.obstacle_half_height_m,
-            hil.obstacle_semi_axes_m, strict=True)],
-        sim.fixed_target(cycle["target_m"]), params, scenario.airframe,
-        duration_s=hil.time_s[-1] - hil.time_s[0], goal_m=hil.goal_m,
+        hil.pos_m[0],
+        hil.vel_m_s[0],
+        cycle["leader"]["pos_m"],
+        cycle["leader"]["vel_m_s"],
+        [
+            Tower(tuple(c), r, h, a, b)
+            for c, r, h, (a, b) in zip(
+                hil.obstacle_center_m,
+                hil.obstacle_radius_m,
+                hil.obstacle_half_height_m,
+                hil.obstacle_semi_axes_m,
+                strict=True,
+            )
+        ],
+        sim.fixed_target(cycle["target_m"]),
+        params,
+        scenario.airframe,
+        duration_s=hil.time_s[-1] - hil.time_s[0],
+        goal_m=hil.goal_m,
         goal_radius_m=hil.goal_radius_m,
-        config=sim.SimConfig(wire_float32=True), initial_states=states,
+        config=sim.SimConfig(wire_float32=True),
+        initial_states=states,
     )
     n = min(len(replay.time_s), len(hil.time_s))
     assert n > 0.95 * len(hil.time_s)
@@ -163,8 +184,11 @@ def test_two_lockstep_flights_are_identical(tmp_path):
     # out its wall-clock timeout until the launcher stops it, so the tail length is not defined.
     last_cycle_s = json.loads((runs[0] / "companion.jsonl").read_text().splitlines()[-1])["t_s"]
     truth = [
-        [row for row in (r / "truth.csv").read_text().splitlines()[1:]
-         if float(row.split(",", 1)[0]) <= last_cycle_s]
+        [
+            row
+            for row in (r / "truth.csv").read_text().splitlines()[1:]
+            if float(row.split(",", 1)[0]) <= last_cycle_s
+        ]
         for r in runs
     ]
     assert len(truth[0]) > 3 * 20 * 50 * 0.9

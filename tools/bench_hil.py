@@ -98,31 +98,48 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Lockstep HIL flight (emulator + companion over UDP) against the bare "
         "UDP + pymavlink ping-pong ceiling, measured in the same run.",
     )
-    p.add_argument("--sim-time", type=float, default=60.0, metavar="S",
-                   help="simulated seconds of flight (default 60)")
-    p.add_argument("--frames", type=int, default=3000,
-                   help="ping-pong frames of the ceiling measurement (default 3000)")
-    p.add_argument("--profile", action="store_true",
-                   help="also fly once under cProfile and split the time by component")
+    p.add_argument(
+        "--sim-time",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds of flight (default 60)",
+    )
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=3000,
+        help="ping-pong frames of the ceiling measurement (default 3000)",
+    )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="also fly once under cProfile and split the time by component",
+    )
     args = p.parse_args(argv)
 
     ceiling = measure_ceiling(3, args.frames, 0)
     with tempfile.TemporaryDirectory() as tmp:
         rows = [("UDP + pymavlink ping-pong (ceiling, pinned)", ceiling.cycles_per_s)]
         for pinned in (True, False):
-            result = fly(SCENARIO, Path(tmp) / f"flight-{pinned}", max_sim_time_s=args.sim_time,
-                         pin_cpu=pinned)
+            result = fly(
+                SCENARIO,
+                Path(tmp) / f"flight-{pinned}",
+                max_sim_time_s=args.sim_time,
+                pin_cpu=pinned,
+            )
             rate, sim_s, _ = offboard_rate(result.files.events)
             label = "pinned to one CPU" if pinned else "unpinned"
             rows.append((f"HIL flight, lockstep, {label}", rate))
         print(f"{'run':48s} {'cycles/s':>9s} {'x real time':>12s} {'/ ceiling':>10s}")
         for label, cycles in rows:
-            print(f"{label:48s} {cycles:9.0f} {cycles / CONTROL_RATE_HZ:12.1f} "
-                  f"{cycles / ceiling.cycles_per_s:10.0%}")
+            print(
+                f"{label:48s} {cycles:9.0f} {cycles / CONTROL_RATE_HZ:12.1f} "
+                f"{cycles / ceiling.cycles_per_s:10.0%}"
+            )
         print(f"(each flight: {sim_s:.1f} s simulated in OFFBOARD; rates over that span)")
         if args.profile:
-            prof = fly(SCENARIO, Path(tmp) / "profiled", max_sim_time_s=args.sim_time,
-                       profile=True)
+            prof = fly(SCENARIO, Path(tmp) / "profiled", max_sim_time_s=args.sim_time, profile=True)
             for program in ("emulator", "companion"):
                 shares = time_shares(prof.files.directory / f"{program}.prof")
                 print(f"\n{program}: own time by component, share of busy time (cProfile)")

@@ -61,21 +61,41 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO,
+        "scenario",
+        nargs="?",
+        type=Path,
+        default=DEFAULT_SCENARIO,
         help="scenario TOML with a [mission] plan (default: mission_files/fw3_tower.toml, "
         "three followers avoiding a tower)",
     )
     p.add_argument(
-        "--clock", choices=("lockstep", "realtime"), default="lockstep",
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
         help="emulator clock: lockstep (deterministic, as fast as the machine allows; default) "
         "or realtime (wall clock × --speedup)",
     )
-    p.add_argument("--speedup", type=float, default=1.0, metavar="K",
-                   help="realtime clock: simulated seconds per wall second (default 1)")
-    p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
-                   help="end the flight after S simulated seconds (default: fly to the goal)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output directory (default: runs/<scenario>-<date-time>)")
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="realtime clock: simulated seconds per wall second (default 1)",
+    )
+    p.add_argument(
+        "--max-sim-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end the flight after S simulated seconds (default: fly to the goal)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output directory (default: runs/<scenario>-<date-time>)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress line, only the summary")
     return p
@@ -119,8 +139,7 @@ class _Progress:
         # The ground station's positions are older than the companion's latest cycle: compare
         # each with the leader moved back to that sample's time.
         dist = [
-            np.linalg.norm(p - (leader - leader_vel * (record["t_s"] - t_s)))
-            for t_s, p in samples
+            np.linalg.norm(p - (leader - leader_vel * (record["t_s"] - t_s))) for t_s, p in samples
         ]
         return f"{math.sqrt(np.mean([(d - self._radius) ** 2 for d in dist])):5.1f} m"
 
@@ -195,15 +214,20 @@ def main(argv: list[str] | None = None) -> int:
     def on_progress(record: dict[str, Any], gcs: GroundStation) -> None:
         positions[:] = [
             (lpn.time_boot_ms / 1000.0, np.array([lpn.y, lpn.x, -lpn.z]))
-            for lpn in (m["LOCAL_POSITION_NED"] for m in gcs.latest.values()
-                        if "LOCAL_POSITION_NED" in m)
+            for lpn in (
+                m["LOCAL_POSITION_NED"] for m in gcs.latest.values() if "LOCAL_POSITION_NED" in m
+            )
         ]
         progress(record)
 
     try:
         result: FlightResult = fly(
-            scenario_path, out, clock=args.clock, speedup=args.speedup,
-            max_sim_time_s=args.max_sim_time, progress=on_progress,
+            scenario_path,
+            out,
+            clock=args.clock,
+            speedup=args.speedup,
+            max_sim_time_s=args.max_sim_time,
+            progress=on_progress,
         )
     except (FlightSetupError, MissionFileError) as exc:
         progress.done()
@@ -215,8 +239,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         record = hil_record(scenario, scenario_path, files.truth, files.companion_log, files.events)
     except (OSError, ValueError) as exc:
-        print(f"fly: the flight left no usable record ({exc}); see {files.companion_stderr}",
-              file=sys.stderr)
+        print(
+            f"fly: the flight left no usable record ({exc}); see {files.companion_stderr}",
+            file=sys.stderr,
+        )
         return EXIT_NOT_REACHED
     from tools.metrics import summarize
 
@@ -249,8 +275,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_plots:
         from tools.plotting import plot_all
 
-        summary["plots"] = [str(p) for p in plot_all(record, files.directory / "plots",
-                                                     scenario_path.stem)]
+        summary["plots"] = [
+            str(p) for p in plot_all(record, files.directory / "plots", scenario_path.stem)
+        ]
     text = _summary_text(scenario_path.stem, summary)
     (files.directory / "summary.txt").write_text(text + "\n")
     (files.directory / "summary.json").write_text(json.dumps(summary, indent=2, default=float))

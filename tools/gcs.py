@@ -134,7 +134,19 @@ class GroundStation:
 
 def _item_message(sysid: int, item: PlanItem) -> mavlink2.MAVLink_mission_item_int_message:
     return mavlink2.MAVLink_mission_item_int_message(
-        sysid, AUTOPILOT_COMPID, item.seq, item.frame, item.command, item.current,
-        item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-        item.x_int(), item.y_int(), item.z, item.mission_type,
+        sysid,
+        AUTOPILOT_COMPID,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x_int(),
+        item.y_int(),
+        item.z,
+        item.mission_type,
     )

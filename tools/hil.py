@@ -231,11 +231,30 @@ def fly(
     with GroundStation(HOST) as gcs:
         api_base = free_port_block(n)
         emu_cmd = _python_module(
-            "fake_autopilot", "--aircraft", str(n), "--scenario", str(scenario_path),
-            "--clock", clock, "--speedup", str(speedup), "--gcs-port", str(gcs.port),
-            "--api-port", str(api_base), "--local-port-base", "0", "--gcs-local-port-base", "0",
-            "--tlog", str(files.tlog), "--events", str(files.events),
-            "--truth", str(files.truth), "--quiet",
+            "fake_autopilot",
+            "--aircraft",
+            str(n),
+            "--scenario",
+            str(scenario_path),
+            "--clock",
+            clock,
+            "--speedup",
+            str(speedup),
+            "--gcs-port",
+            str(gcs.port),
+            "--api-port",
+            str(api_base),
+            "--local-port-base",
+            "0",
+            "--gcs-local-port-base",
+            "0",
+            "--tlog",
+            str(files.tlog),
+            "--events",
+            str(files.events),
+            "--truth",
+            str(files.truth),
+            "--quiet",
             *(() if pin_cpu else ("--no-pin-cpu",)),
             profile_to=files.directory / "emulator.prof" if profile else None,
         )
@@ -256,8 +275,16 @@ def fly(
                 if plan.fence:
                     gcs.upload(sysid, plan.fence, 1)
             comp_cmd = _python_module(
-                "companion", "--aircraft", str(n), "--api-port-base", str(api_base),
-                "--scenario", str(scenario_path), "--log", str(files.companion_log), "-q",
+                "companion",
+                "--aircraft",
+                str(n),
+                "--api-port-base",
+                str(api_base),
+                "--scenario",
+                str(scenario_path),
+                "--log",
+                str(files.companion_log),
+                "-q",
                 *(("--max-sim-time", str(max_sim_time_s)) if max_sim_time_s else ()),
                 *companion_args,
                 profile_to=files.directory / "companion.prof" if profile else None,
@@ -266,8 +293,14 @@ def fly(
                 companion = subprocess.Popen(comp_cmd, stdout=comp_err, stderr=subprocess.STDOUT)
             if pin_cpu and clock == "lockstep" and ready.get("cpu") is not None:
                 _pin(companion.pid, int(ready["cpu"]))
-            _watch(companion, gcs, files.companion_log, progress, progress_interval_s,
-                   started + timeout_s)
+            _watch(
+                companion,
+                gcs,
+                files.companion_log,
+                progress,
+                progress_interval_s,
+                started + timeout_s,
+            )
         finally:
             if companion is not None and companion.poll() is None:
                 companion.send_signal(signal.SIGTERM)

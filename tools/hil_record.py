@@ -40,8 +40,11 @@ def _truth_rows(path: Path, n: int) -> dict[int, list[dict[str, str]]]:
     with path.open(newline="") as f:
         for row in csv.DictReader(f):
             by_ms.setdefault(round(float(row["t_s"]) * 1000.0), []).append(row)
-    return {ms: sorted(rows, key=lambda r: int(r["aircraft"]))
-            for ms, rows in by_ms.items() if len(rows) == n}
+    return {
+        ms: sorted(rows, key=lambda r: int(r["aircraft"]))
+        for ms, rows in by_ms.items()
+        if len(rows) == n
+    }
 
 
 def _companion_cycles(path: Path) -> dict[int, dict[str, Any]]:
@@ -107,8 +110,10 @@ def hil_record(
     # cycle stamped with the same period (it answered that very frame); in realtime the latest
     # cycle at or before it, whose leader state is carried forward to the row's time.
     times_ms = [
-        ms for ms in sorted(truth)
-        if cycle_ms.size and cycle_ms[0] <= ms <= cycle_ms[-1]
+        ms
+        for ms in sorted(truth)
+        if cycle_ms.size
+        and cycle_ms[0] <= ms <= cycle_ms[-1]
         and (not offboard_only or all(r["mode"] == "OFFBOARD" for r in truth[ms]))
     ]
     if not times_ms:
@@ -117,8 +122,10 @@ def hil_record(
     shape = (len(times_ms), n)
     pos = np.empty((*shape, 3))
     vel = np.empty((*shape, 3))
-    cols = {k: np.empty(shape) for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd",
-                                         "pitch_cmd", "thrust_cmd")}
+    cols = {
+        k: np.empty(shape)
+        for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd", "pitch_cmd", "thrust_cmd")
+    }
     mode = np.zeros(shape, dtype=np.int64)
     leader_pos = np.empty((len(times_ms), 3))
     leader_vel = np.empty((len(times_ms), 3))
@@ -132,8 +139,9 @@ def hil_record(
         for i, row in enumerate(truth[ms]):
             ned = np.array([float(row["north_m"]), float(row["east_m"]), float(row["down_m"])])
             v, gamma, psi = (float(row[c]) for c in ("airspeed_m_s", "gamma_rad", "heading_rad"))
-            vel_ned = v * np.array([math.cos(gamma) * math.cos(psi),
-                                    math.cos(gamma) * math.sin(psi), -math.sin(gamma)])
+            vel_ned = v * np.array(
+                [math.cos(gamma) * math.cos(psi), math.cos(gamma) * math.sin(psi), -math.sin(gamma)]
+            )
             pos[k, i] = frames.vec_enu_from_ned(ned)
             vel[k, i] = frames.vec_enu_from_ned(vel_ned)
             cols["airspeed"][k, i] = v
@@ -149,8 +157,11 @@ def hil_record(
     airframe = scenario.airframe
     config, params = companion_law_params(scenario, scenario_path)
     obstacles = [
-        Obstacle(frames.vec_enu_from_ned(np.array([c.north_m, c.east_m, -c.height_m / 2.0])),
-                 c.radius_m, c.height_m / 2.0)
+        Obstacle(
+            frames.vec_enu_from_ned(np.array([c.north_m, c.east_m, -c.height_m / 2.0])),
+            c.radius_m,
+            c.height_m / 2.0,
+        )
         for c in scenario.world.obstacles
     ]
     towers = law_towers(obstacles, params.avoidance)

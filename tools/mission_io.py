@@ -34,9 +34,7 @@ MAV_CMD_FENCE_CIRCLE_EXCLUSION = 5004
 MAV_CMD_RALLY_POINT = 5100
 
 # Commands whose x/y are latitude/longitude and therefore travel as degrees × 1e7.
-_POSITIONAL_COMMANDS = frozenset(
-    {16, 17, 18, 19, 21, 22, 31, 5001, 5002, 5003, 5004, 5100}
-)
+_POSITIONAL_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 5001, 5002, 5003, 5004, 5100})
 
 
 class MissionFileError(ValueError):
@@ -177,9 +175,18 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
         if not isinstance(command, int) or not isinstance(frame, int):
             raise MissionFileError(f"{path}: {where}: command and frame must be integers")
         item = PlanItem(
-            seq=len(items), frame=frame, command=command, current=int(len(items) == 0),
+            seq=len(items),
+            frame=frame,
+            command=command,
+            current=int(len(items) == 0),
             autocontinue=int(bool(raw.get("autoContinue", True))),
-            param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
+            param1=p[0],
+            param2=p[1],
+            param3=p[2],
+            param4=p[3],
+            x=p[4],
+            y=p[5],
+            z=p[6],
             mission_type=MISSION_TYPE_MISSION,
         )
         if item.is_positional:
@@ -193,9 +200,19 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
 
 def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> PlanItem:
     return PlanItem(
-        seq=seq, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, command=command, current=0,
-        autocontinue=1, param1=p1, param2=0.0, param3=0.0, param4=0.0,
-        x=lat, y=lon, z=0.0, mission_type=MISSION_TYPE_FENCE,
+        seq=seq,
+        frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        command=command,
+        current=0,
+        autocontinue=1,
+        param1=p1,
+        param2=0.0,
+        param3=0.0,
+        param4=0.0,
+        x=lat,
+        y=lon,
+        z=0.0,
+        mission_type=MISSION_TYPE_FENCE,
     )
 
 
@@ -241,11 +258,23 @@ def _plan_rally(path: Path, rally: object) -> tuple[PlanItem, ...]:
             raise MissionFileError(f"{path}: {where}: expected [lat, lon, alt]")
         lat, lon, alt = (_number(path, where, v) for v in point)
         _check_lat_lon(path, where, lat, lon)
-        out.append(PlanItem(
-            seq=k, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, command=MAV_CMD_RALLY_POINT, current=0,
-            autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
-            x=lat, y=lon, z=alt, mission_type=MISSION_TYPE_RALLY,
-        ))
+        out.append(
+            PlanItem(
+                seq=k,
+                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                command=MAV_CMD_RALLY_POINT,
+                current=0,
+                autocontinue=1,
+                param1=0.0,
+                param2=0.0,
+                param3=0.0,
+                param4=0.0,
+                x=lat,
+                y=lon,
+                z=alt,
+                mission_type=MISSION_TYPE_RALLY,
+            )
+        )
     return tuple(out)
 
 
@@ -269,8 +298,18 @@ def _parse_wpl(path: Path, text: str) -> MissionPlan:
                 f"{path}: line {lineno}: sequence number {seq}, expected {len(items)}"
             )
         item = PlanItem(
-            seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
-            param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
+            seq=seq,
+            frame=frame,
+            command=command,
+            current=current,
+            autocontinue=autocontinue,
+            param1=p[0],
+            param2=p[1],
+            param3=p[2],
+            param4=p[3],
+            x=p[4],
+            y=p[5],
+            z=p[6],
             mission_type=MISSION_TYPE_MISSION,
         )
         if item.is_positional:
