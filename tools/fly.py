@@ -159,7 +159,8 @@ def _summary_text(name: str, summary: dict[str, Any]) -> str:
         f"Formation flight: {name}",
         f"  result                 {'SUCCESS' if summary['success'] else 'FAILED'}"
         f" ({summary['verdict']})",
-        f"  time to goal           {num('time_to_goal_s', 's')}",
+        f"  time to goal           {num('leader_at_goal_s', 's')} (leader),"
+        f" {num('time_to_goal_s', 's')} (formation centroid)",
         f"  formation RMS (e_R)    {num('formation_rms_m', 'm', '.2f')}"
         f"   max {num('radius_error_max_m', 'm')}   final {num('radius_error_final_m', 'm', '.2f')}"
         f"   (R* {summary['formation_radius_m']:.1f} m)",
@@ -178,6 +179,13 @@ def _summary_text(name: str, summary: dict[str, Any]) -> str:
         f"   (x{summary['x_realtime']:.1f} real time)",
     ]
     return "\n".join(lines)
+
+
+def _last_cycle(log_path: Path) -> dict[str, Any]:
+    """The companion's last complete cycle record."""
+    with log_path.open() as f:
+        lines = [line for line in f if line.endswith("\n")]
+    return json.loads(lines[-1])
 
 
 def _offboard_losses(events_path: Path) -> int:
@@ -203,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or REPO_ROOT / "runs" / f"{scenario_path.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
     try:
-        _, params = companion_law_params(scenario, scenario_path)
+        config, params = companion_law_params(scenario, scenario_path)
     except ConfigError as exc:
         print(f"fly: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -261,11 +269,24 @@ def main(argv: list[str] | None = None) -> int:
         wall_time_s=result.wall_time_s,
         x_realtime=sim_time / result.wall_time_s,
     )
+    # The mission is complete when the companion's virtual leader reaches the goal sphere (its
+    # own end condition, read back from its log); the formation centroid's arrival, the metric
+    # "time_to_goal_s", can trail it by a fraction of a second when the flight ends there.
+    final = _last_cycle(files.companion_log)
+    goal_distance_m = float(
+        np.linalg.norm(np.subtract(final["leader"]["pos_m"], final["target_m"]))
+    )
+    summary["leader_goal_distance_m"] = goal_distance_m
+    reached = result.companion_returncode == 0 and goal_distance_m <= config.goal_radius_m + 1e-6
+    summary["leader_at_goal_s"] = final["t_s"] if reached else math.inf
+    envelope_violated = any(
+        summary[k] > 0.0 for k in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s")
+    )
     if summary["collisions"]:
         code, verdict = EXIT_COLLISION, "collision"
-    elif result.companion_returncode != 0 or not math.isfinite(summary["time_to_goal_s"]):
+    elif not reached:
         code, verdict = EXIT_NOT_REACHED, "goal not reached"
-    elif not summary["success"]:
+    elif envelope_violated:
         code, verdict = EXIT_NOT_REACHED, "envelope violated"
     else:
         code, verdict = EXIT_OK, "goal reached"
