@@ -221,3 +221,18 @@ def test_speedup_flight_holds_formation_and_loses_no_setpoint(tmp_path):
     summary = _summary(FW3, tmp_path)
     # Straight flight before the tower: the formation stays on its sphere.
     assert summary["radius_error_final_m"] < 0.05 * summary["formation_radius_m"]
+
+
+def test_flight_ended_before_the_goal_exits_3(tmp_path):
+    """The launcher's exit status means something: a flight cut short before the goal is a
+    failure (3), with the verdict in the summary."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.fly", "--out", str(tmp_path), "--quiet", "--no-plots",
+         "--max-sim-time", "10"],
+        cwd=REPO, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["verdict"] == "goal not reached" and not summary["success"]
+    assert summary["leader_goal_distance_m"] > 1000.0
+    assert "FAILED (goal not reached)" in proc.stdout
