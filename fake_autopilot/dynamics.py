@@ -1,7 +1,8 @@
 """Point-mass fixed-wing dynamics with an inner attitude loop, in local NED (pure).
 
-The model is the corrected paper Eq. 1 (PAPER_NOTES A.2 row 1: γ̇ carries the 1/V), written in
-NED (x north, y east, z down; heading from north clockwise; roll positive right wing down)::
+The model is the corrected paper Eq. 1 (γ̇ carries the 1/V the printed equation lacks; see
+docs/paper_reproduction.md), written in NED (x north, y east, z down; heading from north
+clockwise; roll positive right wing down)::
 
     V̇ = (T − D)/m − g sin γ
     γ̇ = (L cos φ − m g cos γ)/(m V)

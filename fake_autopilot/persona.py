@@ -6,7 +6,7 @@ MAV_CMD_DO_SET_MODE, plus the mode names pymavlink and MAVProxy print. Everythin
 :class:`ModeSpec` rows, so another firmware (an ArduPlane persona with its mode numbers) is a new
 table, not new branches.
 
-PX4 (PROTOCOL.md §1.5, §2.1): ``custom_mode = main << 16 | sub << 24``; DO_SET_MODE carries
+PX4: ``custom_mode = main << 16 | sub << 24``; DO_SET_MODE carries
 p1 = base_mode (must include MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), p2 = main mode, p3 = sub mode;
 HEARTBEAT ``base_mode`` is CUSTOM_MODE_ENABLED, plus SAFETY_ARMED when armed, plus the mode's own
 flags (MANUAL_INPUT for manual modes, STABILIZE for attitude-controlled ones, AUTO | GUIDED |

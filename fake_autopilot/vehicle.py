@@ -12,8 +12,8 @@ API
 ``vehicle.request_mode(mode, now_s) -> ModeResult``
     DO_SET_MODE. OFFBOARD is refused (TEMPORARILY_REJECTED + STATUSTEXT "Switching to Offboard is
     currently not available") unless setpoints have arrived at more than 2 Hz (no gap of 0.5 s or
-    more) for at least 1 s of simulated time and the last one is younger than 0.5 s (PROTOCOL.md
-    §2.3). AUTO.MISSION is refused (TEMPORARILY_REJECTED) without a mission. AUTO.TAKEOFF,
+    more) for at least 1 s of simulated time and the last one is younger than 0.5 s (PX4's
+    offboard rules). AUTO.MISSION is refused (TEMPORARILY_REJECTED) without a mission. AUTO.TAKEOFF,
     AUTO.LAND and ACRO are not emulated (UNSUPPORTED). Requesting the current mode is accepted
     and changes nothing.
 ``vehicle.arm(arm, force, now_s) -> ArmResult``

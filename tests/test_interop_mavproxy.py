@@ -1,4 +1,4 @@
-"""MAVProxy against the emulator in its own process, driven through stdin (PROTOCOL.md §5.3).
+"""MAVProxy against the emulator in its own process, driven through stdin.
 
 MAVProxy listens on the GCS link's remote port (``--master udpin:127.0.0.1:<port>``, as it
 listens on 14550 for SITL), headless (``--no-state``, commands on stdin, console on stdout). The

@@ -5,7 +5,7 @@ remote port (``udpin://127.0.0.1:<port>``, like a companion on 14540), and drive
 ``System(mavsdk_server_address=..., port=<its gRPC port>)``. The gRPC port is chosen by the
 server (``-p 0``) and read from its log, so nothing is guessed.
 
-What is proven (PROTOCOL.md C3, C4, C10, C11, C14, C16, C18, C19): discovery and
+What is proven: discovery and
 ``health_all_ok``; ``action.arm()``; ``offboard.start()`` refused locally without a setpoint,
 refused by the autopilot's gate (COMMAND_DENIED, its reason in ``telemetry.status_text``)
 right after the first setpoint, accepted once

@@ -3,7 +3,7 @@
 The client is raw pymavlink (``mavutil``) listening on the API link's remote port, as a
 companion computer would, with the companion's ids 191/191. It checks, on the wire:
 
-- the offboard gate (PROTOCOL.md §2.3, C14): DO_SET_MODE(OFFBOARD) is TEMPORARILY_REJECTED with a
+- the offboard gate: DO_SET_MODE(OFFBOARD) is TEMPORARILY_REJECTED with a
   STATUSTEXT without a setpoint stream, and ACCEPTED after > 1 s of a 20 Hz stream;
 - the loss failsafe (C15): when the stream stops, HEARTBEAT leaves OFFBOARD for AUTO.LOITER, and
   not before COM_OF_LOSS_T of simulated time; with COM_OF_LOSS_T and COM_OBL_RC_ACT set over

@@ -1,10 +1,10 @@
-"""The paper's own scenarios at paper scale (PAPER_NOTES B): P0–P9, P3b, and P9b (report only).
+"""The paper's own scenarios at paper scale: P0–P9, P3b, and P9b (report only).
 
 Paper scale means point masses without a flight envelope, as the paper evidently simulated:
 first-order kinematics ṗ = v for the single-UAV Fig. 8 cases, double integrators p̈ = μ for the
 formation (Figs. 9/12). Every term comes from the law's own functions; the integration is here.
 
-Assumptions the paper leaves open (PAPER_NOTES B defaults), fixed for every test below:
+Assumptions the paper leaves open, fixed for every test below:
 
 * cylinder r = 3 m, half-height h = 4 m; influence ellipsoid 1.5 × Eq. 21 (A = 7.79 m,
   B = 10.39 m); safety distance d_s = 1 m; blend gain k_w = 4;
@@ -222,7 +222,8 @@ THOMSON_SIGNATURES = {
 def test_p2_thomson_configurations(n: int) -> None:
     """P2: leader fixed, k_s = r_a = 1, k_r q² = 0.2, gradient flow ṗ = F until |F|∞ < 1e-9.
 
-    Pair distances / mean radius match the Thomson shapes of PAPER_NOTES A.5 within 2e-3; the
+    Pair distances / mean radius match the Thomson shapes (N = 3 triangle, 4 tetrahedron,
+    5 bipyramid, 6 octahedron) within 2e-3; the
     radius law gives R* within 1e-3 (N = 3, 4, 6); the N = 5 bipyramid has pole radius >
     equator radius. Explicit Euler, dt = 0.1 (radial time constant 0.5).
     """

@@ -6,7 +6,7 @@ Usage::
 
 Paper-scale figures integrate the law's own functions on point masses
 (:func:`tools.sim.fly_single_uav`, :func:`tools.sim.fly_point_mass_formation`) with the
-set-ups of the paper-scale tests P3–P9 (PAPER_NOTES B defaults: cylinder r = 3 m,
+set-ups of the paper-scale tests P3–P9 (their defaults: cylinder r = 3 m,
 half-height 4 m, influence 1.5 × Eq. 21, d_s = 1 m, k_w = 4, goal attraction k_t = 1,
 r_t = 5 m, |v| ≤ 10 m/s; formation gains of ``paper_scale()``). The fixed-wing pictures fly
 the emulator's dynamics in process (:func:`tools.sim.fly_scenario`). Each figure prints the
@@ -47,7 +47,7 @@ ROTATIONAL_STYLE = {"color": "tab:blue", "ls": "-", "lw": 1.6}
 
 
 def fig8_avoidance(**changes: object) -> AvoidanceParams:
-    """Fig. 8 avoidance parameters (PAPER_NOTES B defaults), with changes."""
+    """Fig. 8 avoidance parameters (the paper-scale defaults), with changes."""
     return dataclasses.replace(AvoidanceParams(eq21_scale=1.5, safety_m=1.0, k_w=4.0), **changes)
 
 

@@ -720,7 +720,7 @@ def fly_scenario(
 
 
 # ---------------------------------------------------------------------------------------------
-# Paper scale: point masses without a flight envelope, as the paper simulated (PAPER_NOTES B).
+# Paper scale: point masses without a flight envelope, as the paper simulated.
 
 
 def fly_point_mass_formation(
@@ -787,7 +787,7 @@ def fly_point_mass_formation(
 
 @dataclass(frozen=True, slots=True)
 class SingleUavSetup:
-    """The Fig. 8 single-UAV set-up (PAPER_NOTES B defaults).
+    """The Fig. 8 single-UAV set-up (the paper-scale defaults of tests/test_paper_scale.py).
 
     Attributes
     ----------

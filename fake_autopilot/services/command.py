@@ -7,7 +7,7 @@ out through the ``apply`` callable given to the constructor. The shell answers w
 after the ACK (the message a REQUEST_MESSAGE asked for) and a STATUSTEXT reason. The service
 itself owns no socket, no clock and no vehicle state, so it is tested with a fake ``apply``.
 
-Rules (PROTOCOL.md §4.1 and conformance items C7, C9–C12):
+Rules (the MAVLink command protocol as PX4 answers it):
 
 - Addressing: a command is taken when ``target_system`` is 0 or ours and ``target_component`` is
   0 or ours; anything else is ignored silently and counted (``stats().ignored_target``).

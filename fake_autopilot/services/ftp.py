@@ -2,7 +2,7 @@
 
 The emulator has no file system to offer. A client that tries MAVLink FTP first (MAVProxy
 fetches parameters through ``@PARAM/param.pck``) must learn that at once, or it waits for its
-own FTP timeouts (~3 s or more) before falling back to the parameter protocol (PROTOCOL.md §4.3).
+own FTP timeouts (~3 s or more) before falling back to the parameter protocol.
 FTP is therefore not advertised in AUTOPILOT_VERSION, and each FILE_TRANSFER_PROTOCOL request
 gets a NAK.
 

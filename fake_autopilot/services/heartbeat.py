@@ -1,6 +1,6 @@
 """HEARTBEAT and STATUSTEXT (sans-IO).
 
-HEARTBEAT carries the PX4 fixed-wing identity (PROTOCOL.md §1.5): type 1 (FIXED_WING),
+HEARTBEAT carries the PX4 fixed-wing identity: type 1 (FIXED_WING),
 autopilot 12 (PX4), ``base_mode`` = CUSTOM_MODE_ENABLED plus SAFETY_ARMED when armed plus the
 mode's own flags, ``custom_mode`` from the persona table and ``system_status`` from the vehicle.
 It is paced on **wall** time (1 Hz) so that clients' 3–5 s link timeouts hold even while

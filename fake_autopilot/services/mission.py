@@ -1,7 +1,7 @@
 """Mission (plan) microservice of the emulated PX4 autopilot (sans-IO).
 
 One :class:`MissionService` per aircraft stores its mission, geofence and rally points and speaks
-the MAVLink mission protocol for all three (PROTOCOL.md §4.2, checklist C18–C22). It never
+the MAVLink mission protocol for all three. It never
 encodes bytes, touches a socket or reads a clock: the shell passes each decoded pymavlink
 message with the sender's ``(sysid, compid)`` and the wall-clock time ``now_s`` (protocol retry
 timers count wall time), and sends what comes back.

@@ -1,6 +1,6 @@
 """Parameter microservice of the emulated PX4 autopilot (sans-IO).
 
-The service answers the MAVLink parameter protocol (PROTOCOL.md §4.3) from the aircraft's
+The service answers the MAVLink parameter protocol from the aircraft's
 :class:`ParamBank`. It never encodes bytes, touches a socket or reads a clock: the shell hands
 it decoded pymavlink messages with the sender's ``(sysid, compid)`` and the wall-clock time
 ``now_s``, and sends the messages it returns.

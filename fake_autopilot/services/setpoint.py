@@ -1,6 +1,6 @@
 """Setpoint intake: SET_ATTITUDE_TARGET in, a checked roll/pitch/thrust setpoint out (sans-IO).
 
-This is the wire side of the offboard path (PROTOCOL.md §2.4, docs/architecture.md "The
+This is the wire side of the offboard path (docs/architecture.md "The
 setpoint"). Every SET_ATTITUDE_TARGET addressed to us is decoded, checked and either
 
 - **accepted**: turned into an :class:`AttitudeSetpoint` and handed to the shell through the

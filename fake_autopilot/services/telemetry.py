@@ -1,6 +1,6 @@
 """Telemetry streams of one link, scheduled in simulated time (sans-IO).
 
-Each link owns one :class:`TelemetryService` with a profile (PROTOCOL.md §1.2): ``"normal"``
+Each link owns one :class:`TelemetryService` with a profile (PX4's stream tables): ``"normal"``
 for the GCS link and ``"onboard"`` for the API link, with PX4's default rates. Every rate can be
 changed per link with SET_MESSAGE_INTERVAL and read back with GET_MESSAGE_INTERVAL; those
 commands are decoded by the command service, which calls :meth:`TelemetryService.set_interval`,
@@ -12,7 +12,7 @@ The service never reads a clock: :meth:`poll` gets ``now_s`` (= ``t_sim``) and a
 ``t_sim`` (``time_boot_ms``/``time_usec``). Schedules run in integer microseconds of simulated
 time with absolute deadlines, so rates do not drift and two runs emit identical streams.
 
-Message contents (PROTOCOL.md §1.2, §1.3, §1.6): SYS_STATUS with every sensor of the health rule
+Message contents: SYS_STATUS with every sensor of the health rule
 present, enabled and healthy (GYRO, ACCEL, MAG, ABS_PRESSURE, DIFF_PRESSURE, GPS, AHRS, GEOFENCE,
 PREARM_CHECK); GPS_RAW_INT with a 3D fix and 12 satellites; ATTITUDE and ATTITUDE_QUATERNION of
 the same attitude; LOCAL_POSITION_NED relative to home; GLOBAL_POSITION_INT (alt mm AMSL,
@@ -47,7 +47,7 @@ CAPABILITIES = (
 )
 #: PX4 1.14.0 release: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL.
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255
-#: Sensors of MAVSDK's health rule (PROTOCOL.md §1.3), all present, enabled and healthy, plus
+#: Sensors of MAVSDK's health rule, all present, enabled and healthy, plus
 #: the geofence (a client such as MAVProxy reports a fence without its health bit as breached).
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -331,7 +331,7 @@ class TelemetryService:
     Parameters
     ----------
     profile : {"normal", "onboard"}
-        Default rate table (PROTOCOL.md §1.2).
+        Default rate table (PX4's normal/onboard stream rates).
     home : Home
         Home position (HOME_POSITION, relative altitude).
     sysid : int

@@ -1,6 +1,6 @@
 """TIMESYNC and PING responder (sans-IO).
 
-Both answer at once from the emulator's simulated clock (PROTOCOL.md §4.5): a TIMESYNC request
+Both answer at once from the emulator's simulated clock: a TIMESYNC request
 (``tc1 == 0``) gets ``tc1 = t_sim`` in nanoseconds, ``ts1`` echoed and, in the MAVLink 2
 extension fields, ``target_system/target_component`` = the requester; a PING request (target
 0/0) is returned with the same ``seq`` and ``time_usec``, addressed to the requester. Replies to
