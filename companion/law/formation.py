@@ -1,6 +1,6 @@
 """Follower formation terms: sphere attraction, like-charge repulsion, and their realisation.
 
-Paper §III.A, corrected as in PAPER_NOTES A.2/A.5/A.6:
+Paper §III.A, with the corrections listed in docs/paper_reproduction.md:
 
 * Eq. 6: F_na = −k_s Δ (d² − r_a²), Δ = p_n − p_l. It is −∇U of U = (k_s/4)(d² − r_a²)²; it
   grows like d³, so its magnitude is saturated.
@@ -323,7 +323,7 @@ def formation_force(
 def nominal_velocity(
     leader_vel_m_s: FloatArray, force: FloatArray, params: FormationParams
 ) -> FloatArray:
-    """v_d0 = v_l + sat(K_f F_n), |v_d0| clipped to [speed_min, speed_max] (PAPER_NOTES A.6).
+    """v_d0 = v_l + sat(K_f F_n), |v_d0| clipped to [speed_min, speed_max] (leader's frame).
 
     This is the Lemma's first-order flow (Eq. 16, l_r ≡ K_f k_s) written in the leader's
     translating frame, so the Lyapunov argument of Eq. 18–20 holds for the relative motion.
@@ -394,7 +394,7 @@ def nominal_components(
 def equilibrium_radius_m(params: FormationParams, n: int) -> float:
     """Radius R* of the Eq. 6 + Eq. 8 equilibrium: k_s R³ (R² − r_a²) = e_N k_r q² / N.
 
-    Exact for vertex-transitive Thomson configurations (N = 1, 2, 3, 4, 6; PAPER_NOTES A.5);
+    Exact for vertex-transitive Thomson configurations (N = 1, 2, 3, 4, 6);
     for N = 5 it is the mean radius, and above 6 it uses the asymptotic Thomson energy
     e_N ≈ N²/2 − 0.5515 N^{3/2}, so it is an estimate there (and ignores the cutoff).
 

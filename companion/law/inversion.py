@@ -1,6 +1,6 @@
 """From a virtual acceleration μ to thrust, lift and bank (paper Eq. 3), inside the envelope.
 
-The corrected point-mass model (paper Eq. 1 with the 1/V on γ̇, PAPER_NOTES A.2) reads, with
+The corrected point-mass model (paper Eq. 1 with the 1/V on γ̇) reads, with
 the orthonormal flight-path basis
 
     ê_V = (cγ cψ, cγ sψ, sγ),  ê_γ = (−sγ cψ, −sγ sψ, cγ),  ê_ψ = (−sψ, cψ, 0),
@@ -15,9 +15,9 @@ Projecting a = μ + g ẑ on the three unit vectors gives the three lines of Eq.
     φ   = atan2(num, den),   L = m·hypot(num, den)
 
 The printed ``δ = tan⁻¹(num/den)``, ``L = m·den/cos δ`` gives L < 0 whenever den < 0 and is
-singular at cos δ = 0; atan2/hypot is the same inverse with L ≥ 0 always (PAPER_NOTES A.3).
+singular at cos δ = 0; atan2/hypot is the same inverse with L ≥ 0 always.
 
-The envelope (PAPER_NOTES A.4) is enforced on the three components of a, not on T, L, φ after
+The flight envelope is enforced on the three components of a, not on T, L, φ after
 the fact, so that whatever is clipped is reported as lost acceleration (anti-windup input):
 
 * flight-path barrier: V γ̇ = den − g cγ is bounded so that |γ| returns inside γ_max;
@@ -72,7 +72,7 @@ class FlightPathBasis:
     ----------
     speed_m_s : ndarray, [N]
     gamma_rad : ndarray, [N]
-        Flight-path angle (the paper's α_n; PAPER_NOTES A.1).
+        Flight-path angle (the paper's α_n).
     frame : ndarray, [N, 3, 3]
         Rows ê_V, ê_γ, ê_ψ of each aircraft; ``frame @ a`` gives the three projections of
         Eq. 3 in one product.
@@ -285,7 +285,7 @@ def invert_within_envelope(
     env: Envelope,
     fallback_dir: FloatArray | None = None,
 ) -> EnvelopeResult:
-    """Eq. 3 with the flight-envelope limits of PAPER_NOTES A.4 (see the module docstring).
+    """Eq. 3 with the flight-envelope limits (see the module docstring).
 
     Parameters
     ----------

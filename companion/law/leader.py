@@ -1,6 +1,6 @@
 """The virtual leader: attraction to the target, damping, and how the leader moves.
 
-Paper §III.B, corrected as in PAPER_NOTES A.2:
+Paper §III.B, with the corrections listed in docs/paper_reproduction.md:
 
 * Eq. 12–13, conic-quadratic attraction: F_a = −k_t (p_l − p_t) inside the target sphere
   (d_lt ≤ r_t) and F_a = −k_t r_t (p_l − p_t)/d_lt outside (constant magnitude k_t r_t). The
@@ -10,7 +10,7 @@ Paper §III.B, corrected as in PAPER_NOTES A.2:
 * Eq. 15, resultant F_l = F_a + F_dam.
 * Sec. VI forcing of Figs. 9/12: F_a = (8, 10 cos(x_l/8), 2), x_l the leader's x.
 
-Two ways to move under F_l (PAPER_NOTES A.6): the paper-scale double integrator
+Two ways to move under F_l: the paper-scale double integrator
 m_l v̇_l = F_l, and a fixed-wing leader that flies at cruise speed along F_l with a heading rate
 of at most V_c / R_l,min and a bounded flight-path angle.
 """
@@ -49,7 +49,7 @@ class LeaderState:
     ----------
     pos_m, vel_m_s, accel_m_s2 : ndarray, [3]
         Position, velocity and the acceleration of the last step (the followers' feed-forward
-        v̇_l of PAPER_NOTES A.6).
+        v̇_l of the follower law).
     """
 
     pos_m: FloatArray
@@ -181,8 +181,8 @@ def step_fixed_wing(
 
     The course changes by at most (V_c / R_l,min)·dt and the flight-path angle moves toward the
     desired one (clipped to ±γ_max) at the same angular rate, so the leader path never needs
-    more than the turn a wingman can fly (PAPER_NOTES A.6, §0 #9). A zero desired direction
-    keeps the current one.
+    more than the turn a wingman can fly (the orientation-free formation translates without
+    rotating). A zero desired direction keeps the current one.
 
     Parameters
     ----------
