@@ -270,12 +270,6 @@ def test_fw5_loiter_capture_without_the_tower() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the slot of the follower nearest the tower runs through the tower's 122 m influence "
-    "region; the latched rotation sends it round the tower, it never rejoins, and the centroid "
-    "orbit error is ~40 m RMS",
-)
 def test_fw5_loiter_next_to_the_tower() -> None:
     """FW-5: with the tower 40 m off the orbit, orbit RMS ≤ 5 m over 2 laps and d_obs ≥ 10 m.
 

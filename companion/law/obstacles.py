@@ -40,13 +40,22 @@ Second-order aircraft track the commanded velocity with a lag, so :func:`normal_
 bounds the inward acceleration so that an inward motion stops on the safety shell (an addition
 to the paper, whose Fig. 8 UAV is first-order).
 
+Beside a tall cylinder the rim level ρ_safe lies far off the wall (for the fixed-wing tower,
+76 m from the axis at mid-height against a 40 m safety radius), so a full modulation from
+ρ_safe keeps an aircraft out of a slot that passes close to, but outside, the safety shell.
+With ``directional_safety`` the full level is instead the level of the safety cylinder on the
+ray through the aircraft (:func:`safety_level`), which is ρ_safe only towards the rim.
+
 Mode choice at entry, latched until the aircraft is outside every region by
 ``exit_hysteresis``: least steering (max v̂·t̂_k, minus a penalty on the vertical modes), ties
 within ``tie_tolerance`` broken in the order cw, ccw, up, down; or the literal paper rule
 (Eq. 33: cw if wrap(φ_n − ρ_n) ≥ 0; Eq. 36: up if γ_n ≥ ϑ_n; Eq. 37/38: the x–y field if
 |γ_n − ζ_n| < |φ_n − χ_n|, else the vertical one). As printed the plane rule picks the field
 that is *worse* aligned with the velocity (PAPER_NOTES A.2, Eq. 37–38); it is kept behind
-``ModeRule.PAPER`` for comparison.
+``ModeRule.PAPER`` for comparison. A latched mode chosen from the velocity at entry can turn
+out to lead the wrong way round once v_d0 turns (a formation slot that moves past the
+obstacle); with a finite ``mode_switch_margin`` the least-steering rule is re-applied to v̂_d0
+while latched, and the mode switches when another tangent fits v̂_d0 better by that margin.
 """
 
 from __future__ import annotations
@@ -84,6 +93,7 @@ __all__ = [
     "normal_braking",
     "reaction_distance_m",
     "rotational_tangents",
+    "safety_level",
 ]
 
 RHO_SAFE_MAX = 0.8
@@ -383,13 +393,21 @@ def choose_modes(
     codes = np.array([int(m) for m in _MODE_ORDER], dtype=np.int8)
     if params.mode_rule is ModeRule.PAPER:
         return _paper_rule(vel_dir, tangents, pos_m, nearest_center_m, params)
+    score = _steering_scores(vel_dir, tangents, params)
+    best = score.max(axis=1, keepdims=True)
+    first = np.argmax(score >= best - params.tie_tolerance, axis=1)
+    return codes[first]
+
+
+def _steering_scores(
+    vel_dir: FloatArray, tangents: FloatArray, params: AvoidanceParams
+) -> FloatArray:
+    """Least-steering scores v̂·t̂_k [N, 4], the vertical modes penalised (or excluded)."""
     score = (tangents * vel_dir[:, None, :]).sum(axis=2)
     score[:, 2:] -= params.vertical_penalty
     if params.horizontal_only:
         score[:, 2:] = -np.inf
-    best = score.max(axis=1, keepdims=True)
-    first = np.argmax(score >= best - params.tie_tolerance, axis=1)
-    return codes[first]
+    return score
 
 
 def _paper_rule(
@@ -490,6 +508,9 @@ class AvoidanceResult:
         Signed distance to each solid cylinder.
     rho_safe : ndarray, [M]
         Ellipsoid level of each safety rim (from the field).
+    safe_level : ndarray, [N, M]
+        Level at which the modulation and the braking act in full: ``rho_safe``, or with
+        ``directional_safety`` the level of the safety cylinder in the aircraft's direction.
     """
 
     vel_cmd_m_s: FloatArray
@@ -501,6 +522,38 @@ class AvoidanceResult:
     normal: FloatArray
     clearance_m: FloatArray
     rho_safe: FloatArray
+    safe_level: FloatArray
+
+
+def safety_level(
+    pos_m: FloatArray, rho: FloatArray, field: ObstacleField, safety_m: float
+) -> FloatArray:
+    """Level ρ_E of the safety cylinder (r + d_s, h + d_s) on the ray from its centre to each point.
+
+    ρ_E is homogeneous in Δ, so the shell point λΔ with λ = min((r + d_s)/|Δ_h|, (h + d_s)/|Δz|)
+    has the level λ ρ_E. It equals the rim level ``rho_safe`` only in the rim's direction and is
+    much lower beside the middle of a tall cylinder, where the rim level would hold an aircraft
+    far off the wall.
+
+    Parameters
+    ----------
+    pos_m : ndarray, [N, 3]
+    rho : ndarray, [N, M]
+        ρ_E of the points (:func:`ellipsoid_level`).
+    field : ObstacleField
+    safety_m : float
+
+    Returns
+    -------
+    ndarray, [N, M]
+        At most ``field.rho_safe``.
+    """
+    delta = pos_m[:, None, :] - field.center_m[None, :, :]
+    horiz = np.hypot(delta[..., 0], delta[..., 1])
+    vert = np.abs(delta[..., 2])
+    scale_h = (field.radius_m + safety_m)[None, :] / np.maximum(horiz, 1e-12)
+    scale_v = (field.half_height_m + safety_m)[None, :] / np.maximum(vert, 1e-12)
+    return np.minimum(np.minimum(scale_h, scale_v) * rho, field.rho_safe[None, :])
 
 
 def avoid(
@@ -543,6 +596,7 @@ def avoid(
             np.zeros((n, 0, 3)),
             np.zeros((n, 0)),
             np.zeros(0),
+            np.zeros((n, 0)),
         )
     rho, grad = ellipsoid_level(pos_m, field)
     rho_min = rho.min(axis=1)
@@ -562,10 +616,15 @@ def avoid(
             n_hat,
             np.full(rho.shape, np.inf),
             field.rho_safe,
+            np.broadcast_to(field.rho_safe[None, :], rho.shape),
         )
     clearance = cylinder_clearance_m(pos_m, field)
     inside_obstacle = (clearance < 0.0).any(axis=1)
     active = rho < 1.0
+    if params.directional_safety:
+        safe_level = safety_level(pos_m, rho, field, params.safety_m)
+    else:
+        safe_level = np.broadcast_to(field.rho_safe[None, :], rho.shape)
     rho_safe = np.maximum(rho, 1e-12)
     phi = np.where(active, 1.0 / rho_safe - 1.0, 0.0).sum(axis=1)
     outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
@@ -585,16 +644,39 @@ def avoid(
     if entering.any():
         chosen = choose_modes(vel_dir, tangents, pos_m, field.center_m[nearest], params)
         modes = np.where(entering, chosen, modes).astype(np.int8)
-    use = in_region & (modes != int(AvoidanceMode.NONE))
     idx = np.maximum(modes.astype(np.intp) - 1, 0)
+    if (
+        math.isfinite(params.mode_switch_margin)
+        and params.mode_rule is ModeRule.LEAST_STEERING
+        and params.forced_mode is AvoidanceMode.NONE
+    ):
+        latched = in_region & ~entering & (modes != int(AvoidanceMode.NONE))
+        if latched.any():
+            wish = _unit(v_nominal, lambda: vel_dir)
+            score = _steering_scores(wish, tangents, params)
+            best = np.argmax(score, axis=1)
+            rows = np.arange(n)
+            switch = latched & (score[rows, best] - score[rows, idx] > params.mode_switch_margin)
+            idx = np.where(switch, best, idx)
+            modes = np.where(switch, idx + 1, modes).astype(np.int8)
+    use = in_region & (modes != int(AvoidanceMode.NONE))
     t_hat = tangents[np.arange(n), idx]
     weight = np.where(use, params.k_w * phi, 0.0)
     vel_cmd = blend_direction(v_nominal, t_hat, weight)
-    lam = np.minimum(np.maximum((1.0 - rho) / (1.0 - field.rho_safe[None, :]), 0.0), 1.0)
+    lam = np.minimum(np.maximum((1.0 - rho) / (1.0 - safe_level), 0.0), 1.0)
     for j in range(field.count):
         vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
     return AvoidanceResult(
-        vel_cmd, modes, rho_min, in_region, inside_obstacle, rho, n_hat, clearance, field.rho_safe
+        vel_cmd,
+        modes,
+        rho_min,
+        in_region,
+        inside_obstacle,
+        rho,
+        n_hat,
+        clearance,
+        field.rho_safe,
+        safe_level,
     )
 
 
@@ -607,35 +689,37 @@ def normal_braking(
 ) -> tuple[FloatArray, BoolArray]:
     """Brake the inward velocity in time to stop at the safety distance.
 
-    The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
-    aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
-    still carries its inward speed v_n < 0 into the region. Inside a region the normal
-    acceleration is therefore kept at or above
+        The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
+        aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
+        still carries its inward speed v_n < 0 into the region. Inside a region the normal
+        acceleration is therefore kept at or above
 
-        a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ),   s = clearance − d_s,
+            a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ),   s = clearance − d_s,
 
-    i.e. (inside the safety level) the constant deceleration v_n²/(2 s) that stops an inward
-    motion on the safety shell, and the inward acceleration an outward motion may still take.
-    The bound is continuous in the state: it tends to −∞ at the region's boundary and at
-    v_n = 0 it only forbids accelerating inward. This is an addition to the paper, which
-    models first-order kinematics. |μ| stays within ``accel_max_m_s2``; the normal component
-    of the closest obstacle keeps priority over the rest of μ.
+    (ρ_safe being ``avoidance.safe_level``, the rim level unless ``directional_safety``)
 
-    Parameters
-    ----------
-    accel_m_s2 : ndarray, [N, 3]
-        μ after the velocity-tracking law.
-    vel_m_s : ndarray, [N, 3]
-    avoidance : AvoidanceResult
-        Normals and clearances of this cycle.
-    params : AvoidanceParams
-    accel_max_m_s2 : float
+        i.e. (inside the safety level) the constant deceleration v_n²/(2 s) that stops an inward
+        motion on the safety shell, and the inward acceleration an outward motion may still take.
+        The bound is continuous in the state: it tends to −∞ at the region's boundary and at
+        v_n = 0 it only forbids accelerating inward. This is an addition to the paper, which
+        models first-order kinematics. |μ| stays within ``accel_max_m_s2``; the normal component
+        of the closest obstacle keeps priority over the rest of μ.
 
-    Returns
-    -------
-    accel : ndarray, [N, 3]
-    braked : ndarray of bool, [N]
-        Where the braking raised the normal acceleration.
+        Parameters
+        ----------
+        accel_m_s2 : ndarray, [N, 3]
+            μ after the velocity-tracking law.
+        vel_m_s : ndarray, [N, 3]
+        avoidance : AvoidanceResult
+            Normals and clearances of this cycle.
+        params : AvoidanceParams
+        accel_max_m_s2 : float
+
+        Returns
+        -------
+        accel : ndarray, [N, 3]
+        braked : ndarray of bool, [N]
+            Where the braking raised the normal acceleration.
     """
     mu = accel_m_s2.copy()
     n = mu.shape[0]
@@ -651,7 +735,7 @@ def normal_braking(
         inside = rho < 1.0
         relax = (
             accel_max_m_s2
-            * np.maximum(rho - avoidance.rho_safe[j], 0.0)
+            * np.maximum(rho - avoidance.safe_level[:, j], 0.0)
             / np.where(inside, 1.0 - rho, 1.0)
         )
         need = np.where(inside, -v_n * np.abs(v_n) / (2.0 * room) - relax, -np.inf)

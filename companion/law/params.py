@@ -299,6 +299,11 @@ class AvoidanceParams:
     """Anything but NONE forces that mode in every region (used to reproduce Fig. 8)."""
     exit_hysteresis: float = 0.05
     """The latched mode is released once ρ_E > 1 + exit_hysteresis for every obstacle."""
+    directional_safety: bool = False
+    """Modulate and brake in full from the level of the safety cylinder in the aircraft's own
+    direction instead of the level of its rim (see ``obstacles.safety_level``)."""
+    mode_switch_margin: float = math.inf
+    """A latched mode switches to the one v̂_d0 fits best once that one scores this much more."""
     khatib_eta: float = 4000.0
     """η of the general APF repulsion η (1/d − 1/ρ0)/d² (baseline)."""
 
@@ -336,7 +341,11 @@ def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
     r_a = 22 m with k_r q² = 3 k_s r_a⁵ (R* ≈ 29 m, side ≈ 50 m), K_f · 2 k_s r_a² = 0.15 1/s,
     K_v = 0.6 1/s, |u| ≤ 6 m/s, k_w = 4; leader at cruise speed with R_l ≥ 1.5 R_min; the
     influence semi-axis is at least the reaction distance plus 30 m; no leader damping (at a
-    constant speed, damping on the absolute velocity would only turn the leader round).
+    constant speed, damping on the absolute velocity would only turn the leader round). The
+    modulation acts in full from the safety cylinder's level in each aircraft's direction, and
+    a latched rotation switches side when v̂_d0 fits the other tangent better by 0.35 (FW-5:
+    the slot next to the tower comes within about 1 m of the safety shell; 0.25–0.4 all pass FW-5, a
+    lower margin costs orbit accuracy and a higher one clearance during the capture).
     """
     env = Envelope() if envelope is None else envelope
     r_a = 22.0
@@ -372,6 +381,8 @@ def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
             reaction_speed_m_s=env.airspeed_cruise_m_s,
             reaction_turn_radius_m=r_min,
             safety_m=10.0,
+            directional_safety=True,
+            mode_switch_margin=0.35,
         ),
         envelope=env,
     )
