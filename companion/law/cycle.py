@@ -1,6 +1,6 @@
 """One control cycle of the formation law: the single entry point of the companion.
 
-Per cycle (PAPER_NOTES A.6), all in ENU:
+Per cycle, all in ENU:
 
 1. Sanitise the inputs: a follower whose state is NaN/inf or implausible is flown wings-level
    at the leader's velocity and left out of the repulsion; a bad target keeps the last one; a

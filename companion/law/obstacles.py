@@ -1,14 +1,14 @@
 """Obstacle avoidance with rotational fields around vertical cylinders (paper §V, corrected).
 
 Geometry. An obstacle is a vertical cylinder (centre c, radius r, half-height h). Its influence
-region is an ellipsoid of revolution with the axis **up** (Eq. 21 puts it on y; PAPER_NOTES
-A.2 #3), semi-axes A (horizontal) and B (vertical):
+region is an ellipsoid of revolution with the axis **up** (Eq. 21 puts it on y, a
+typo), semi-axes A (horizontal) and B (vertical):
 
     ρ_E(p) = √(Δx²/A² + Δy²/A² + Δz²/B²),  Δ = p − c,    ρ_E = 1 on the boundary (Eq. 27).
 
 Eq. 21 gives A = √3 r, B = √3 h (the Löwner ellipsoid of the bounding box). The law scales it
 by ``eq21_scale``, optionally enlarges A to the reaction distance a fixed wing needs,
-D = √(r_s (r_s + 2R)) + V τ with r_s = r + d_s (PAPER_NOTES A.6), and always enlarges both so
+D = √(r_s (r_s + 2R)) + V τ with r_s = r + d_s, and always enlarges both so
 that the rim of the safety cylinder (r + d_s, h + d_s) lies at ρ_E ≤ 0.8, leaving room for the
 normal modulation to act.
 
@@ -22,7 +22,7 @@ sets of ρ_E (so they cannot lead inward in the kinematic limit):
     t_down = −t_up                                        Eq. 35 / 26
 
 (the printed Eq. 23/24 are saddles and the printed Eq. 25/34 have a sign error on the
-(y − y0) sin φ term; PAPER_NOTES A.2 #2). Eq. 39 is a vector normalisation t̂ = F/‖F‖; the
+(y − y0) sin φ term). Eq. 39 is a vector normalisation t̂ = F/‖F‖; the
 printed per-component form is sign(F).
 
 Several regions. Where influence regions overlap, the law uses the combined weight
@@ -31,7 +31,7 @@ in), so a close pair behaves as one obstacle: the rotation does not cancel in th
 two cylinders, which is what lets P3b escape the baseline's trap. For one obstacle this is
 exactly w = k_w (1/ρ_E − 1) and g ∥ ∇ρ_E.
 
-Blend (direction form of Eq. 29/30, PAPER_NOTES A.2 #7): v = |v_d0|·unit(v̂_d0 + k_w Φ t̂).
+Blend (direction form of Eq. 29/30, whose printed units do not close): v = |v_d0|·unit(v̂_d0 + k_w Φ t̂).
 Then, per obstacle, the normal modulation removes the inward component, in full once the
 aircraft is inside the level of the safety rim: λ = clip((1 − ρ)/(1 − ρ_safe), 0, 1),
 v ← v − λ min(v·n̂, 0) n̂.
@@ -51,7 +51,7 @@ Mode choice at entry, latched until the aircraft is outside every region by
 within ``tie_tolerance`` broken in the order cw, ccw, up, down; or the literal paper rule
 (Eq. 33: cw if wrap(φ_n − ρ_n) ≥ 0; Eq. 36: up if γ_n ≥ ϑ_n; Eq. 37/38: the x–y field if
 |γ_n − ζ_n| < |φ_n − χ_n|, else the vertical one). As printed the plane rule picks the field
-that is *worse* aligned with the velocity (PAPER_NOTES A.2, Eq. 37–38); it is kept behind
+that is *worse* aligned with the velocity (Eq. 37–38); it is kept behind
 ``ModeRule.PAPER`` for comparison. A latched mode chosen from the velocity at entry can turn
 out to lead the wrong way round once v_d0 turns (a formation slot that moves past the
 obstacle); with a finite ``mode_switch_margin`` the least-steering rule is re-applied to v̂_d0
@@ -164,7 +164,7 @@ class ObstacleField:
 def reaction_distance_m(
     clear_radius_m: float, turn_radius_m: float, speed_m_s: float, lag_s: float
 ) -> float:
-    """Head-on reaction distance D = √(r_s (r_s + 2R)) + V τ (PAPER_NOTES A.6 sizing table).
+    """Head-on reaction distance D = √(r_s (r_s + 2R)) + V τ (fixed-wing sizing rule).
 
     Parameters
     ----------

@@ -47,7 +47,7 @@ class AvoidanceMode(IntEnum):
 class ModeRule(Enum):
     """How a mode is chosen when an aircraft enters an influence region."""
 
-    LEAST_STEERING = "least_steering"  # max v̂·t̂ minus a vertical penalty (PAPER_NOTES A.6)
+    LEAST_STEERING = "least_steering"  # max v̂·t̂ minus a vertical penalty
     PAPER = "paper"  # the literal Eq. 33/36 sides and the Eq. 37/38 plane choice
 
 
@@ -60,7 +60,7 @@ class AvoidanceMethod(Enum):
 
 
 class LeaderModel(Enum):
-    """How the virtual leader moves under its force (PAPER_NOTES A.6)."""
+    """How the virtual leader moves under its force."""
 
     DOUBLE_INTEGRATOR = "double_integrator"  # m v̇ = F_l (paper scale)
     FIXED_WING = "fixed_wing"  # constant cruise speed along F_l, bounded turn rate
@@ -97,7 +97,7 @@ class Envelope:
     gamma_max_rad: float = math.radians(25.0)
     g_m_s2: float = 9.80665
     load_factor_min: float = 0.2
-    """Smallest lift the law asks for, in g (den ≥ n_min g of PAPER_NOTES A.4)."""
+    """Smallest lift the law asks for, in g (den ≥ n_min g: no negative lift)."""
     stall_margin: float = 1.1
     """Factor on the banked stall speed below which the speed floor never goes."""
     speed_gain_per_s: float = 1.0
@@ -119,7 +119,7 @@ class Envelope:
     def speed_floor_m_s(self) -> float:
         """Effective lower speed bound: the band's minimum, never below the banked stall.
 
-        V_min = max(airspeed_min, margin · V_stall / √cos φ_max) (PAPER_NOTES A.4).
+        V_min = max(airspeed_min, margin · V_stall / √cos φ_max) (banked stall with a margin).
         """
         banked = (
             self.stall_margin * self.stall_speed_level_m_s / math.sqrt(math.cos(self.bank_max_rad))
@@ -128,7 +128,7 @@ class Envelope:
 
     @property
     def min_turn_radius_m(self) -> float:
-        """R_min = V_c² / (g tan φ_max) at cruise speed (PAPER_NOTES A.6 sizing table)."""
+        """R_min = V_c² / (g tan φ_max) at cruise speed."""
         return self.airspeed_cruise_m_s**2 / (self.g_m_s2 * math.tan(self.bank_max_rad))
 
     @classmethod
@@ -243,7 +243,7 @@ class FormationParams:
     """Followers: sphere attraction (Eq. 6), Coulomb repulsion (Eq. 7–10) and their realisation."""
 
     r_a_m: float = 4.0
-    """Radius parameter of Eq. 6 (the equilibrium radius R* is larger, PAPER_NOTES A.5)."""
+    """Radius parameter of Eq. 6 (the equilibrium radius R* is larger)."""
     k_s: float = 0.5 / (2.0 * 16.0)
     """Sphere gain of Eq. 6; the linearised radial stiffness is 2 k_s r_a²."""
     k_r_q2: float = 3.0 * (0.5 / 32.0) * 4.0**5
@@ -280,7 +280,7 @@ class AvoidanceParams:
     eq21_scale: float = 1.5
     """Multiplier on the Eq. 21 semi-axes √3 r and √3 h (h = half-height)."""
     size_by_reaction: bool = False
-    """Also enforce A ≥ D_react + reaction_margin_m (fixed-wing sizing, PAPER_NOTES A.6)."""
+    """Also enforce A ≥ D_react + reaction_margin_m (fixed-wing sizing)."""
     reaction_speed_m_s: float = 18.0
     reaction_turn_radius_m: float = 33.0
     reaction_lag_s: float = 1.5
@@ -321,7 +321,7 @@ class LawParams:
 
 
 def paper_scale() -> LawParams:
-    """Gains of the paper-scale reproduction (PAPER_NOTES B, P8/P9 column).
+    """Gains of the paper-scale reproduction (tests P8/P9).
 
     r_a = 4 m, 2 k_s r_a² = 0.5, k_r q² = 3 k_s r_a⁵ (R* = 5.29 m), K_f = 0.5 and K_v = 2 (so
     μ = F_n + 2 (v_l − v_n) + v̇_l, exactly P8's law), |μ| ≤ 30; leader driven by the Sec. VI
@@ -336,7 +336,7 @@ def paper_scale() -> LawParams:
 
 
 def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
-    """Gains for the default airframe (PAPER_NOTES A.6 "Gains used" and C.5).
+    """Gains for the default airframe (the fixed-wing benchmark suite's gains).
 
     r_a = 22 m with k_r q² = 3 k_s r_a⁵ (R* ≈ 29 m, side ≈ 50 m), K_f · 2 k_s r_a² = 0.15 1/s,
     K_v = 0.6 1/s, |u| ≤ 6 m/s, k_w = 4; leader at cruise speed with R_l ≥ 1.5 R_min; the
