@@ -31,7 +31,8 @@ in), so a close pair behaves as one obstacle: the rotation does not cancel in th
 two cylinders, which is what lets P3b escape the baseline's trap. For one obstacle this is
 exactly w = k_w (1/ρ_E − 1) and g ∥ ∇ρ_E.
 
-Blend (direction form of Eq. 29/30, whose printed units do not close): v = |v_d0|·unit(v̂_d0 + k_w Φ t̂).
+Blend (direction form of Eq. 29/30, whose printed units do not close):
+v = |v_d0|·unit(v̂_d0 + k_w Φ t̂).
 Then, per obstacle, the normal modulation removes the inward component, in full once the
 aircraft is inside the level of the safety rim: λ = clip((1 − ρ)/(1 − ρ_safe), 0, 1),
 v ← v − λ min(v·n̂, 0) n̂.
