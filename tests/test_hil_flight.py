@@ -87,7 +87,7 @@ def test_readme_first_command_flies_fw3_tower(readme_flight):
 
 
 # Largest position difference between the flight over UDP and its in-process replay: measured
-# 3.6 mm over the 86 s FW-3 flight (docs/benchmarks.md, "Hardware-in-the-loop flight"). The
+# 3.2 mm over the 86 s FW-3 flight (docs/benchmarks.md, "Hardware-in-the-loop flight"). The
 # bound leaves room for float32 round-off to grow differently through the avoidance manoeuvre
 # on another machine, and is still three orders of magnitude below the formation's scale
 # (R* = 29 m): anything but round-off (a lost or late setpoint, a frame answered twice, a
