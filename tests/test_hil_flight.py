@@ -236,3 +236,27 @@ def test_flight_ended_before_the_goal_exits_3(tmp_path):
     assert summary["verdict"] == "goal not reached" and not summary["success"]
     assert summary["leader_goal_distance_m"] > 1000.0
     assert "FAILED (goal not reached)" in proc.stdout
+
+
+def test_collision_judged_by_the_world_exits_1(tmp_path):
+    """The emulator, not the companion, is the referee: a tower that the ground station never
+    uploaded as a fence is invisible to the companion, the formation flies into it, the world
+    reports the collisions and the launcher exits 1."""
+    plan = json.loads((MISSIONS / "fw3_tower.plan").read_text())
+    plan["geoFence"]["circles"] = []
+    (tmp_path / "no_fence.plan").write_text(json.dumps(plan))
+    scenario = (MISSIONS / "fw3_tower.toml").read_text()
+    scenario = scenario.replace('plan = "fw3_tower.plan"', 'plan = "no_fence.plan"')
+    (tmp_path / "hidden_tower.toml").write_text(scenario)
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.fly", str(tmp_path / "hidden_tower.toml"), "--out",
+         str(out), "--quiet", "--no-plots", "--max-sim-time", "45"],
+        cwd=REPO, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["verdict"] == "collision" and summary["collisions"] >= 1
+    assert summary["min_clearance_m"] < 0.0  # inside the solid tower, by the truth record
+    kinds = {e["kind"] for e in _events(out) if e["event"] == "collision"}
+    assert "obstacle" in kinds
