@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +29,7 @@ from companion.law.obstacles import (
     rotational_tangents,
     safety_level,
 )
-from companion.law.params import ModeRule
+from companion.law.params import AvoidanceParams, ModeRule
 from tests.law_strategies import accelerations, flight_velocity, obstacle
 
 FW_AVOID = fixed_wing_scale().avoidance
@@ -341,3 +342,9 @@ def test_paper_preset_has_both_options_off(data, obs, n: int, latched) -> None:
     field = influence_field(obs, ap)
     res = avoid(vel, pos, vel, np.array(latched[:n], np.int8), field, ap)
     np.testing.assert_array_equal(res.safe_level, np.broadcast_to(field.rho_safe, res.rho.shape))
+
+
+@pytest.mark.parametrize("margin", [math.nan, -0.1])
+def test_a_nan_or_negative_switch_margin_is_refused(margin: float) -> None:
+    with pytest.raises(ValueError, match="mode_switch_margin"):
+        AvoidanceParams(mode_switch_margin=margin)

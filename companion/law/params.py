@@ -307,6 +307,14 @@ class AvoidanceParams:
     khatib_eta: float = 4000.0
     """η of the general APF repulsion η (1/d − 1/ρ0)/d² (baseline)."""
 
+    def __post_init__(self) -> None:
+        # NaN would silently disable switching and a negative margin would switch every cycle.
+        if not self.mode_switch_margin >= 0.0:
+            raise ValueError(
+                "mode_switch_margin must be >= 0 (inf: never switch), "
+                f"got {self.mode_switch_margin!r}"
+            )
+
 
 @dataclass(frozen=True, slots=True)
 class LawParams:
