@@ -137,6 +137,27 @@ def _check_lat_lon(path: Path, where: str, lat: float, lon: float) -> None:
         raise MissionFileError(f"{path}: {where}: latitude/longitude out of range ({lat}, {lon})")
 
 
+def _mission_item(
+    path: Path,
+    where: str,
+    seq: int,
+    frame: int,
+    command: int,
+    current: int,
+    autocontinue: int,
+    p: list[float],
+) -> PlanItem:
+    """A mission item from the seven QGC parameters (p1..p4, lat/x, lon/y, alt/z), checked."""
+    item = PlanItem(
+        seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
+        param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
+        mission_type=MISSION_TYPE_MISSION,
+    )  # fmt: skip
+    if item.is_positional:
+        _check_lat_lon(path, where, item.x, item.y)
+    return item
+
+
 def _parse_plan(path: Path, text: str) -> MissionPlan:
     try:
         doc = json.loads(text)
@@ -174,23 +195,10 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
         frame = raw.get("frame", MAV_FRAME_GLOBAL_RELATIVE_ALT)
         if not isinstance(command, int) or not isinstance(frame, int):
             raise MissionFileError(f"{path}: {where}: command and frame must be integers")
-        item = PlanItem(
-            seq=len(items),
-            frame=frame,
-            command=command,
-            current=int(len(items) == 0),
-            autocontinue=int(bool(raw.get("autoContinue", True))),
-            param1=p[0],
-            param2=p[1],
-            param3=p[2],
-            param4=p[3],
-            x=p[4],
-            y=p[5],
-            z=p[6],
-            mission_type=MISSION_TYPE_MISSION,
-        )
-        if item.is_positional:
-            _check_lat_lon(path, f"{where}.params[4:6]", item.x, item.y)
+        item = _mission_item(
+            path, f"{where}.params[4:6]", len(items), frame, command, int(not items),
+            int(bool(raw.get("autoContinue", True))), p,
+        )  # fmt: skip
         items.append(item)
 
     fence = _plan_fence(path, doc.get("geoFence", {}))
@@ -297,22 +305,6 @@ def _parse_wpl(path: Path, text: str) -> MissionPlan:
             raise MissionFileError(
                 f"{path}: line {lineno}: sequence number {seq}, expected {len(items)}"
             )
-        item = PlanItem(
-            seq=seq,
-            frame=frame,
-            command=command,
-            current=current,
-            autocontinue=autocontinue,
-            param1=p[0],
-            param2=p[1],
-            param3=p[2],
-            param4=p[3],
-            x=p[4],
-            y=p[5],
-            z=p[6],
-            mission_type=MISSION_TYPE_MISSION,
-        )
-        if item.is_positional:
-            _check_lat_lon(path, f"line {lineno}", item.x, item.y)
+        item = _mission_item(path, f"line {lineno}", seq, frame, command, current, autocontinue, p)
         items.append(item)
     return MissionPlan(tuple(items), (), ())
