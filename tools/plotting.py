@@ -12,6 +12,7 @@ Everything is in the law's ENU frame (x east, y north, z up), metres, seconds an
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -274,14 +275,31 @@ def plot_formation_error(record: TrajectoryRecord, path: str | Path, title: str 
     return save(fig, path)
 
 
-def plot_distances(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
-    """Pairwise distances and obstacle clearances against time."""
-    fig, ax = plt.subplots(figsize=(8, 4))
-    draw_distances(ax, record)
-    ax.set_title(title or "Distances between UAVs and to the obstacle surface")
+def _time_plot(
+    draw: Callable[[Axes, TrajectoryRecord], None],
+    record: TrajectoryRecord,
+    path: str | Path,
+    title: str,
+    height_in: float,
+) -> Path:
+    """One time-series axes drawn by ``draw``, titled and saved."""
+    fig, ax = plt.subplots(figsize=(8, height_in))
+    draw(ax, record)
+    ax.set_title(title)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return save(fig, path)
+
+
+def plot_distances(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
+    """Pairwise distances and obstacle clearances against time."""
+    return _time_plot(
+        draw_distances,
+        record,
+        path,
+        title or "Distances between UAVs and to the obstacle surface",
+        4,
+    )
 
 
 def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
@@ -299,12 +317,7 @@ def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "
 
 def plot_airspeed(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
     """Airspeed against time."""
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    draw_airspeed(ax, record)
-    ax.set_title(title or "Airspeed")
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    return save(fig, path)
+    return _time_plot(draw_airspeed, record, path, title or "Airspeed", 3.5)
 
 
 def plot_all(record: TrajectoryRecord, directory: str | Path, stem: str) -> list[Path]:
