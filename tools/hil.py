@@ -98,11 +98,24 @@ class FlightResult:
     ready: dict[str, Any] = field(default_factory=dict)
 
 
+def _ephemeral_port_low() -> int:
+    """Lowest port the kernel hands out for port-0 binds (Linux's default when unknown)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
 def free_port_block(n: int, attempts: int = 200) -> int:
-    """First of ``n`` consecutive UDP ports on 127.0.0.1 that are free right now."""
+    """First of ``n`` consecutive UDP ports on 127.0.0.1 that are free right now.
+
+    The block is taken below the kernel's ephemeral range, so the port-0 sockets that the
+    emulator and the ground station bind meanwhile can never land in it before its owner binds.
+    """
     rng = random.Random()
+    high = max(10000 + n + 1, _ephemeral_port_low())
     for _ in range(attempts):
-        base = rng.randrange(20000, 60000 - n)
+        base = rng.randrange(10000, high - n)
         socks: list[socket.socket] = []
         try:
             for port in range(base, base + n):
