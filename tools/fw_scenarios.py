@@ -343,7 +343,7 @@ class LoiterScenario:
     center_m : (x, y, z)
         Loiter centre; ``radius_m`` its radius.
     tower : Tower
-        The tower whose surface passes 40 m from the orbit.
+        The tower next to the orbit (its surface 40 m outside it in the suite's FW-5).
     start_m, start_vel_m_s : (x, y, z)
         Initial leader state (400 m short of the circle, heading +x); followers around it.
     laps : int
@@ -352,6 +352,8 @@ class LoiterScenario:
         Pass thresholds.
     capture_s : float
         Time allowed to capture the circle before the laps are judged.
+    min_pairwise_m : float
+        Lower bound on the follower pair distance (the FW-1/FW-3 bound of the suite).
     """
 
     center_m: Vec3
@@ -363,6 +365,7 @@ class LoiterScenario:
     orbit_rms_max_m: float = 5.0
     min_clearance_m: float = SAFETY_MARGIN_M
     capture_s: float = 40.0
+    min_pairwise_m: float = 15.0
 
     @property
     def lap_s(self) -> float:
@@ -375,21 +378,119 @@ class LoiterScenario:
         return self.capture_s + self.laps * self.lap_s
 
 
-def fw5() -> LoiterScenario:
-    """FW-5 (goal non-reachable with obstacle nearby): loiter r = 80 m, tower 40 m off the orbit."""
+FW5_CENTER_M: Vec3 = (1200.0, 0.0, ALTITUDE_M)
+FW5_ORBIT_RADIUS_M = 80.0
+FW5_TOWER_HALF_HEIGHT_M = 100.0
+FW5_TOWER_SEMI_AXIS_H_M = 110.0
+"""Nominal horizontal influence semi-axis of the 30 m FW-5 tower (the law sizes its own)."""
+FW5_TOWER_SEMI_AXIS_V_M = 208.0
+
+
+def fw5(
+    tower_bearing_deg: float = 0.0,
+    tower_offset_m: float = 40.0,
+    tower_radius_m: float = 30.0,
+) -> LoiterScenario:
+    """FW-5 (goal non-reachable with obstacle nearby): loiter r = 80 m next to a tower.
+
+    The defaults are the suite's FW-5: tower of radius 30 m due east of the loiter centre,
+    its surface 40 m outside the orbit. The other values make a family of the same scenario
+    for robustness sweeps; the start (400 m west of the centre, heading +x) never moves, so
+    the bearing also changes where the tower lies relative to the approach (at 180° it
+    stands between the start and the circle).
+
+    Parameters
+    ----------
+    tower_bearing_deg : float
+        Direction of the tower's axis seen from the loiter centre, ENU (from +x, east,
+        counter-clockwise).
+    tower_offset_m : float
+        Gap between the orbit and the nearest point of the tower's surface, measured outward:
+        positive puts the tower outside the circle, negative inside it.
+    tower_radius_m : float
+        Radius of the solid cylinder (its height stays 200 m: no overflight).
+
+    Returns
+    -------
+    LoiterScenario
+
+    Raises
+    ------
+    ValueError
+        A non-finite value, a radius ≤ 0, a tower that would cut the orbit (offset 0) or an
+        inside offset too large for the tower to fit within the circle.
+    """
+    values = (tower_bearing_deg, tower_offset_m, tower_radius_m)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"FW-5 tower parameters must be finite, got {values!r}")
+    if tower_radius_m <= 0.0:
+        raise ValueError(f"tower radius must be > 0, got {tower_radius_m!r}")
+    if tower_offset_m == 0.0:
+        raise ValueError("a tower offset of 0 puts the tower on the orbit")
+    # Distance from the loiter centre to the tower's axis.
+    if tower_offset_m > 0.0:
+        axis_m = FW5_ORBIT_RADIUS_M + tower_offset_m + tower_radius_m
+    else:
+        axis_m = FW5_ORBIT_RADIUS_M + tower_offset_m - tower_radius_m
+        if axis_m < 0.0:
+            raise ValueError(
+                f"a tower of radius {tower_radius_m} m cannot stand {-tower_offset_m} m "
+                f"inside an orbit of radius {FW5_ORBIT_RADIUS_M} m"
+            )
+    bearing = math.radians(tower_bearing_deg)
+    cx, cy, cz = FW5_CENTER_M
     return LoiterScenario(
-        center_m=(1200.0, 0.0, ALTITUDE_M),
-        radius_m=80.0,
+        center_m=FW5_CENTER_M,
+        radius_m=FW5_ORBIT_RADIUS_M,
         tower=Tower(
-            center_m=(1350.0, 0.0, ALTITUDE_M),
-            radius_m=30.0,
-            half_height_m=100.0,
-            semi_axis_h_m=110.0,
-            semi_axis_v_m=208.0,
+            center_m=(cx + axis_m * math.cos(bearing), cy + axis_m * math.sin(bearing), cz),
+            radius_m=tower_radius_m,
+            half_height_m=FW5_TOWER_HALF_HEIGHT_M,
+            # The reaction distance grows about one for one with the radius.
+            semi_axis_h_m=FW5_TOWER_SEMI_AXIS_H_M + (tower_radius_m - 30.0),
+            semi_axis_v_m=FW5_TOWER_SEMI_AXIS_V_M,
         ),
-        start_m=(800.0, 0.0, ALTITUDE_M),
+        start_m=(cx - 400.0, cy, cz),
         start_vel_m_s=(CRUISE_M_S, 0.0, 0.0),
     )
+
+
+def loiter_failed_criteria(
+    summary: dict[str, Any], orbit_rms_m: float, scenario: LoiterScenario
+) -> list[str]:
+    """The FW-5 criteria a run misses (empty = pass), each with its measured value.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`tools.metrics.summarize` of the run.
+    orbit_rms_m : float
+        RMS of the centroid's orbit-radius error over the judged laps (after the capture).
+    scenario : LoiterScenario
+
+    Returns
+    -------
+    list of str
+        Orbit accuracy, clearance to the solid tower, follower pair distance, envelope and
+        collision events, in that order.
+    """
+    failures: list[str] = []
+    if not orbit_rms_m <= scenario.orbit_rms_max_m:
+        failures.append(f"orbit RMS {orbit_rms_m:.2f} m > {scenario.orbit_rms_max_m} m")
+    if not summary["min_clearance_m"] >= scenario.min_clearance_m:
+        failures.append(
+            f"min clearance {summary['min_clearance_m']:.2f} m < {scenario.min_clearance_m} m"
+        )
+    if not summary["min_pairwise_m"] >= scenario.min_pairwise_m:
+        failures.append(
+            f"min pairwise {summary['min_pairwise_m']:.2f} m < {scenario.min_pairwise_m} m"
+        )
+    for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
+        if summary[key] != 0.0:
+            failures.append(f"{key} = {summary[key]:.2f}")
+    if summary["collisions"] != 0:
+        failures.append(f"{summary['collisions']} collision events")
+    return failures
 
 
 def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str]:
