@@ -16,7 +16,10 @@ the flight itself:
    1.2 s of autopilot time;
 5. the virtual leader's target walks the mission's waypoints; at the goal (or the time limit, or
    a signal) every aircraft is put in AUTO.LOITER (hold) and the program ends with an
-   :class:`ExitCode`.
+   :class:`ExitCode`. A plan that ends in a loiter item is flown as a formation loiter
+   (:mod:`companion.loiter`): the leader's target runs round the item's circle, and the goal is
+   reached when a LOITER_TIME/LOITER_TURNS item has lasted its time or turns (an unlimited loiter
+   goes on until the time limit or a signal).
 
 Every failure of the start-up raises :class:`StartupError` with a message that names the
 aircraft and what was missing; losing an autopilot's HEARTBEAT in flight, like a signal, cancels
@@ -49,9 +52,11 @@ from companion.law.cycle import (
     control_cycle,
     initial_memory,
 )
+from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import Obstacle
 from companion.law.params import Envelope, LawParams, LeaderModel
 from companion.link import Link, open_link
+from companion.loiter import LoiterEnd, LoiterOrbit, LoiterProgress
 from companion.services import Exchange
 from companion.services.command import CommandRetry, CommandSender, result_name
 from companion.services.heartbeat import (
@@ -312,7 +317,7 @@ class Companion:
         mission = await self._download(lead, mavlink.MAV_MISSION_TYPE_MISSION)
         fence = await self._download(lead, mavlink.MAV_MISSION_TYPE_FENCE)
         try:
-            path = mission_path(mission, home)
+            path = mission_path(mission, home, float(values[0].get("NAV_LOITER_RAD", math.nan)))
         except ValueError as exc:
             raise StartupError(f"{lead.name}: bad mission: {exc}") from exc
         if len(path) == 0:
@@ -331,6 +336,8 @@ class Companion:
             len(obstacles),
             np.round(path.points_m[-1], 1).tolist(),
         )
+        if path.loiter is not None:
+            self._check_loiter(path.loiter, params, lead.name)
         await self._wait_all(
             lambda ac: ac.telemetry is not None,
             cfg.connect_timeout_s,
@@ -461,6 +468,29 @@ class Companion:
         radii[-1] = self.config.goal_radius_m
         return radii
 
+    def _check_loiter(self, orbit: LoiterOrbit, params: LawParams, name: str) -> None:
+        """Refuse a loiter circle the formation cannot fly; say how it will end."""
+        if params.leader.model is LeaderModel.FIXED_WING:
+            turn_min = params.leader.turn_radius_min_m
+            inner = orbit.radius_m - equilibrium_radius_m(params.formation, len(self._aircraft))
+            if inner < turn_min:
+                raise StartupError(
+                    f"{name}: loiter radius {orbit.radius_m:.0f} m leaves the inner aircraft "
+                    f"a {inner:.0f} m circle, below the {turn_min:.0f} m minimum turn radius; "
+                    "plan a larger loiter radius"
+                )
+        until = {
+            LoiterEnd.UNLIMITED: "until the time limit or a signal",
+            LoiterEnd.TIME: f"for {orbit.amount:g} s",
+            LoiterEnd.TURNS: f"for {orbit.amount:g} turn(s)",
+        }[orbit.end]
+        log.info(
+            "plan ends in a %s formation loiter, radius %.0f m, %s",
+            "clockwise" if orbit.clockwise else "counter-clockwise",
+            orbit.radius_m,
+            until,
+        )
+
     # ------------------------------------------------------------------ flight
 
     async def _fly(self, plan: _Plan) -> ExitCode:
@@ -483,18 +513,32 @@ class Companion:
         )
         start_ms = last_ms = tele[0].time_boot_ms
         waypoint = 0
+        last = len(plan.path) - 1
+        orbit = plan.path.loiter
+        progress = LoiterProgress()
         while True:
             now_ms = tele[0].time_boot_ms  # dt from aircraft 0's clock, never from ours
             dt_s = max(0, now_ms - last_ms) / 1e3
             last_ms = now_ms
-            target = plan.path.points_m[waypoint]
+            loiter = orbit if waypoint == last else None
+            target = (
+                plan.path.points_m[waypoint]
+                if loiter is None
+                else loiter.carrot_m(memory.leader.pos_m)
+            )
             out = control_cycle(memory, followers, target, plan.obstacles, plan.params, dt_s)
             memory = out.memory
-            self._write_log(now_ms, start_ms, out, waypoint, target)
-            distance = float(np.linalg.norm(out.leader_pos_m - target))
             ending = None
-            if distance <= plan.accept_radius_m[waypoint]:
-                if waypoint == len(plan.path) - 1:
+            loiter_log = None
+            if loiter is not None:
+                progress, done, loiter_log = self._loiter_step(
+                    loiter, progress, out.leader_pos_m, (now_ms - start_ms) / 1e3
+                )
+                ending = ExitCode.MISSION_COMPLETE if done else None
+            self._write_log(now_ms, start_ms, out, waypoint, target, loiter_log)
+            distance = float(np.linalg.norm(out.leader_pos_m - target))
+            if loiter is None and distance <= plan.accept_radius_m[waypoint]:
+                if waypoint == last and orbit is None:
                     log.info("goal reached (leader %.1f m from it): mission complete", distance)
                     ending = ExitCode.MISSION_COMPLETE
                 else:
@@ -512,6 +556,37 @@ class Companion:
             if ending is not None:
                 return ending
             tele, followers = await self._next_frame()
+
+    def _loiter_step(
+        self,
+        orbit: LoiterOrbit,
+        progress: LoiterProgress,
+        leader_pos_m: np.ndarray,
+        flight_s: float,
+    ) -> tuple[LoiterProgress, bool, dict[str, Any]]:
+        """Count the loiter on: (progress, whether it is over, its record for the log).
+
+        The circle counts as captured once the leader is within the goal radius of it.
+        """
+        was_captured = progress.captured_s is not None
+        progress = progress.update(orbit, leader_pos_m, flight_s, self.config.goal_radius_m)
+        if not was_captured and progress.captured_s is not None:
+            log.info("loiter circle captured at %.1f s of flight", flight_s)
+        done = progress.done(orbit, flight_s)
+        if done:
+            log.info("loiter flown (%.2f turns): mission complete", progress.turns)
+        return (
+            progress,
+            done,
+            {
+                "center_m": list(orbit.center_m),
+                "radius_m": orbit.radius_m,
+                "end": orbit.end.value,
+                "captured_s": progress.captured_s,
+                "turns": round(progress.turns, 4),
+                "done": done,
+            },
+        )
 
     async def _next_frame(self) -> tuple[list[_Telemetry], FollowerStates]:
         """Wait until every aircraft delivered a new LOCAL_POSITION_NED; take the newest frame.
@@ -584,12 +659,18 @@ class Companion:
             ac.link.send(attitude_target_message(setpoint, ac.link.target_system))
 
     def _write_log(
-        self, now_ms: int, start_ms: int, out: CycleOutput, waypoint: int, target: np.ndarray
+        self,
+        now_ms: int,
+        start_ms: int,
+        out: CycleOutput,
+        waypoint: int,
+        target: np.ndarray,
+        loiter: dict[str, Any] | None,
     ) -> None:
         if self._log_file is None:
             return
         sp = out.setpoints
-        record = {
+        record: dict[str, Any] = {
             "t_s": now_ms / 1e3,
             "flight_s": (now_ms - start_ms) / 1e3,
             "waypoint": waypoint,
@@ -612,6 +693,8 @@ class Companion:
             ],
             "notes": list(out.diagnostics.notes),
         }
+        if loiter is not None:
+            record["loiter"] = loiter
         self._log_file.write(json.dumps(record) + "\n")
         self._log_file.flush()
 

@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import math
 import random
+import re
 import struct
 
 import numpy as np
@@ -23,6 +24,7 @@ from pymavlink.generator.mavcrc import x25crc
 from companion.codec import Codec, mavlink
 from companion.config import CompanionConfig, ConfigError
 from companion.geo import EARTH_RADIUS_M, Home, enu_to_lla, lla_to_enu
+from companion.loiter import LoiterEnd
 from companion.services.command import CommandRetry, CommandSender
 from companion.services.heartbeat import Px4Mode, mode_name, observe_heartbeat
 from companion.services.mission import (
@@ -453,9 +455,11 @@ def test_keepalive_late_wakeup_sends_once_not_a_burst() -> None:
 # --------------------------------------------------------------------------- geometry
 
 
-def _mission_item(seq, command, enu, frame=3, param1=0.0, param2=0.0, z=None, mission_type=0):
+def _mission_item(
+    seq, command, enu, frame=3, param1=0.0, param2=0.0, z=None, mission_type=0, param3=0.0
+):
     lat, lon, up = enu_to_lla(np.asarray(enu, dtype=float), HOME)
-    return MissionItem(seq, frame, command, param1, param2, 0.0, math.nan, lat, lon,
+    return MissionItem(seq, frame, command, param1, param2, param3, math.nan, lat, lon,
                        up if z is None else z, mission_type)  # fmt: skip
 
 
@@ -479,15 +483,61 @@ def test_waypoints_to_enu_path_ends_at_first_loiter() -> None:
         _mission_item(0, 22, (0, 0, 30)),  # takeoff: skipped
         _mission_item(1, 16, (500, 0, 100), param2=40.0),
         _mission_item(2, 16, (1000, 200, 588.0 - 488.0 + 20), frame=0, z=488.0 + 120.0),
-        _mission_item(3, 17, (1500, 0, 100)),  # loiter: the goal
+        _mission_item(3, 17, (1500, 0, 100)),  # loiter: the goal, at the default radius
         _mission_item(4, 16, (9999, 0, 100)),  # after the goal: not flown
     ]
-    path = mission_path(items, HOME)
+    path = mission_path(items, HOME, default_loiter_radius_m=80.0)
     assert len(path) == 3
     np.testing.assert_allclose(path.points_m[0], [500, 0, 100], atol=1e-6)
     np.testing.assert_allclose(path.points_m[1], [1000, 200, 120], atol=1e-6)  # AMSL frame
     np.testing.assert_allclose(path.points_m[2], [1500, 0, 100], atol=1e-6)
     assert path.accept_radius_m[0] == 40.0 and np.isnan(path.accept_radius_m[1:]).all()
+    # A positive NAV_LOITER_RAD is PX4's clockwise default circle; UNLIM never ends by itself.
+    assert path.loiter is not None
+    np.testing.assert_allclose(path.loiter.center_m, (1500, 0, 100), atol=1e-6)
+    assert path.loiter.radius_m == 80.0 and path.loiter.clockwise
+    assert path.loiter.end is LoiterEnd.UNLIMITED
+
+
+_UNLIMITED = LoiterEnd.UNLIMITED
+
+
+@pytest.mark.parametrize(
+    ("command", "params", "end", "amount", "clockwise"),
+    [
+        (mavlink.MAV_CMD_NAV_LOITER_TURNS, {"param1": 3, "param3": -80}, LoiterEnd.TURNS, 3, False),
+        (mavlink.MAV_CMD_NAV_LOITER_TIME, {"param1": 45, "param3": 80}, LoiterEnd.TIME, 45, True),
+        (mavlink.MAV_CMD_NAV_LOITER_UNLIM, {"param1": 9, "param3": -80}, _UNLIMITED, 0, False),
+        (mavlink.MAV_CMD_NAV_LOITER_TO_ALT, {"param2": 80}, _UNLIMITED, 0, True),
+    ],
+)  # fmt: skip
+def test_loiter_item_becomes_the_formation_orbit(command, params, end, amount, clockwise) -> None:
+    """Radius and direction from the item's radius field (negative: counter-clockwise)."""
+    path = mission_path([_mission_item(0, command, (1200, 50, 100), **params)], HOME)
+    orbit = path.loiter
+    assert orbit is not None and len(path) == 1
+    np.testing.assert_allclose(orbit.center_m, (1200, 50, 100), atol=1e-6)
+    assert orbit.radius_m == 80.0 and orbit.clockwise is clockwise
+    assert orbit.end is end and orbit.amount == amount
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"param1": 2.0}, "radius 0 and no default"),
+        ({"param1": 2.0, "param3": math.nan}, "radius (param3) is nan"),
+        ({"param1": -1.0, "param3": 80.0}, "turns (param1) is -1.0"),
+        ({"param1": math.inf, "param3": 80.0}, "turns (param1) is inf"),
+    ],
+)
+def test_unflyable_loiter_item_is_refused_by_name(params, message) -> None:
+    item = _mission_item(7, mavlink.MAV_CMD_NAV_LOITER_TURNS, (1200, 0, 100), **params)
+    with pytest.raises(ValueError, match=re.escape(f"loiter item 7: {message}")):
+        mission_path([item], HOME)
+
+
+def test_path_without_loiter_has_no_orbit() -> None:
+    assert mission_path([_mission_item(0, 16, (500, 0, 100))], HOME).loiter is None
 
 
 def test_empty_or_non_navigation_mission_gives_empty_path() -> None:

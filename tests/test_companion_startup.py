@@ -9,6 +9,7 @@ wait is on a condition with a generous timeout.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import signal
@@ -45,10 +46,10 @@ def _item(seq: int, command: int, enu: tuple[float, float, float], mission_type:
                     mission_type)  # fmt: skip
 
 
-def _upload_plan(emu, with_mission: bool = True) -> None:
+def _upload_plan(emu, with_mission: bool = True, path: tuple[PlanItem, ...] = ()) -> None:
     with GroundStation(port=emu.remote_gcs_port()) as gcs:
         gcs.wait_heartbeats(range(1, N_AIRCRAFT + 1), timeout_s=30.0)
-        path = (_item(0, 16, WAYPOINT_ENU_M, 0), _item(1, 16, GOAL_ENU_M, 0))
+        path = path or (_item(0, 16, WAYPOINT_ENU_M, 0), _item(1, 16, GOAL_ENU_M, 0))
         mission = path if with_mission else ()
         fence = (_item(0, 5004, (*TOWER_ENU_M, 80.0), 1, p1=25.0),)
         for sysid in range(1, N_AIRCRAFT + 1):
@@ -105,6 +106,20 @@ def test_empty_mission_is_refused_with_exit_3_and_nothing_flown() -> None:
         modes = _mode_events(emu)
     assert code == 3, err
     assert "mission has no waypoint" in err
+    assert not any(e["new"] == "OFFBOARD" for e in modes)
+
+
+def test_loiter_too_tight_for_the_formation_is_refused_with_exit_3() -> None:
+    """A 40 m loiter leaves the formation's inner aircraft (R* ≈ 29 m) a circle far below the
+    leader's minimum turn radius: refused before anything is flown, naming the numbers."""
+    loiter = _item(0, 18, GOAL_ENU_M, 0, p1=2.0)  # NAV_LOITER_TURNS, 2 turns
+    loiter = dataclasses.replace(loiter, param3=-40.0)
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="lockstep") as emu:
+        _upload_plan(emu, path=(loiter,))
+        code, err = _finish(_companion(emu, "--aircraft", str(N_AIRCRAFT)))
+        modes = _mode_events(emu)
+    assert code == 3, err
+    assert "loiter radius 40 m" in err and "plan a larger loiter radius" in err
     assert not any(e["new"] == "OFFBOARD" for e in modes)
 
 

@@ -260,3 +260,29 @@ def test_collision_judged_by_the_world_exits_1(tmp_path):
     assert summary["min_clearance_m"] < 0.0  # inside the solid tower, by the truth record
     kinds = {e["kind"] for e in _events(out) if e["event"] == "collision"}
     assert "obstacle" in kinds
+
+
+def test_fw5_formation_loiter_next_to_the_tower_over_udp(tmp_path):
+    """FW-5 over UDP: the plan ends in NAV_LOITER_TURNS (3 turns, r = 80 m, counter-clockwise)
+    beside a tower 40 m off the orbit; the companion flies it as a formation loiter and ends the
+    mission itself once the leader has flown the turns.
+
+    Criteria as the in-process FW-5: centroid orbit RMS ≤ 5 m over the judged laps (from the
+    second turn after the capture), clearance ≥ 10 m by the emulator's truth, no collision.
+    """
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.fly", str(MISSIONS / "fw5_loiter.toml"), "--out", str(out),
+         "--quiet", "--no-plots"],
+        cwd=REPO, capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["verdict"] == "loiter flown" and summary["loiter_done"]
+    assert summary["loiter_turns"] >= 3.0
+    assert summary["orbit_rms_m"] <= 5.0
+    assert summary["min_clearance_m"] >= 10.0 and summary["collisions"] == 0
+    # The avoidance really ran: the follower passing the tower was inside its region.
+    modes = {a["avoidance"] for line in (out / "companion.jsonl").read_text().splitlines()
+             for a in json.loads(line)["aircraft"]}  # fmt: skip
+    assert modes - {0}

@@ -5,9 +5,10 @@ ports, acts as the ground station (uploads the scenario's mission and exclusion 
 live progress line while the formation flies, and ends with a summary as text and JSON and PNG
 plots. The collisions in the summary are the emulator's world truth, not the companion's belief.
 
-Exit status: 0 the formation reached the goal with no collision and no envelope violation;
-1 a collision (judged by the emulator); 2 bad arguments or scenario; 3 the goal was not reached
-or the companion failed (see ``companion.stderr.txt``); 4 the flight could not be set up.
+Exit status: 0 the formation reached the goal (or flew the loiter the plan ends in) with no
+collision and no envelope violation; 1 a collision (judged by the emulator); 2 bad arguments or
+scenario; 3 the goal was not reached or the companion failed (see ``companion.stderr.txt``);
+4 the flight could not be set up.
 """
 
 from __future__ import annotations
@@ -37,10 +38,11 @@ EXIT_OK, EXIT_COLLISION, EXIT_USAGE, EXIT_NOT_REACHED, EXIT_SETUP = 0, 1, 2, 3, 
 
 _EPILOG = """\
 exit status:
-  0  the formation reached the goal: no collision, no envelope violation
+  0  the formation reached the goal (or flew the plan's final loiter): no collision, no
+     envelope violation
   1  a collision (aircraft-obstacle, aircraft-aircraft or ground), judged by the emulator
   2  bad arguments or scenario file
-  3  the goal was not reached, or the companion exited with an error
+  3  the goal was not reached (or the loiter not flown), or the companion exited with an error
   4  the flight could not be set up (a program did not start, an upload failed)
 
 outputs (in --out): summary.txt, summary.json, plots/*.png, emulator.tlog (MAVLink log),
@@ -116,10 +118,15 @@ class _Progress:
         if self._quiet:
             return
         leader = np.asarray(record["leader"]["pos_m"])
-        goal = np.asarray(record["target_m"])
+        loiter = record.get("loiter")
+        if loiter is not None and loiter["captured_s"] is not None:
+            where = f"loiter {loiter['turns']:4.2f} turns"
+        else:
+            goal = np.asarray(record["target_m"] if loiter is None else loiter["center_m"])
+            where = f"goal {np.linalg.norm(goal - leader):6.0f} m"
         wall = time.monotonic() - self._start
         line = (
-            f"t {record['t_s']:7.1f} s sim | goal {np.linalg.norm(goal - leader):6.0f} m | "
+            f"t {record['t_s']:7.1f} s sim | {where} | "
             f"formation error {self._formation_error(record)} | "
             f"modes {''.join(str(a.get('avoidance', 0)) for a in record['aircraft'])} | "
             f"x{record['t_s'] / max(wall, 1e-9):5.1f} real time"
@@ -178,14 +185,49 @@ def _summary_text(name: str, summary: dict[str, Any]) -> str:
         f"  simulated / wall time  {summary['sim_time_s']:.1f} s / {summary['wall_time_s']:.1f} s"
         f"   (x{summary['x_realtime']:.1f} real time)",
     ]
+    if "loiter_turns" in summary:
+        lines.insert(
+            3,
+            f"  loiter                 {summary['loiter_turns']:.2f} turns after capture at "
+            f"{num('loiter_captured_s', 's')}; centroid orbit RMS "
+            f"{num('orbit_rms_m', 'm', '.2f')} from the second turn on",
+        )
     return "\n".join(lines)
 
 
-def _last_cycle(log_path: Path) -> dict[str, Any]:
-    """The companion's last complete cycle record."""
+def _cycles(log_path: Path) -> list[dict[str, Any]]:
+    """The companion's complete cycle records, in order."""
     with log_path.open() as f:
-        lines = [line for line in f if line.endswith("\n")]
-    return json.loads(lines[-1])
+        return [json.loads(line) for line in f if line.endswith("\n")]
+
+
+def _loiter_summary(cycles: list[dict[str, Any]], record: Any) -> dict[str, Any]:
+    """How the formation loiter went, for a plan that ends in one (else empty).
+
+    Times are the autopilot's (``t_s``), as the record's. The loiter is captured when the leader
+    first comes within the goal radius of the circle; the first turn after that lets the
+    formation settle, and the centroid's orbit RMS is judged from the second turn on (NaN if the
+    flight ended before it).
+    """
+    loiter = cycles[-1].get("loiter")
+    if loiter is None:
+        return {}
+    from tools.metrics import orbit_radius_error_m
+
+    orbiting = [c for c in cycles if c.get("loiter", {}).get("captured_s") is not None]
+    captured = orbiting[0]["t_s"] if orbiting else math.inf
+    second = next((c["t_s"] for c in orbiting if c["loiter"]["turns"] >= 1.0), None)
+    rms = math.nan
+    if second is not None:
+        err = orbit_radius_error_m(record, np.asarray(loiter["center_m"]), loiter["radius_m"])
+        judged = err[record.time_s >= second]
+        rms = float(np.sqrt(np.mean(judged**2))) if judged.size else math.nan
+    return {
+        "loiter_captured_s": captured,
+        "loiter_turns": loiter["turns"],
+        "loiter_done": bool(loiter["done"]),
+        "orbit_rms_m": rms,
+    }
 
 
 def _offboard_losses(events_path: Path) -> int:
@@ -272,13 +314,28 @@ def main(argv: list[str] | None = None) -> int:
     # The mission is complete when the companion's virtual leader reaches the goal sphere (its
     # own end condition, read back from its log); the formation centroid's arrival, the metric
     # "time_to_goal_s", can trail it by a fraction of a second when the flight ends there.
-    final = _last_cycle(files.companion_log)
-    goal_distance_m = float(
-        np.linalg.norm(np.subtract(final["leader"]["pos_m"], final["target_m"]))
-    )
-    summary["leader_goal_distance_m"] = goal_distance_m
-    reached = result.companion_returncode == 0 and goal_distance_m <= config.goal_radius_m + 1e-6
-    summary["leader_at_goal_s"] = final["t_s"] if reached else math.inf
+    # A plan ending in a loiter is complete when the companion has flown it (its turns or time;
+    # an unlimited loiter once it is captured).
+    cycles = _cycles(files.companion_log)
+    final = cycles[-1]
+    loiter = _loiter_summary(cycles, record)
+    summary.update(loiter)
+    if loiter:
+        captured = math.isfinite(loiter["loiter_captured_s"])
+        unlimited = final["loiter"]["end"] == "unlimited"
+        reached = result.companion_returncode == 0 and (
+            loiter["loiter_done"] or (unlimited and captured)
+        )
+        summary["leader_at_goal_s"] = loiter["loiter_captured_s"]
+    else:
+        goal_distance_m = float(
+            np.linalg.norm(np.subtract(final["leader"]["pos_m"], final["target_m"]))
+        )
+        summary["leader_goal_distance_m"] = goal_distance_m
+        reached = (
+            result.companion_returncode == 0 and goal_distance_m <= config.goal_radius_m + 1e-6
+        )
+        summary["leader_at_goal_s"] = final["t_s"] if reached else math.inf
     envelope_violated = any(
         summary[k] > 0.0 for k in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s")
     )
@@ -289,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     elif envelope_violated:
         code, verdict = EXIT_NOT_REACHED, "envelope violated"
     else:
-        code, verdict = EXIT_OK, "goal reached"
+        code, verdict = EXIT_OK, "loiter flown" if loiter else "goal reached"
     summary["success"] = code == EXIT_OK
     summary["verdict"] = verdict
 

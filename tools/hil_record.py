@@ -165,7 +165,11 @@ def hil_record(
         for c in scenario.world.obstacles
     ]
     towers = law_towers(obstacles, params.avoidance)
-    goal = np.asarray(cycles[int(cycle_ms[-1])]["target_m"], dtype=float)
+    last = cycles[int(cycle_ms[-1])]
+    # A plan ending in a loiter: the goal is the circle (its carrot, the target, runs round it).
+    loiter = last.get("loiter")
+    goal = np.asarray(last["target_m"] if loiter is None else loiter["center_m"], dtype=float)
+    goal_radius_m = config.goal_radius_m if loiter is None else float(loiter["radius_m"])
     # Load factor from the true state is not in the truth file; the emulator enforces n_max.
     load = np.full(shape, math.nan)
 
@@ -192,7 +196,7 @@ def hil_record(
             [(t.semi_axis_h_m, t.semi_axis_v_m) for t in towers], dtype=float
         ).reshape(-1, 2),
         goal_m=goal,
-        goal_radius_m=config.goal_radius_m,
+        goal_radius_m=goal_radius_m,
         formation_radius_m=equilibrium_radius_m(params.formation, n),
         airspeed_min_m_s=airframe.airspeed_min_m_s,
         bank_max_rad=airframe.bank_max_rad,

@@ -13,7 +13,8 @@ comes in as ``now_s``.
 
 :func:`mission_path` and :func:`fence_obstacles` convert the downloaded items to ENU about the
 autopilot's home (:mod:`companion.geo`): NAV_WAYPOINT items are the path, the first NAV_LOITER_*
-item ends it (it is the goal); exclusion circles become vertical cylinders standing on the ground.
+item ends it (it is the goal, and the circle the formation then orbits, :mod:`companion.loiter`);
+exclusion circles become vertical cylinders standing on the ground.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from numpy.typing import NDArray
 from companion.codec import mavlink
 from companion.geo import Home, lla_to_enu
 from companion.law.obstacles import Obstacle
+from companion.loiter import LoiterEnd, LoiterOrbit
 
 __all__ = [
     "MissionDownload",
@@ -37,14 +39,13 @@ __all__ = [
     "mission_path",
 ]
 
-_LOITER_COMMANDS = frozenset(
-    {
-        mavlink.MAV_CMD_NAV_LOITER_UNLIM,
-        mavlink.MAV_CMD_NAV_LOITER_TURNS,
-        mavlink.MAV_CMD_NAV_LOITER_TIME,
-        mavlink.MAV_CMD_NAV_LOITER_TO_ALT,
-    }
-)
+#: Loiter commands: what ends each, and which param holds the radius (negative: counter-clockwise).
+_LOITER_COMMANDS = {
+    mavlink.MAV_CMD_NAV_LOITER_UNLIM: (LoiterEnd.UNLIMITED, "param3"),
+    mavlink.MAV_CMD_NAV_LOITER_TURNS: (LoiterEnd.TURNS, "param3"),
+    mavlink.MAV_CMD_NAV_LOITER_TIME: (LoiterEnd.TIME, "param3"),
+    mavlink.MAV_CMD_NAV_LOITER_TO_ALT: (LoiterEnd.UNLIMITED, "param2"),
+}
 _AMSL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
 _RELATIVE_FRAMES = frozenset(
     {
@@ -272,36 +273,85 @@ class TargetPath:
     accept_radius_m : ndarray, shape (K,)
         Acceptance radius each item asks for (NAV_WAYPOINT param2); NaN where it gives none and
         the autopilot's default (NAV_ACC_RAD) applies.
+    loiter : LoiterOrbit or None
+        The circle around the last point when the path ends in a loiter item.
     """
 
     points_m: NDArray[np.float64]
     accept_radius_m: NDArray[np.float64]
+    loiter: LoiterOrbit | None = None
 
     def __len__(self) -> int:
         return len(self.points_m)
 
 
-def mission_path(items: list[MissionItem], home: Home) -> TargetPath:
+def mission_path(
+    items: list[MissionItem], home: Home, default_loiter_radius_m: float = math.nan
+) -> TargetPath:
     """The target path of the virtual leader from the downloaded mission.
 
     NAV_WAYPOINT items are taken in order; the first NAV_LOITER_* item is the goal and ends the
-    path (later items are not flown). Other commands (takeoff, DO_*, RTL…) are skipped: the
-    formation is flown airborne from where it is. An empty result means the plan has nothing to
-    fly (the caller refuses to start).
+    path (later items are not flown): its circle becomes ``TargetPath.loiter``, with the item's
+    radius (``default_loiter_radius_m``, the autopilot's NAV_LOITER_RAD, where the item gives 0)
+    and, for LOITER_TIME/LOITER_TURNS, its ``param1`` seconds/turns. Other commands (takeoff,
+    DO_*, RTL…) are skipped: the formation is flown airborne from where it is. An empty result
+    means the plan has nothing to fly (the caller refuses to start).
+
+    Raises
+    ------
+    ValueError
+        An item without a usable altitude frame, or a loiter item whose radius, time or turns
+        cannot be flown (naming the item).
     """
     points, radii = [], []
+    loiter = None
     for item in items:
-        is_loiter = item.command in _LOITER_COMMANDS
-        if item.command != mavlink.MAV_CMD_NAV_WAYPOINT and not is_loiter:
+        loiter_kind = _LOITER_COMMANDS.get(item.command)
+        if item.command != mavlink.MAV_CMD_NAV_WAYPOINT and loiter_kind is None:
             continue
-        points.append(lla_to_enu(item.lat_deg, item.lon_deg, item.height_above_home_m(home), home))
+        point = lla_to_enu(item.lat_deg, item.lon_deg, item.height_above_home_m(home), home)
+        points.append(point)
         given = item.param2 if item.command == mavlink.MAV_CMD_NAV_WAYPOINT else math.nan
         radii.append(given if math.isfinite(given) and given > 0 else math.nan)
-        if is_loiter:
+        if loiter_kind is not None:
+            loiter = _loiter_orbit(item, point, *loiter_kind, default_loiter_radius_m)
             break
     return TargetPath(
         points_m=np.array(points, dtype=float).reshape(-1, 3),
         accept_radius_m=np.array(radii, dtype=float),
+        loiter=loiter,
+    )
+
+
+def _loiter_orbit(
+    item: MissionItem,
+    center_m: NDArray[np.float64],
+    end: LoiterEnd,
+    radius_field: str,
+    default_radius_m: float,
+) -> LoiterOrbit:
+    """The orbit a loiter item asks for (see :func:`mission_path`)."""
+    signed = float(getattr(item, radius_field))
+    if not math.isfinite(signed):
+        raise ValueError(f"loiter item {item.seq}: radius ({radius_field}) is {signed!r}")
+    if signed == 0.0:  # the autopilot's default circle: clockwise for a positive NAV_LOITER_RAD
+        signed = default_radius_m
+    radius = abs(signed)
+    if not (math.isfinite(radius) and radius > 0.0):
+        raise ValueError(
+            f"loiter item {item.seq}: radius 0 and no default loiter radius (NAV_LOITER_RAD)"
+        )
+    amount = 0.0
+    if end is not LoiterEnd.UNLIMITED:
+        amount = float(item.param1)
+        if not (math.isfinite(amount) and amount >= 0.0):
+            raise ValueError(f"loiter item {item.seq}: {end.value} (param1) is {amount!r}")
+    return LoiterOrbit(
+        center_m=(float(center_m[0]), float(center_m[1]), float(center_m[2])),
+        radius_m=radius,
+        clockwise=signed > 0.0,
+        end=end,
+        amount=amount,
     )
 
 

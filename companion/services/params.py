@@ -51,8 +51,9 @@ ENVELOPE_PARAMS = (
 )
 """Parameters that make up the law's :class:`~companion.law.params.Envelope`."""
 
-LINK_PARAMS = ("COM_OF_LOSS_T", "NAV_ACC_RAD")
-"""Parameters the companion needs besides the envelope: offboard loss timeout, acceptance radius."""
+LINK_PARAMS = ("COM_OF_LOSS_T", "NAV_ACC_RAD", "NAV_LOITER_RAD")
+"""Parameters the companion needs besides the envelope: offboard loss timeout, acceptance radius,
+the default loiter radius (for a loiter item that gives none)."""
 
 _PAYLOAD_OFFSET = 10  # MAVLink 2 header length; PARAM_VALUE's float is the first payload field
 
