@@ -54,10 +54,9 @@ from companion.law.inversion import (
 from companion.law.leader import LeaderState, leader_force, step_double_integrator, step_fixed_wing
 from companion.law.obstacles import (
     Obstacle,
-    avoid,
+    avoid_components,
+    braking_components,
     influence_field,
-    level_components,
-    normal_braking,
 )
 from companion.law.params import (
     AvoidanceMethod,
@@ -318,15 +317,16 @@ def _advance_leader(
         field = influence_field(obstacles, leader_avoidance, inflate_m=r_star)
         f_norm = float(np.linalg.norm(force))
         wish = (lp.speed_m_s / f_norm) * force if f_norm > 0.0 else state.vel_m_s
-        res = avoid(
-            wish[None, :],
-            state.pos_m[None, :],
-            state.vel_m_s[None, :],
-            [mode],
-            field,
+        res = avoid_components(
+            ScalarMath,
+            tuple(wish.tolist()),
+            tuple(state.pos_m.tolist()),
+            tuple(state.vel_m_s.tolist()),
+            mode,
+            field.regions,
             leader_avoidance,
         )
-        direction, mode = res.vel_cmd_m_s[0], int(res.modes[0])
+        direction, mode = np.array(res.vel_cmd), int(res.mode)
     return step_fixed_wing(state, direction, lp, dt), mode
 
 
@@ -514,10 +514,8 @@ def _followers_on_floats(
     """Steps 3–4 for a few followers on plain floats, one follower at a time.
 
     The same component functions as :func:`_followers_on_arrays`, with
-    :class:`~companion.law.elementwise.ScalarMath`; only the obstacle term and the braking,
-    needed while somebody is inside an influence region, run on arrays (:func:`avoid`,
-    :func:`normal_braking`). Returns None where the batched path must run instead: a follower
-    with an invalid state, the general APF, or a non-finite output.
+    :class:`~companion.law.elementwise.ScalarMath`. Returns None where the batched path must
+    run instead: a follower with an invalid state, the general APF, or a non-finite output.
     """
     fp, ap, env = params.formation, params.avoidance, params.envelope
     if ap.method is AvoidanceMethod.GENERAL_APF:
@@ -535,59 +533,36 @@ def _followers_on_floats(
             and abs(vz) <= v_max
         ):
             return None
-    n = len(pos_rows)
-    entered = False
+    regions = ()
     if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
-        field = influence_field(obstacles, ap)
-        regions = list(zip(field.center_m.tolist(), field.inv_axes2.tolist(), strict=True))
-        release = 1.0 + ap.exit_hysteresis
-        latched = modes.tolist()
-        for k, (x, y, z) in enumerate(pos_rows):
-            rho_min = min(
-                level_components(ScalarMath, x - cx, y - cy, z - cz, inv[0], inv[2])
-                for (cx, cy, cz), inv in regions
-            )
-            entered = entered or rho_min < 1.0
-            if rho_min > release:
-                latched[k] = int(AvoidanceMode.NONE)
-        new_modes = np.array(latched, dtype=np.int8)
-    else:
-        new_modes = np.zeros(n, dtype=np.int8)
+        regions = influence_field(obstacles, ap).regions
 
     force, n_close = formation_force_rows(pos_rows, leader.pos_m.tolist(), fp)
     lvx, lvy, lvz = leader.vel_m_s.tolist()
     lead_dir = _unit_leader_dir(leader)
-    xp = ScalarMath
-    vel_cmd = [
-        nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
-        for fx, fy, fz in force
-    ]
-    notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
-    none = np.zeros((3, n), dtype=bool)
-    in_region, inside = none[1], none[2]
-    if entered:
-        # Somebody is in a region: the obstacle term and the braking run on arrays.
-        res = avoid(np.array(vel_cmd), pos, vel, modes, field, ap)
-        vel_cmd = res.vel_cmd_m_s.tolist()
-        new_modes, in_region, inside = res.modes, res.in_region, res.inside_obstacle
-        if inside.any():
-            notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
-
     leader_accel = tuple(leader.accel_m_s2.tolist())
-    tracked = [
-        velocity_tracking(xp, vc, v, leader_accel, fp)
-        for vc, v in zip(vel_cmd, vel_rows, strict=True)
-    ]
-    if entered:
-        mu, braked = normal_braking(
-            np.array([t[:3] for t in tracked]), vel, res, ap, fp.accel_max_m_s2
-        )
-        tracked = [
-            (*row, sat and not brk)
-            for row, (*_, sat), brk in zip(mu.tolist(), tracked, braked.tolist(), strict=True)
-        ]
-    values, flags = [], []
-    for (mux, muy, muz, saturated), vc, v in zip(tracked, vel_cmd, vel_rows, strict=True):
+    xp = ScalarMath
+    none = int(AvoidanceMode.NONE)
+    values, flags, new_modes, in_region, inside = [], [], [], [], []
+    for p, v, (fx, fy, fz), latched in zip(pos_rows, vel_rows, force, modes.tolist(), strict=True):
+        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
+        terms = None
+        mode, entered, hit = none, False, False
+        if regions:
+            res = avoid_components(xp, vc, p, v, latched, regions, ap)
+            vc, mode, entered, hit, terms = (
+                res.vel_cmd,
+                res.mode,
+                res.in_region,
+                res.inside_obstacle,
+                res.terms,
+            )
+        mux, muy, muz, saturated = velocity_tracking(xp, vc, v, leader_accel, fp)
+        if terms is not None:
+            mux, muy, muz, braked = braking_components(
+                xp, (mux, muy, muz), v, terms, ap.safety_m, fp.accel_max_m_s2
+            )
+            saturated = saturated and not braked
         basis = basis_components(xp, v[0], v[1], v[2], *lead_dir)
         thrust, lift, bank, ax, ay, az, *limited = envelope_components(
             xp, mux, muy, muz, basis, env
@@ -598,6 +573,12 @@ def _followers_on_floats(
             return None
         values.append(row)
         flags.append((saturated, *limited))
+        new_modes.append(mode)
+        in_region.append(entered)
+        inside.append(hit)
+    notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
+    if any(inside):
+        notes.append(f"followers {[k for k, hit in enumerate(inside) if hit]}: inside an obstacle")
     table = np.array(values)
     flag_table = np.array(flags, dtype=bool)
     return _FollowerCommands(
@@ -608,10 +589,10 @@ def _followers_on_floats(
         lift_n=table[:, 10],
         bank_rad=table[:, 11],
         setpoints=AttitudeSetpoints(table[:, 12], table[:, 13], table[:, 14]),
-        modes=new_modes,
-        invalid=none[0],
-        in_region=in_region,
-        inside=inside,
+        modes=np.array(new_modes, dtype=np.int8),
+        invalid=np.zeros(len(values), dtype=bool),
+        in_region=np.array(in_region, dtype=bool),
+        inside=np.array(inside, dtype=bool),
         accel_saturated=flag_table[:, 0],
         limited=(
             flag_table[:, 1],
@@ -662,21 +643,31 @@ def _followers_on_arrays(
     field = influence_field(obstacles, ap)
     if ap.method is AvoidanceMethod.GENERAL_APF:
         force += khatib_repulsion(pos, field, ap.khatib_eta)
-    v_nominal = nominal_velocity(leader.vel_m_s, force, fp)
+    vel_cmd = nominal_velocity(leader.vel_m_s, force, fp)
 
-    if ap.method is AvoidanceMethod.ROTATIONAL:
-        res = avoid(v_nominal, pos, vel, modes, field, ap)
-        vel_cmd, modes = res.vel_cmd_m_s, res.modes
-        in_region, inside = res.in_region, res.inside_obstacle
-    else:
-        vel_cmd = v_nominal
-        in_region = np.zeros(n, dtype=bool)
-        inside = np.zeros(n, dtype=bool)
-        modes = np.zeros(n, dtype=np.int8)
+    vel_cols = (vel[:, 0], vel[:, 1], vel[:, 2])
+    in_region = np.zeros(n, dtype=bool)
+    inside = np.zeros(n, dtype=bool)
+    new_modes = np.zeros(n, dtype=np.int8)
+    terms = None
+    if ap.method is AvoidanceMethod.ROTATIONAL and field.count:
+        res = avoid_components(
+            ArrayMath,
+            (vel_cmd[:, 0], vel_cmd[:, 1], vel_cmd[:, 2]),
+            (pos[:, 0], pos[:, 1], pos[:, 2]),
+            vel_cols,
+            modes,
+            field.regions,
+            ap,
+        )
+        terms, in_region = res.terms, res.in_region
+        new_modes = np.asarray(res.mode, dtype=np.int8)
+        if terms is not None:
+            vel_cmd = np.stack(res.vel_cmd, axis=1)
+            inside = np.asarray(res.inside_obstacle, dtype=bool)
     if inside.any():
         notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
 
-    vel_cols = (vel[:, 0], vel[:, 1], vel[:, 2])
     *mu_cols, accel_saturated = velocity_tracking(
         ArrayMath,
         (vel_cmd[:, 0], vel_cmd[:, 1], vel_cmd[:, 2]),
@@ -684,14 +675,16 @@ def _followers_on_arrays(
         tuple(leader.accel_m_s2.tolist()),
         fp,
     )
+    if terms is not None:
+        *mu_cols, braked = braking_components(
+            ArrayMath, mu_cols, vel_cols, terms, ap.safety_m, fp.accel_max_m_s2
+        )
+        accel_saturated &= ~np.asarray(braked, dtype=bool)
     mu = np.stack(mu_cols, axis=1)
-    if ap.method is AvoidanceMethod.ROTATIONAL:
-        mu, braked = normal_braking(mu, vel, res, ap, fp.accel_max_m_s2)
-        accel_saturated &= ~braked
     if any_invalid:
         mu[invalid] = 0.0
         vel_cmd = np.where(invalid[:, None], vel, vel_cmd)
-        modes = np.where(invalid, int(AvoidanceMode.NONE), modes).astype(np.int8)
+        new_modes = np.where(invalid, int(AvoidanceMode.NONE), new_modes).astype(np.int8)
 
     basis = basis_components(ArrayMath, *vel_cols, *_unit_leader_dir(leader))
     thrust, lift, bank, ax, ay, az, *limited = envelope_components(
@@ -722,7 +715,7 @@ def _followers_on_arrays(
         lift_n=lift,
         bank_rad=bank,
         setpoints=AttitudeSetpoints(roll, pitch, frac),
-        modes=modes,
+        modes=new_modes,
         invalid=invalid,
         in_region=in_region,
         inside=inside,

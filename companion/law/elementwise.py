@@ -1,24 +1,31 @@
 """The few element-wise operations the law's per-follower maths needs, for floats and arrays.
 
-The per-follower terms (formation force, velocity tracking, Eq. 3 within the envelope, the
-setpoint mapping) are written once, on vector *components* (x, y, z held separately), against
-one of these two namespaces: :class:`ArrayMath` runs them on [N] NumPy columns for a whole
-formation at once, :class:`ScalarMath` on plain Python floats one follower at a time. NumPy's
-fixed cost per call (about half a microsecond) dominates for a handful of followers, so the
-cycle takes the float path for small formations (docs/benchmarks.md "Control law").
+The per-follower terms (formation force, obstacle term and braking, velocity tracking, Eq. 3
+within the envelope, the setpoint mapping) are written once, on vector *components* (x, y, z
+held separately), against one of these two namespaces: :class:`ArrayMath` runs them on [N]
+NumPy columns for a whole formation at once, :class:`ScalarMath` on plain Python floats one
+follower at a time. NumPy's fixed cost per call (about half a microsecond) dominates for a
+handful of followers, so the cycle takes the float path for small formations
+(docs/benchmarks.md "Control law").
 
 Both namespaces follow NumPy's semantics for finite inputs; the cycle only gives the float path
-inputs it has already checked to be finite.
+inputs it has already checked to be finite. Code written against them combines booleans with
+``&`` and ``|`` only (``~`` is not a logical negation on a Python bool).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from companion.frames import wrap_pi
+
 __all__ = ["ArrayMath", "ScalarMath"]
+
+_TWO_PI = 2.0 * math.pi
 
 
 class ScalarMath:
@@ -27,6 +34,9 @@ class ScalarMath:
     sqrt = staticmethod(math.sqrt)
     hypot = staticmethod(math.hypot)
     arctan2 = staticmethod(math.atan2)
+    cos = staticmethod(math.cos)
+    sin = staticmethod(math.sin)
+    abs = staticmethod(abs)
     any = staticmethod(bool)
     all = staticmethod(bool)
 
@@ -42,6 +52,16 @@ class ScalarMath:
     def where(cond: bool, a: Any, b: Any) -> Any:
         return a if cond else b
 
+    @staticmethod
+    def choose(index: int, options: Sequence[Any]) -> Any:
+        """``options[index]``."""
+        return options[index]
+
+    @staticmethod
+    def wrap_pi(angle: float) -> float:
+        """The angle wrapped to (−π, π] (:func:`companion.frames.wrap_pi` on a float)."""
+        return math.pi - (math.pi - angle) % _TWO_PI
+
 
 class ArrayMath:
     """The same operations on NumPy arrays."""
@@ -49,9 +69,18 @@ class ArrayMath:
     sqrt = staticmethod(np.sqrt)
     hypot = staticmethod(np.hypot)
     arctan2 = staticmethod(np.arctan2)
+    cos = staticmethod(np.cos)
+    sin = staticmethod(np.sin)
+    abs = staticmethod(np.abs)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     where = staticmethod(np.where)
+    wrap_pi = staticmethod(wrap_pi)
+
+    @staticmethod
+    def choose(index: Any, options: Sequence[Any]) -> Any:
+        """Element-wise ``options[index]`` (``index`` an integer array)."""
+        return np.choose(index, options)
 
     @staticmethod
     def any(a: Any) -> bool:

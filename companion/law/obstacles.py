@@ -65,32 +65,35 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.frames import wrap_pi
 from companion.law.elementwise import ArrayMath
 from companion.law.params import AvoidanceMode, AvoidanceParams, ModeRule
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int8]
 BoolArray = NDArray[np.bool_]
+Vec = tuple[Any, Any, Any]
+"""Three components: floats, or [N] columns of the same length."""
 
 __all__ = [
     "AvoidanceResult",
+    "Avoided",
     "Obstacle",
     "ObstacleField",
+    "ObstacleTerms",
+    "Region",
     "avoid",
-    "blend_direction",
-    "choose_modes",
+    "avoid_components",
+    "braking_components",
     "cylinder_clearance_m",
     "ellipsoid_level",
     "influence_field",
     "influence_semi_axes",
     "level_components",
-    "modulate_normal",
     "normal_braking",
     "reaction_distance_m",
     "rotational_tangents",
@@ -100,8 +103,7 @@ __all__ = [
 RHO_SAFE_MAX = 0.8
 """Largest ellipsoid level allowed for the rim of the safety cylinder."""
 _BRAKE_ROOM_MIN_M = 0.05
-
-_MODE_ORDER = (AvoidanceMode.CW, AvoidanceMode.CCW, AvoidanceMode.UP, AvoidanceMode.DOWN)
+_NONE = int(AvoidanceMode.NONE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,6 +133,23 @@ class Obstacle:
             object.__setattr__(self, name, value)
 
 
+class Region(NamedTuple):
+    """One obstacle of an :class:`ObstacleField` as floats: what the component functions read."""
+
+    cx: float
+    cy: float
+    cz: float
+    inv_a2: float
+    """1/A²."""
+    inv_b2: float
+    """1/B²."""
+    inv_a: float
+    """1/A: the gradient of ρ_E (along +x) at the exact centre, where it is undefined."""
+    radius_m: float
+    half_height_m: float
+    rho_safe: float
+
+
 @dataclass(frozen=True, slots=True)
 class ObstacleField:
     """M obstacles packed into arrays, with their influence ellipsoids.
@@ -146,6 +165,8 @@ class ObstacleField:
         Ellipsoid level of the rim of the cylinder inflated by d_s.
     inv_axes2 : ndarray, [M, 3]
         Diagonal of the ellipsoid matrix, (1/A², 1/A², 1/B²).
+    regions : tuple of Region
+        The same numbers per obstacle as floats.
     """
 
     center_m: FloatArray
@@ -155,11 +176,12 @@ class ObstacleField:
     semi_axis_v_m: FloatArray
     rho_safe: FloatArray
     inv_axes2: FloatArray
+    regions: tuple[Region, ...]
 
     @property
     def count(self) -> int:
         """Number of obstacles M."""
-        return int(self.radius_m.shape[0])
+        return len(self.regions)
 
 
 def reaction_distance_m(
@@ -216,6 +238,26 @@ def influence_semi_axes(
     return a, b
 
 
+class _LastField:
+    """The field of the previous :func:`influence_field` call, found again by identity.
+
+    The law asks for the same field every cycle with the very same (frozen) obstacles and
+    parameters; comparing identities is cheaper than hashing them for the cache. The entry
+    holds references to its keys, so their identities cannot be reused while it lives.
+    """
+
+    __slots__ = ("field", "inflate_m", "obstacles", "params")
+
+    def __init__(self) -> None:
+        self.obstacles: tuple[Obstacle, ...] = ()
+        self.params: AvoidanceParams | None = None
+        self.inflate_m = 0.0
+        self.field: ObstacleField | None = None
+
+
+_LAST_FIELD = _LastField()
+
+
 def influence_field(
     obstacles: Sequence[Obstacle], params: AvoidanceParams, inflate_m: float = 0.0
 ) -> ObstacleField:
@@ -235,8 +277,23 @@ def influence_field(
         Built once per distinct (obstacles, params, inflation) and then reused: the law calls
         this every cycle with an obstacle list that rarely changes.
     """
+    last = _LAST_FIELD
+    if (
+        params is last.params
+        and inflate_m == last.inflate_m
+        and len(obstacles) == len(last.obstacles)
+        and all(a is b for a, b in zip(obstacles, last.obstacles, strict=True))
+    ):
+        return last.field  # type: ignore[return-value]
     key = tuple((tuple(o.center_m.tolist()), o.radius_m, o.half_height_m) for o in obstacles)
-    return _packed_field(key, params, float(inflate_m))
+    field = _packed_field(key, params, float(inflate_m))
+    last.obstacles, last.params, last.inflate_m, last.field = (
+        tuple(obstacles),
+        params,
+        float(inflate_m),
+        field,
+    )
+    return field
 
 
 @lru_cache(maxsize=64)
@@ -256,7 +313,72 @@ def _packed_field(
     inv2 = np.stack((a**-2, a**-2, b**-2), axis=1).reshape(m, 3)
     for arr in (centers, radius, half, a, b, rho_safe, inv2):
         arr.setflags(write=False)
-    return ObstacleField(centers, radius, half, a, b, rho_safe, inv2)
+    regions = tuple(
+        Region(*c, i2[0], i2[2], 1.0 / ah, r, h, rs)
+        for c, i2, ah, r, h, rs in zip(
+            centers.tolist(),
+            inv2.tolist(),
+            a.tolist(),
+            radius.tolist(),
+            half.tolist(),
+            rho_safe.tolist(),
+            strict=True,
+        )
+    )
+    return ObstacleField(centers, radius, half, a, b, rho_safe, inv2, regions)
+
+
+def level_components(xp: Any, dx: Any, dy: Any, dz: Any, inv_a2: Any, inv_b2: Any) -> Any:
+    """ρ_E of offsets Δ = p − c on components: √((Δx² + Δy²)/A² + Δz²/B²) (Eq. 27, §A.6)."""
+    return xp.sqrt((dx * dx + dy * dy) * inv_a2 + dz * dz * inv_b2)
+
+
+def _gradient(xp: Any, dx: Any, dy: Any, dz: Any, rho: Any, region: Region) -> Vec:
+    """∇ρ_E = M Δ / ρ_E (outward); (1/A, 0, 0) at the exact centre, where it is undefined."""
+    r = xp.maximum(rho, 1e-12)
+    gx, gy, gz = dx * region.inv_a2 / r, dy * region.inv_a2 / r, dz * region.inv_b2 / r
+    at_centre = rho < 1e-12
+    if xp.any(at_centre):
+        gx = xp.where(at_centre, region.inv_a, gx)
+        gy = xp.where(at_centre, 0.0, gy)
+        gz = xp.where(at_centre, 0.0, gz)
+    return gx, gy, gz
+
+
+def _clearance(xp: Any, dx: Any, dy: Any, dz: Any, region: Region) -> Any:
+    """Signed distance of offsets Δ from the solid cylinder (negative inside)."""
+    radial = xp.hypot(dx, dy) - region.radius_m
+    axial = xp.abs(dz) - region.half_height_m
+    outside = xp.hypot(xp.maximum(radial, 0.0), xp.maximum(axial, 0.0))
+    return outside + xp.minimum(xp.maximum(radial, axial), 0.0)
+
+
+def _safety_level(
+    xp: Any, dx: Any, dy: Any, dz: Any, rho: Any, region: Region, safety_m: float
+) -> Any:
+    """:func:`safety_level` of offsets Δ on components."""
+    scale_h = (region.radius_m + safety_m) / xp.maximum(xp.hypot(dx, dy), 1e-12)
+    scale_v = (region.half_height_m + safety_m) / xp.maximum(xp.abs(dz), 1e-12)
+    return xp.minimum(xp.minimum(scale_h, scale_v) * rho, region.rho_safe)
+
+
+def _unit(xp: Any, x: Any, y: Any, z: Any, fallback: Callable[[], Vec]) -> Vec:
+    """(x, y, z) normalised; where shorter than 1e-12, ``fallback()`` (called only then)."""
+    norm = xp.sqrt(x * x + y * y + z * z)
+    long_enough = norm > 1e-12
+    if xp.all(long_enough):
+        return x / norm, y / norm, z / norm
+    fx, fy, fz = fallback()
+    safe = xp.maximum(norm, 1e-300)
+    return (
+        xp.where(long_enough, x / safe, fx),
+        xp.where(long_enough, y / safe, fy),
+        xp.where(long_enough, z / safe, fz),
+    )
+
+
+def _columns(rows: FloatArray) -> Vec:
+    return rows[..., 0], rows[..., 1], rows[..., 2]
 
 
 def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray, FloatArray]:
@@ -274,23 +396,15 @@ def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray
     grad : ndarray, [N, M, 3]
         ∇ρ_E = M Δ / ρ_E (outward). At the exact centre, where it is undefined, (1/A, 0, 0).
     """
-    delta = pos_m[:, None, :] - field.center_m[None, :, :]
-    scaled = delta * field.inv_axes2[None, :, :]
-    inv_a2 = field.inv_axes2[None, :, 0]
-    inv_b2 = field.inv_axes2[None, :, 2]
-    rho = level_components(ArrayMath, delta[..., 0], delta[..., 1], delta[..., 2], inv_a2, inv_b2)
-    at_centre = rho < 1e-12
-    grad = scaled / np.maximum(rho, 1e-12)[:, :, None]
-    if at_centre.any():
-        fallback = np.zeros((field.count, 3))
-        fallback[:, 0] = 1.0 / field.semi_axis_h_m
-        grad = np.where(at_centre[:, :, None], fallback[None, :, :], grad)
+    px, py, pz = _columns(pos_m)
+    n = pos_m.shape[0]
+    rho = np.empty((n, field.count))
+    grad = np.empty((n, field.count, 3))
+    for j, reg in enumerate(field.regions):
+        dx, dy, dz = px - reg.cx, py - reg.cy, pz - reg.cz
+        rho[:, j] = level_components(ArrayMath, dx, dy, dz, reg.inv_a2, reg.inv_b2)
+        grad[:, j] = np.stack(_gradient(ArrayMath, dx, dy, dz, rho[:, j], reg), axis=-1)
     return rho, grad
-
-
-def level_components(xp: Any, dx: Any, dy: Any, dz: Any, inv_a2: Any, inv_b2: Any) -> Any:
-    """ρ_E of offsets Δ = p − c on components: √((Δx² + Δy²)/A² + Δz²/B²) (Eq. 27, §A.6)."""
-    return xp.sqrt((dx * dx + dy * dy) * inv_a2 + dz * dz * inv_b2)
 
 
 def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
@@ -305,25 +419,60 @@ def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
     -------
     ndarray, [N, M]
     """
-    delta = pos_m[:, None, :] - field.center_m[None, :, :]
-    radial = np.hypot(delta[..., 0], delta[..., 1]) - field.radius_m[None, :]
-    axial = np.abs(delta[..., 2]) - field.half_height_m[None, :]
-    outside = np.hypot(np.maximum(radial, 0.0), np.maximum(axial, 0.0))
-    inside = np.minimum(np.maximum(radial, axial), 0.0)
-    return outside + inside
+    px, py, pz = _columns(pos_m)
+    return np.stack(
+        [_clearance(ArrayMath, px - r.cx, py - r.cy, pz - r.cz, r) for r in field.regions],
+        axis=-1,
+    ).reshape(pos_m.shape[0], field.count)
 
 
-def _unit(vec: FloatArray, fallback: Callable[[], FloatArray]) -> FloatArray:
-    """Rows of ``vec`` normalised; rows shorter than 1e-12 take ``fallback()`` (made lazily)."""
-    norm = np.sqrt((vec * vec).sum(axis=-1))[..., None]
-    long_enough = norm > 1e-12
-    if long_enough.all():
-        return vec / norm
-    return np.where(long_enough, vec / np.maximum(norm, 1e-300), fallback())
+def safety_level(
+    pos_m: FloatArray, rho: FloatArray, field: ObstacleField, safety_m: float
+) -> FloatArray:
+    """Level ρ_E of the safety cylinder (r + d_s, h + d_s) on the ray from its centre to each point.
+
+    ρ_E is homogeneous in Δ, so the shell point λΔ with λ = min((r + d_s)/|Δ_h|, (h + d_s)/|Δz|)
+    has the level λ ρ_E. It equals the rim level ``rho_safe`` only in the rim's direction and is
+    much lower beside the middle of a tall cylinder, where the rim level would hold an aircraft
+    far off the wall.
+
+    Parameters
+    ----------
+    pos_m : ndarray, [N, 3]
+    rho : ndarray, [N, M]
+        ρ_E of the points (:func:`ellipsoid_level`).
+    field : ObstacleField
+    safety_m : float
+
+    Returns
+    -------
+    ndarray, [N, M]
+        At most ``field.rho_safe``.
+    """
+    px, py, pz = _columns(pos_m)
+    return np.stack(
+        [
+            _safety_level(ArrayMath, px - r.cx, py - r.cy, pz - r.cz, rho[:, j], r, safety_m)
+            for j, r in enumerate(field.regions)
+        ],
+        axis=-1,
+    ).reshape(rho.shape)
 
 
-def _constant_rows(row: tuple[float, float, float], like: FloatArray) -> Callable[[], FloatArray]:
-    return lambda: np.broadcast_to(np.array(row), like.shape)
+def tangent_components(xp: Any, outward: Vec, heading: Vec) -> tuple[Vec, Vec]:
+    """t_cw and t_up of unit outward normals g and horizontal unit courses ê_h.
+
+    t_cw = unit(−ẑ × g) (Eq. 31, the corrected Eq. 23) and t_up = unit(ê⊥ × g) with
+    ê⊥ = ẑ × ê_h (the corrected Eq. 34); t_ccw = −t_cw and t_down = −t_up (Eq. 32, 35).
+    """
+    g_x, g_y, g_z = outward
+    # −ẑ × g = (g_y, −g_x, 0). On the ellipsoid's axis g is vertical and the horizontal
+    # rotation has no direction: take +x there (any fixed choice ⊥ g).
+    t_cw = _unit(xp, g_y, -g_x, 0.0, lambda: (1.0, 0.0, 0.0))
+    # ê⊥ = ẑ × ê_h = (−h_y, h_x, 0);  t_up = ê⊥ × g.
+    p_x, p_y = -heading[1], heading[0]
+    t_up = _unit(xp, p_y * g_z, -p_x * g_z, p_x * g_y - p_y * g_x, lambda: (0.0, 0.0, 1.0))
+    return t_cw, t_up
 
 
 def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatArray:
@@ -341,148 +490,243 @@ def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatAr
     ndarray, [N, 4, 3]
         Unit tangents in the order of :class:`AvoidanceMode` CW, CCW, UP, DOWN; all are ⊥ g.
     """
-    g_x, g_y, g_z = outward[:, 0], outward[:, 1], outward[:, 2]
-    # −ẑ × g = (g_y, −g_x, 0). On the ellipsoid's axis g is vertical and the horizontal
-    # rotation has no direction: take +x there (any fixed choice ⊥ g).
-    t_cw = np.zeros_like(outward)
-    t_cw[:, 0] = g_y
-    t_cw[:, 1] = -g_x
-    t_cw = _unit(t_cw, _constant_rows((1.0, 0.0, 0.0), outward))
-    # ê⊥ = ẑ × ê_h = (−h_y, h_x, 0);  t_up = ê⊥ × g.
-    p_x, p_y = -heading_dir[:, 1], heading_dir[:, 0]
-    t_up = np.empty_like(outward)
-    t_up[:, 0] = p_y * g_z
-    t_up[:, 1] = -p_x * g_z
-    t_up[:, 2] = p_x * g_y - p_y * g_x
-    t_up = _unit(t_up, _constant_rows((0.0, 0.0, 1.0), outward))
-    tangents = np.empty((outward.shape[0], 4, 3))
-    tangents[:, 0] = t_cw
-    tangents[:, 1] = -t_cw
-    tangents[:, 2] = t_up
-    tangents[:, 3] = -t_up
-    return tangents
+    t_cw, t_up = tangent_components(ArrayMath, _columns(outward), _columns(heading_dir))
+    cw = np.stack(np.broadcast_arrays(*t_cw), axis=-1)
+    up = np.stack(np.broadcast_arrays(*t_up), axis=-1)
+    return np.stack((cw, -cw, up, -up), axis=1)
 
 
-def choose_modes(
-    vel_dir: FloatArray,
-    tangents: FloatArray,
-    pos_m: FloatArray,
-    nearest_center_m: FloatArray,
+def _scores(xp: Any, direction: Vec, t_cw: Vec, t_up: Vec, params: AvoidanceParams) -> Vec:
+    """Least-steering scores v̂·t̂_k of (cw, ccw, up, down), the vertical ones penalised."""
+    ux, uy, uz = direction
+    s_cw = t_cw[0] * ux + t_cw[1] * uy + t_cw[2] * uz
+    s_up = t_up[0] * ux + t_up[1] * uy + t_up[2] * uz
+    if params.horizontal_only:
+        return s_cw, -s_cw, -math.inf, -math.inf
+    penalty = params.vertical_penalty
+    return s_cw, -s_cw, s_up - penalty, -s_up - penalty
+
+
+def _least_steering(xp: Any, scores: Vec, tolerance: float) -> Any:
+    """Index (0 cw … 3 down) of the best score; ties within ``tolerance`` go to the first."""
+    s0, s1, s2, s3 = scores
+    cut = xp.maximum(xp.maximum(s0, s1), xp.maximum(s2, s3)) - tolerance
+    return xp.where(s0 >= cut, 0, xp.where(s1 >= cut, 1, xp.where(s2 >= cut, 2, 3)))
+
+
+def _paper_rule(
+    xp: Any, vel_dir: Vec, t_cw: Vec, t_up: Vec, to_centre: Vec, params: AvoidanceParams
+) -> Any:
+    """Literal Eq. 33/36 side choice and Eq. 37/38 plane choice (angles wrapped): a mode code."""
+    ux, uy, uz = vel_dir
+    phi = xp.arctan2(uy, ux)
+    gamma = xp.arctan2(uz, xp.hypot(ux, uy))
+    cx, cy, cz = to_centre
+    rho_n = xp.arctan2(cy, cx)
+    theta_n = xp.arctan2(cz, xp.hypot(cx, cy))
+    # The printed "≥" sends an exact alignment to cw / up; the tolerance makes that hold
+    # under round-off too.
+    tol = params.tie_tolerance
+    cw = xp.wrap_pi(phi - rho_n) >= -tol
+    up = gamma - theta_n >= -tol
+    side = xp.where(cw, 1.0, -1.0)
+    above = xp.where(up, 1.0, -1.0)
+    chi = xp.arctan2(side * t_cw[1], side * t_cw[0])
+    vx, vy, vz = above * t_up[0], above * t_up[1], above * t_up[2]
+    zeta = xp.arctan2(vz, vx * xp.cos(phi) + vy * xp.sin(phi))
+    # Strict "<" as printed: a tie takes the "else" branch (Eq. 38, the vertical field).
+    use_xy = xp.abs(xp.wrap_pi(gamma - zeta)) < xp.abs(xp.wrap_pi(phi - chi)) - tol
+    mode_xy = xp.where(cw, int(AvoidanceMode.CW), int(AvoidanceMode.CCW))
+    if params.horizontal_only:
+        return mode_xy
+    mode_v = xp.where(up, int(AvoidanceMode.UP), int(AvoidanceMode.DOWN))
+    return xp.where(use_xy, mode_xy, mode_v)
+
+
+class ObstacleTerms(NamedTuple):
+    """What one obstacle contributes for the aircraft inside its region (floats or [N])."""
+
+    rho: Any
+    """ρ_E."""
+    normal: Vec
+    """Outward unit normal n̂ of the level set through the aircraft."""
+    clearance_m: Any
+    """Signed distance to the solid cylinder."""
+    safe_level: Any
+    """Level from which the modulation and the braking act in full."""
+
+
+class Avoided(NamedTuple):
+    """Result of :func:`avoid_components` (floats for one aircraft, or [N] columns)."""
+
+    vel_cmd: Vec
+    """Commanded velocity after the blend and the modulation."""
+    mode: Any
+    """Latched mode (AvoidanceMode code)."""
+    rho_min: Any
+    in_region: Any
+    inside_obstacle: Any
+    offsets: list[tuple[Any, Any, Any, Any]]
+    """Per obstacle (Δx, Δy, Δz, ρ_E)."""
+    terms: list[ObstacleTerms] | None
+    """Per obstacle; None when nobody is in a region (nothing to blend, modulate or brake)."""
+
+
+def _terms(
+    xp: Any, offset: tuple[Any, Any, Any, Any], region: Region, params: AvoidanceParams
+) -> tuple[Vec, ObstacleTerms]:
+    """Gradient and :class:`ObstacleTerms` of one obstacle at offsets Δ with level ρ_E."""
+    dx, dy, dz, rho = offset
+    grad = _gradient(xp, dx, dy, dz, rho, region)
+    g_norm = xp.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2])
+    normal = (grad[0] / g_norm, grad[1] / g_norm, grad[2] / g_norm)
+    if params.directional_safety:
+        safe = _safety_level(xp, dx, dy, dz, rho, region, params.safety_m)
+    else:
+        safe = region.rho_safe
+    return grad, ObstacleTerms(rho, normal, _clearance(xp, dx, dy, dz, region), safe)
+
+
+def avoid_components(
+    xp: Any,
+    v_nominal: Vec,
+    pos: Vec,
+    vel: Vec,
+    mode: Any,
+    regions: Sequence[Region],
     params: AvoidanceParams,
-) -> IntArray:
-    """Mode for aircraft entering a region (see the module docstring for both rules).
+) -> Avoided:
+    """Rotational-field avoidance of every obstacle on components (module docstring).
 
     Parameters
     ----------
-    vel_dir : ndarray, [N, 3]
-        Unit velocity of each aircraft.
-    tangents : ndarray, [N, 4, 3]
-        From :func:`rotational_tangents`.
-    pos_m : ndarray, [N, 3]
-    nearest_center_m : ndarray, [N, 3]
-        Centre of the obstacle of smallest ρ_E (used by the paper rule's angles ρ_n, ϑ_n).
+    xp : ScalarMath or ArrayMath
+        Namespace of the components (:mod:`companion.law.elementwise`).
+    v_nominal : (x, y, z)
+        v_d0, the velocity the aircraft would fly without obstacles.
+    pos, vel : (x, y, z)
+        Current position and velocity (the velocity picks the mode and the vertical plane;
+        where it is zero, v_d0 is used).
+    mode : int or ndarray of int
+        Latched mode from the previous cycle.
+    regions : sequence of Region
+        At least one (``ObstacleField.regions``).
     params : AvoidanceParams
 
     Returns
     -------
-    ndarray of int8, [N]
-        AvoidanceMode codes (never NONE).
+    Avoided
     """
-    n = vel_dir.shape[0]
-    if params.forced_mode is not AvoidanceMode.NONE:
-        return np.full(n, int(params.forced_mode), dtype=np.int8)
-    codes = np.array([int(m) for m in _MODE_ORDER], dtype=np.int8)
-    if params.mode_rule is ModeRule.PAPER:
-        return _paper_rule(vel_dir, tangents, pos_m, nearest_center_m, params)
-    score = _steering_scores(vel_dir, tangents, params)
-    best = score.max(axis=1, keepdims=True)
-    first = np.argmax(score >= best - params.tie_tolerance, axis=1)
-    return codes[first]
+    px, py, pz = pos
+    offsets = []
+    rho_min = math.inf
+    for reg in regions:
+        dx, dy, dz = px - reg.cx, py - reg.cy, pz - reg.cz
+        rho = level_components(xp, dx, dy, dz, reg.inv_a2, reg.inv_b2)
+        offsets.append((dx, dy, dz, rho))
+        rho_min = xp.minimum(rho_min, rho)
+    in_region = rho_min < 1.0
+    mode = xp.where(rho_min > 1.0 + params.exit_hysteresis, _NONE, mode)
+    if not xp.any(in_region):
+        # Far from every obstacle: nothing to blend; the cylinders lie inside the regions.
+        return Avoided(v_nominal, mode, rho_min, in_region, in_region, offsets, None)
 
+    terms = []
+    phi = 0.0
+    ox = oy = oz = 0.0
+    inside_obstacle = False
+    for j, (offset, reg) in enumerate(zip(offsets, regions, strict=True)):
+        grad, term = _terms(xp, offset, reg, params)
+        terms.append(term)
+        rho = term.rho
+        inside_obstacle = inside_obstacle | (term.clearance_m < 0.0)
+        # Combined weight Φ = Σ (1/ρ_j − 1)₊ and outward normal Σ ∇ρ_j/ρ_j² over the regions
+        # the aircraft is in; the nearest obstacle's gradient is the fallback direction.
+        active = rho < 1.0
+        r = xp.maximum(rho, 1e-12)
+        phi = phi + xp.where(active, 1.0 / r - 1.0, 0.0)
+        w2 = xp.where(active, 1.0 / r**2, 0.0)
+        ox, oy, oz = ox + w2 * grad[0], oy + w2 * grad[1], oz + w2 * grad[2]
+        if j == 0:
+            near_rho, near_grad, near_c = rho, grad, (reg.cx, reg.cy, reg.cz)
+        else:
+            closer = rho < near_rho
+            near_rho = xp.where(closer, rho, near_rho)
+            near_grad = tuple(xp.where(closer, g, h) for g, h in zip(grad, near_grad, strict=True))
+            near_c = tuple(
+                xp.where(closer, c, d)
+                for c, d in zip((reg.cx, reg.cy, reg.cz), near_c, strict=True)
+            )
 
-def _steering_scores(
-    vel_dir: FloatArray, tangents: FloatArray, params: AvoidanceParams
-) -> FloatArray:
-    """Least-steering scores v̂·t̂_k [N, 4], the vertical modes penalised (or excluded)."""
-    score = (tangents * vel_dir[:, None, :]).sum(axis=2)
-    score[:, 2:] -= params.vertical_penalty
-    if params.horizontal_only:
-        score[:, 2:] = -np.inf
-    return score
+    outward = _unit(xp, ox, oy, oz, lambda: _unit(xp, *near_grad, lambda: (0.0, 0.0, 1.0)))
+    vel_dir = _unit(
+        xp, *vel, lambda: _unit(xp, *v_nominal, lambda: (-outward[0], -outward[1], -outward[2]))
+    )
+    heading = _unit(
+        xp,
+        vel_dir[0],
+        vel_dir[1],
+        0.0,
+        lambda: _unit(xp, -outward[0], -outward[1], 0.0, lambda: (1.0, 0.0, 0.0)),
+    )
+    t_cw, t_up = tangent_components(xp, outward, heading)
 
+    # Mode at entry, latched while inside (released above by the hysteresis).
+    latched = in_region & (mode != _NONE)
+    entering = in_region & (mode == _NONE)
+    if xp.any(entering):
+        if params.forced_mode is not AvoidanceMode.NONE:
+            chosen = int(params.forced_mode)
+        elif params.mode_rule is ModeRule.PAPER:
+            to_centre = (near_c[0] - px, near_c[1] - py, near_c[2] - pz)
+            chosen = _paper_rule(xp, vel_dir, t_cw, t_up, to_centre, params)
+        else:
+            scores = _scores(xp, vel_dir, t_cw, t_up, params)
+            chosen = _least_steering(xp, scores, params.tie_tolerance) + 1
+        mode = xp.where(entering, chosen, mode)
+    idx = xp.maximum(mode - 1, 0)
+    if (
+        math.isfinite(params.mode_switch_margin)
+        and params.mode_rule is ModeRule.LEAST_STEERING
+        and params.forced_mode is AvoidanceMode.NONE
+        and xp.any(latched)
+    ):
+        wish = _unit(xp, *v_nominal, lambda: vel_dir)
+        scores = _scores(xp, wish, t_cw, t_up, params)
+        best = _least_steering(xp, scores, params.tie_tolerance)
+        gain = xp.choose(best, scores) - xp.choose(idx, scores)
+        switch = latched & (gain > params.mode_switch_margin)
+        idx = xp.where(switch, best, idx)
+        mode = xp.where(switch, idx + 1, mode)
 
-def _paper_rule(
-    vel_dir: FloatArray,
-    tangents: FloatArray,
-    pos_m: FloatArray,
-    center_m: FloatArray,
-    params: AvoidanceParams,
-) -> IntArray:
-    """Literal Eq. 33/36 side choice and Eq. 37/38 plane choice (angles wrapped)."""
-    phi = np.arctan2(vel_dir[:, 1], vel_dir[:, 0])
-    gamma = np.arctan2(vel_dir[:, 2], np.hypot(vel_dir[:, 0], vel_dir[:, 1]))
-    to_c = center_m - pos_m
-    rho_n = np.arctan2(to_c[:, 1], to_c[:, 0])
-    theta_n = np.arctan2(to_c[:, 2], np.hypot(to_c[:, 0], to_c[:, 1]))
-    # The printed "≥" sends an exact alignment to cw / up; the tolerance makes that hold
-    # under round-off too.
-    tol = params.tie_tolerance
-    cw = wrap_pi(phi - rho_n) >= -tol
-    up = gamma - theta_n >= -tol
-    horiz = np.where(cw[:, None], tangents[:, 0], tangents[:, 1])
-    vert = np.where(up[:, None], tangents[:, 2], tangents[:, 3])
-    chi = np.arctan2(horiz[:, 1], horiz[:, 0])
-    e_h = np.stack((np.cos(phi), np.sin(phi)), axis=1)
-    zeta = np.arctan2(vert[:, 2], (vert[:, :2] * e_h).sum(axis=1))
-    # Strict "<" as printed: a tie takes the "else" branch (Eq. 38, the vertical field).
-    use_xy = np.abs(wrap_pi(gamma - zeta)) < np.abs(wrap_pi(phi - chi)) - tol
-    if params.horizontal_only:
-        use_xy[:] = True
-    mode_xy = np.where(cw, int(AvoidanceMode.CW), int(AvoidanceMode.CCW))
-    mode_v = np.where(up, int(AvoidanceMode.UP), int(AvoidanceMode.DOWN))
-    return np.where(use_xy, mode_xy, mode_v).astype(np.int8)
-
-
-def blend_direction(v_nominal: FloatArray, tangent: FloatArray, weight: FloatArray) -> FloatArray:
-    """Direction-form blend of Eq. 29/30: |v_d0|·unit(v̂_d0 + w t̂).
-
-    Parameters
-    ----------
-    v_nominal : ndarray, [N, 3]
-        v_d0 (the formation or goal command).
-    tangent : ndarray, [N, 3]
-        Unit rotational tangent t̂ (Eq. 39 as a vector normalisation).
-    weight : ndarray, [N]
-        w = k_w Φ ≥ 0 (0 outside every region: Eq. 30).
-
-    Returns
-    -------
-    ndarray, [N, 3]
-        Same speed as v_d0, direction turned toward t̂.
-    """
-    speed = np.sqrt((v_nominal * v_nominal).sum(axis=1))
-    v_hat = v_nominal / np.maximum(speed, 1e-300)[:, None]
-    mixed = _unit(v_hat + weight[:, None] * tangent, lambda: tangent)
-    return speed[:, None] * mixed
-
-
-def modulate_normal(vel: FloatArray, normal: FloatArray, strength: FloatArray) -> FloatArray:
-    """Remove the fraction ``strength`` of the inward component: v − λ min(v·n̂, 0) n̂.
-
-    Parameters
-    ----------
-    vel : ndarray, [N, 3]
-    normal : ndarray, [N, 3]
-        Outward unit normal n̂.
-    strength : ndarray, [N]
-        λ ∈ [0, 1].
-
-    Returns
-    -------
-    ndarray, [N, 3]
-    """
-    inward = np.minimum((vel * normal).sum(axis=1), 0.0)
-    return vel - (strength * inward)[:, None] * normal
+    # Direction-form blend of Eq. 29/30, |v_d0|·unit(v̂_d0 + w t̂) with w = k_w Φ, and t̂ the
+    # latched tangent (Eq. 39 as a vector normalisation).
+    t_cw_x, t_cw_y, t_cw_z = t_cw
+    t_up_x, t_up_y, t_up_z = t_up
+    t_hat = (
+        xp.choose(idx, (t_cw_x, -t_cw_x, t_up_x, -t_up_x)),
+        xp.choose(idx, (t_cw_y, -t_cw_y, t_up_y, -t_up_y)),
+        xp.choose(idx, (t_cw_z, -t_cw_z, t_up_z, -t_up_z)),
+    )
+    weight = xp.where(in_region & (mode != _NONE), params.k_w * phi, 0.0)
+    vnx, vny, vnz = v_nominal
+    speed = xp.sqrt(vnx * vnx + vny * vny + vnz * vnz)
+    safe_speed = xp.maximum(speed, 1e-300)
+    mx, my, mz = _unit(
+        xp,
+        vnx / safe_speed + weight * t_hat[0],
+        vny / safe_speed + weight * t_hat[1],
+        vnz / safe_speed + weight * t_hat[2],
+        lambda: t_hat,
+    )
+    vx, vy, vz = speed * mx, speed * my, speed * mz
+    # Normal modulation, per obstacle: v ← v − λ min(v·n̂, 0) n̂, λ = clip((1 − ρ)/(1 − ρ_s)).
+    for term in terms:
+        nx, ny, nz = term.normal
+        lam = xp.minimum(xp.maximum((1.0 - term.rho) / (1.0 - term.safe_level), 0.0), 1.0)
+        push = lam * xp.minimum(vx * nx + vy * ny + vz * nz, 0.0)
+        vx, vy, vz = vx - push * nx, vy - push * ny, vz - push * nz
+    return Avoided((vx, vy, vz), mode, rho_min, in_region, inside_obstacle, offsets, terms)
 
 
 @dataclass(frozen=True, slots=True)
@@ -511,7 +755,8 @@ class AvoidanceResult:
         Ellipsoid level of each safety rim (from the field).
     safe_level : ndarray, [N, M]
         Level at which the modulation and the braking act in full: ``rho_safe``, or with
-        ``directional_safety`` the level of the safety cylinder in the aircraft's direction.
+        ``directional_safety`` the level of the safety cylinder in the aircraft's direction
+        (whether or not the aircraft is in a region).
     """
 
     vel_cmd_m_s: FloatArray
@@ -526,37 +771,6 @@ class AvoidanceResult:
     safe_level: FloatArray
 
 
-def safety_level(
-    pos_m: FloatArray, rho: FloatArray, field: ObstacleField, safety_m: float
-) -> FloatArray:
-    """Level ρ_E of the safety cylinder (r + d_s, h + d_s) on the ray from its centre to each point.
-
-    ρ_E is homogeneous in Δ, so the shell point λΔ with λ = min((r + d_s)/|Δ_h|, (h + d_s)/|Δz|)
-    has the level λ ρ_E. It equals the rim level ``rho_safe`` only in the rim's direction and is
-    much lower beside the middle of a tall cylinder, where the rim level would hold an aircraft
-    far off the wall.
-
-    Parameters
-    ----------
-    pos_m : ndarray, [N, 3]
-    rho : ndarray, [N, M]
-        ρ_E of the points (:func:`ellipsoid_level`).
-    field : ObstacleField
-    safety_m : float
-
-    Returns
-    -------
-    ndarray, [N, M]
-        At most ``field.rho_safe``.
-    """
-    delta = pos_m[:, None, :] - field.center_m[None, :, :]
-    horiz = np.hypot(delta[..., 0], delta[..., 1])
-    vert = np.abs(delta[..., 2])
-    scale_h = (field.radius_m + safety_m)[None, :] / np.maximum(horiz, 1e-12)
-    scale_v = (field.half_height_m + safety_m)[None, :] / np.maximum(vert, 1e-12)
-    return np.minimum(np.minimum(scale_h, scale_v) * rho, field.rho_safe[None, :])
-
-
 def avoid(
     v_nominal: FloatArray,
     pos_m: FloatArray,
@@ -565,15 +779,14 @@ def avoid(
     field: ObstacleField,
     params: AvoidanceParams,
 ) -> AvoidanceResult:
-    """Rotational-field avoidance of every obstacle for N aircraft (module docstring).
+    """:func:`avoid_components` for N aircraft held as [N, 3] rows.
 
     Parameters
     ----------
     v_nominal : ndarray, [N, 3]
         v_d0, the velocity the aircraft would fly without obstacles.
     pos_m, vel_m_s : ndarray, [N, 3]
-        Current positions and velocities (the velocity picks the mode and the vertical plane;
-        where it is zero, v_d0 is used).
+        Current positions and velocities.
     modes : array_like of int, [N]
         Latched modes from the previous cycle.
     field : ObstacleField
@@ -583,9 +796,10 @@ def avoid(
     -------
     AvoidanceResult
     """
-    n = pos_m.shape[0]
-    modes = np.asarray(modes, dtype=np.int8).copy()
-    if field.count == 0:
+    n, m = pos_m.shape[0], field.count
+    modes = np.asarray(modes, dtype=np.int8)
+    v_nominal = np.asarray(v_nominal, dtype=np.float64)
+    if m == 0:
         none = np.zeros(n, dtype=bool)
         return AvoidanceResult(
             v_nominal,
@@ -599,85 +813,90 @@ def avoid(
             np.zeros(0),
             np.zeros((n, 0)),
         )
-    rho, grad = ellipsoid_level(pos_m, field)
-    rho_min = rho.min(axis=1)
-    in_region = rho_min < 1.0
-    released = rho_min > 1.0 + params.exit_hysteresis
-    modes[released] = int(AvoidanceMode.NONE)
-    n_hat = grad / np.sqrt((grad * grad).sum(axis=2))[:, :, None]
-    if not in_region.any():
-        # Far from every obstacle: nothing to blend; the cylinders lie inside the regions.
-        return AvoidanceResult(
-            v_nominal,
-            modes,
-            rho_min,
-            in_region,
-            in_region.copy(),
-            rho,
-            n_hat,
-            np.full(rho.shape, np.inf),
-            field.rho_safe,
-            np.broadcast_to(field.rho_safe[None, :], rho.shape),
-        )
-    clearance = cylinder_clearance_m(pos_m, field)
-    inside_obstacle = (clearance < 0.0).any(axis=1)
-    active = rho < 1.0
-    if params.directional_safety:
-        safe_level = safety_level(pos_m, rho, field, params.safety_m)
-    else:
-        safe_level = np.broadcast_to(field.rho_safe[None, :], rho.shape)
-    rho_safe = np.maximum(rho, 1e-12)
-    phi = np.where(active, 1.0 / rho_safe - 1.0, 0.0).sum(axis=1)
-    outward = (np.where(active, 1.0 / rho_safe**2, 0.0)[:, :, None] * grad).sum(axis=1)
-    nearest = np.argmin(rho, axis=1)
-    fallback_out = grad[np.arange(n), nearest]
-    outward = _unit(
-        outward, lambda: _unit(fallback_out, _constant_rows((0.0, 0.0, 1.0), fallback_out))
+    res = avoid_components(
+        ArrayMath,
+        _columns(v_nominal),
+        _columns(pos_m),
+        _columns(vel_m_s),
+        modes,
+        field.regions,
+        params,
     )
-    vel_dir = _unit(vel_m_s, lambda: _unit(v_nominal, lambda: -outward))
-    heading = vel_dir.copy()
-    heading[:, 2] = 0.0
-    toward = -outward.copy()
-    toward[:, 2] = 0.0
-    heading = _unit(heading, lambda: _unit(toward, _constant_rows((1.0, 0.0, 0.0), toward)))
-    tangents = rotational_tangents(outward, heading)
-    entering = in_region & (modes == int(AvoidanceMode.NONE))
-    if entering.any():
-        chosen = choose_modes(vel_dir, tangents, pos_m, field.center_m[nearest], params)
-        modes = np.where(entering, chosen, modes).astype(np.int8)
-    idx = np.maximum(modes.astype(np.intp) - 1, 0)
-    if (
-        math.isfinite(params.mode_switch_margin)
-        and params.mode_rule is ModeRule.LEAST_STEERING
-        and params.forced_mode is AvoidanceMode.NONE
-    ):
-        latched = in_region & ~entering & (modes != int(AvoidanceMode.NONE))
-        if latched.any():
-            wish = _unit(v_nominal, lambda: vel_dir)
-            score = _steering_scores(wish, tangents, params)
-            best = np.argmax(score, axis=1)
-            rows = np.arange(n)
-            switch = latched & (score[rows, best] - score[rows, idx] > params.mode_switch_margin)
-            idx = np.where(switch, best, idx)
-            modes = np.where(switch, idx + 1, modes).astype(np.int8)
-    use = in_region & (modes != int(AvoidanceMode.NONE))
-    t_hat = tangents[np.arange(n), idx]
-    weight = np.where(use, params.k_w * phi, 0.0)
-    vel_cmd = blend_direction(v_nominal, t_hat, weight)
-    lam = np.minimum(np.maximum((1.0 - rho) / (1.0 - safe_level), 0.0), 1.0)
-    for j in range(field.count):
-        vel_cmd = modulate_normal(vel_cmd, n_hat[:, j], lam[:, j])
+    terms = res.terms
+    if terms is None:
+        terms = [
+            _terms(ArrayMath, o, r, params)[1]
+            for o, r in zip(res.offsets, field.regions, strict=True)
+        ]
+        vel_cmd = v_nominal
+    else:
+        vel_cmd = np.stack(res.vel_cmd, axis=-1)
     return AvoidanceResult(
         vel_cmd,
-        modes,
-        rho_min,
-        in_region,
-        inside_obstacle,
-        rho,
-        n_hat,
-        clearance,
+        np.asarray(res.mode, dtype=np.int8),
+        res.rho_min,
+        res.in_region,
+        np.asarray(res.inside_obstacle, dtype=bool),
+        np.stack([t.rho for t in terms], axis=-1),
+        np.stack([np.stack(t.normal, axis=-1) for t in terms], axis=1),
+        np.stack([t.clearance_m for t in terms], axis=-1),
         field.rho_safe,
-        safe_level,
+        np.stack([np.broadcast_to(t.safe_level, (n,)) for t in terms], axis=-1),
+    )
+
+
+def braking_components(
+    xp: Any,
+    accel: Vec,
+    vel: Vec,
+    terms: Sequence[ObstacleTerms],
+    safety_m: float,
+    accel_max_m_s2: float,
+) -> tuple[Any, Any, Any, Any]:
+    """:func:`normal_braking` on components: (μ_x, μ_y, μ_z, braked)."""
+    mux, muy, muz = accel
+    vx, vy, vz = vel
+    braked = False
+    for term in terms:
+        rho = term.rho
+        inside = rho < 1.0
+        if not xp.any(inside):
+            continue  # the bound is −∞ outside the region
+        nx, ny, nz = term.normal
+        v_n = vx * nx + vy * ny + vz * nz
+        room = xp.maximum(term.clearance_m - safety_m, _BRAKE_ROOM_MIN_M)
+        relax = (
+            accel_max_m_s2
+            * xp.maximum(rho - term.safe_level, 0.0)
+            / xp.where(inside, 1.0 - rho, 1.0)
+        )
+        need = xp.where(inside, -v_n * xp.abs(v_n) / (2.0 * room) - relax, -math.inf)
+        a_n = mux * nx + muy * ny + muz * nz
+        lift = need > a_n
+        step = xp.where(lift, need - a_n, 0.0)
+        mux, muy, muz = mux + step * nx, muy + step * ny, muz + step * nz
+        braked = braked | lift
+    if not xp.any(braked):
+        return mux, muy, muz, braked
+    # |μ| ≤ a_max, the normal of the closest obstacle first.
+    near = terms[0]
+    nx, ny, nz = near.normal
+    closest = near.clearance_m
+    for term in terms[1:]:
+        closer = term.clearance_m < closest
+        closest = xp.where(closer, term.clearance_m, closest)
+        nx = xp.where(closer, term.normal[0], nx)
+        ny = xp.where(closer, term.normal[1], ny)
+        nz = xp.where(closer, term.normal[2], nz)
+    a_n = xp.minimum(xp.maximum(mux * nx + muy * ny + muz * nz, -accel_max_m_s2), accel_max_m_s2)
+    tx, ty, tz = mux - a_n * nx, muy - a_n * ny, muz - a_n * nz
+    room = xp.sqrt(xp.maximum(accel_max_m_s2**2 - a_n * a_n, 0.0))
+    scale = xp.minimum(1.0, room / xp.maximum(xp.sqrt(tx * tx + ty * ty + tz * tz), 1e-300))
+    return (
+        xp.where(braked, a_n * nx + tx * scale, mux),
+        xp.where(braked, a_n * ny + ty * scale, muy),
+        xp.where(braked, a_n * nz + tz * scale, muz),
+        braked,
     )
 
 
@@ -690,68 +909,54 @@ def normal_braking(
 ) -> tuple[FloatArray, BoolArray]:
     """Brake the inward velocity in time to stop at the safety distance.
 
-        The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
-        aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
-        still carries its inward speed v_n < 0 into the region. Inside a region the normal
-        acceleration is therefore kept at or above
+    The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
+    aircraft that tracks velocity with a lag (a double integrator with K_v, a fixed wing)
+    still carries its inward speed v_n < 0 into the region. Inside a region the normal
+    acceleration is therefore kept at or above
 
-            a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ),   s = clearance − d_s,
+        a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ),   s = clearance − d_s,
 
     (ρ_safe being ``avoidance.safe_level``, the rim level unless ``directional_safety``)
+    i.e. (inside the safety level) the constant deceleration v_n²/(2 s) that stops an inward
+    motion on the safety shell, and the inward acceleration an outward motion may still take.
+    The bound is continuous in the state: it tends to −∞ at the region's boundary and at
+    v_n = 0 it only forbids accelerating inward. This is an addition to the paper, which
+    models first-order kinematics. |μ| stays within ``accel_max_m_s2``; the normal component
+    of the closest obstacle keeps priority over the rest of μ.
 
-        i.e. (inside the safety level) the constant deceleration v_n²/(2 s) that stops an inward
-        motion on the safety shell, and the inward acceleration an outward motion may still take.
-        The bound is continuous in the state: it tends to −∞ at the region's boundary and at
-        v_n = 0 it only forbids accelerating inward. This is an addition to the paper, which
-        models first-order kinematics. |μ| stays within ``accel_max_m_s2``; the normal component
-        of the closest obstacle keeps priority over the rest of μ.
+    Parameters
+    ----------
+    accel_m_s2 : ndarray, [N, 3]
+        μ after the velocity-tracking law.
+    vel_m_s : ndarray, [N, 3]
+    avoidance : AvoidanceResult
+        Normals and clearances of this cycle.
+    params : AvoidanceParams
+    accel_max_m_s2 : float
 
-        Parameters
-        ----------
-        accel_m_s2 : ndarray, [N, 3]
-            μ after the velocity-tracking law.
-        vel_m_s : ndarray, [N, 3]
-        avoidance : AvoidanceResult
-            Normals and clearances of this cycle.
-        params : AvoidanceParams
-        accel_max_m_s2 : float
-
-        Returns
-        -------
-        accel : ndarray, [N, 3]
-        braked : ndarray of bool, [N]
-            Where the braking raised the normal acceleration.
+    Returns
+    -------
+    accel : ndarray, [N, 3]
+    braked : ndarray of bool, [N]
+        Where the braking raised the normal acceleration.
     """
-    mu = accel_m_s2.copy()
-    n = mu.shape[0]
-    braked = np.zeros(n, dtype=bool)
-    m = avoidance.rho.shape[1]
-    if m == 0 or not avoidance.in_region.any():
-        return mu, braked
-    for j in range(m):
-        normal = avoidance.normal[:, j]
-        v_n = (vel_m_s * normal).sum(axis=1)
-        room = np.maximum(avoidance.clearance_m[:, j] - params.safety_m, _BRAKE_ROOM_MIN_M)
-        rho = avoidance.rho[:, j]
-        inside = rho < 1.0
-        relax = (
-            accel_max_m_s2
-            * np.maximum(rho - avoidance.safe_level[:, j], 0.0)
-            / np.where(inside, 1.0 - rho, 1.0)
+    n = accel_m_s2.shape[0]
+    terms = [
+        ObstacleTerms(
+            avoidance.rho[:, j],
+            _columns(avoidance.normal[:, j]),
+            avoidance.clearance_m[:, j],
+            avoidance.safe_level[:, j],
         )
-        need = np.where(inside, -v_n * np.abs(v_n) / (2.0 * room) - relax, -np.inf)
-        a_n = (mu * normal).sum(axis=1)
-        lift = need > a_n
-        mu = mu + np.where(lift, need - a_n, 0.0)[:, None] * normal
-        braked |= lift
-    if braked.any():
-        closest = np.argmin(avoidance.clearance_m, axis=1)
-        normal = avoidance.normal[np.arange(n), closest]
-        a_n = np.minimum(np.maximum((mu * normal).sum(axis=1), -accel_max_m_s2), accel_max_m_s2)
-        tangential = mu - a_n[:, None] * normal
-        room = np.sqrt(np.maximum(accel_max_m_s2**2 - a_n**2, 0.0))
-        t_norm = np.sqrt((tangential * tangential).sum(axis=1))
-        scale = np.minimum(1.0, room / np.maximum(t_norm, 1e-300))
-        capped = a_n[:, None] * normal + tangential * scale[:, None]
-        mu = np.where(braked[:, None], capped, mu)
-    return mu, braked
+        for j in range(avoidance.rho.shape[1])
+    ]
+    mux, muy, muz, braked = braking_components(
+        ArrayMath,
+        _columns(accel_m_s2),
+        _columns(vel_m_s),
+        terms,
+        params.safety_m,
+        accel_max_m_s2,
+    )
+    mu = np.stack(np.broadcast_arrays(mux, muy, muz), axis=-1).reshape(n, 3)
+    return mu, np.broadcast_to(np.asarray(braked, dtype=bool), (n,)).copy()
