@@ -16,10 +16,11 @@ The aerodynamic force model lives here once, in :func:`force_model`: C_L = C_L0 
 to ±C_Lmax (stall), then to the C_L that keeps |L| ≤ n_max m g (the load-factor limit acts as an
 α limiter, so the drag is that of the C_L actually flown), L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²).
 It is written against a tiny math namespace (:class:`ScalarMath` for floats, :class:`ArrayMath`
-for NumPy arrays) whose functions it binds once, and it reads the airframe through the flat tuple
-of :func:`aero_constants`, so the per-call cost on plain floats is a handful of float operations.
-The dynamics' scalar and batch paths, :func:`aerodynamic_forces_n` and the helpers below (lift and
-drag at (V, α)) all use it.
+for NumPy arrays, :class:`fake_autopilot.jit.CompiledMath` for floats in compiled code) whose
+functions it binds once, and it reads the airframe through the flat tuple of
+:func:`aero_constants`, so the per-call cost on plain floats is a handful of float operations.
+The dynamics' compiled and batch paths, :func:`aerodynamic_forces_n` and the helpers below (lift
+and drag at (V, α)) all use it.
 """
 
 from __future__ import annotations
@@ -216,9 +217,25 @@ class Airframe:
 
 
 # --------------------------------------------------------------------------- math namespaces
-class ScalarMath:
-    """The few operations the shared maths needs, for Python floats."""
+def _as_is(function: Callable[..., Any]) -> Callable[..., Any]:
+    """The identity decorator: plain Python needs no compilation."""
+    return function
 
+
+def _uncompiled(_signature: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``entry`` of a namespace that does not compile: the identity decorator, whatever the
+    signature."""
+    return _as_is
+
+
+class ScalarMath:
+    """The few operations the shared maths needs, for Python floats.
+
+    ``inline`` marks a helper of the shared maths: here the identity, in the compiled namespace
+    (:class:`fake_autopilot.jit.CompiledMath`) it makes the helper callable from compiled code.
+    """
+
+    inline = staticmethod(_as_is)
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     floor = staticmethod(math.floor)
@@ -238,8 +255,14 @@ class ScalarMath:
 
 
 class ArrayMath:
-    """The same operations for NumPy arrays (element-wise)."""
+    """The same operations for NumPy arrays (element-wise).
 
+    ``inline`` and ``entry(signature)`` (the decorator of a function called from Python, given
+    its compiled signature) are the identity: NumPy code runs as it is written.
+    """
+
+    inline = staticmethod(_as_is)
+    entry = staticmethod(_uncompiled)
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)
     floor = staticmethod(np.floor)
@@ -288,8 +311,9 @@ def force_model(xp: type[ScalarMath] | type[ArrayMath]) -> ForceModel:
 
     Parameters
     ----------
-    xp : ScalarMath or ArrayMath
-        Math namespace of the values the returned function will be called with.
+    xp : ScalarMath, ArrayMath or a subclass
+        Math namespace of the values the returned function will be called with; the function is
+        wrapped by its ``inline`` decorator.
 
     Returns
     -------
@@ -300,6 +324,7 @@ def force_model(xp: type[ScalarMath] | type[ArrayMath]) -> ForceModel:
     """
     clip, maximum = xp.clip, xp.maximum
 
+    @xp.inline
     def forces(constants: AeroConstants, airspeed_m_s: Any, alpha_rad: Any) -> tuple[Any, Any]:
         half_rho_s, cl0, cl_alpha, cl_max, lift_max, cd0, cd_k = constants
         qs = half_rho_s * airspeed_m_s * airspeed_m_s

@@ -27,14 +27,19 @@ crashed state never changes again. Outside the flight envelope the model is sing
 This is a model for debugging guidance and control logic, not an aerodynamic simulation: no wind,
 no sideslip, no altitude-dependent air.
 
-Scalar and batch paths share one implementation: the right-hand side, RK4 and the post-step rules
-(and the force model, `fake_autopilot.airframe.force_model`) are written once against a tiny math
-namespace whose functions are bound as closure locals (:class:`_Model`), used with `math` on plain
-floats for one aircraft (:func:`step`) and with `numpy` for N aircraft held as struct-of-arrays
-(:func:`step_batch`). The scalar path carries no per-stage tuples or dataclasses, and the states
-it creates skip ``PlaneState``'s validation (a valid state and a finite result need none); states
-built from outside are validated as before. Below roughly 20–30 aircraft the scalar path is
-faster (see docs/benchmarks.md).
+The model is written once: the right-hand side, RK4 and the post-step rules (and the force model,
+`fake_autopilot.airframe.force_model`) are defined against a tiny math namespace whose functions
+are bound as closure locals (:class:`_Model`). Bound to :class:`fake_autopilot.jit.CompiledMath`
+they are compiled with numba for plain floats: :func:`step` and :func:`derivatives` for one
+aircraft, and :func:`advance_fleet`, one compiled loop that advances N aircraft held in an (N, 9)
+array through several steps per call (a whole control period of a formation costs a few
+microseconds). Bound to NumPy they run element-wise on struct-of-arrays (:func:`step_batch`).
+The compiled code gives the same floats as the model interpreted on Python floats (numba keeps
+IEEE semantics: no fast-math, no contraction into fused multiply-adds; the transcendental
+functions are the C library's, as Python's), the NumPy path agrees to round-off; with
+``NUMBA_DISABLE_JIT=1`` the same code runs interpreted. The states :func:`step` creates skip
+``PlaneState``'s validation (a valid state and a finite result need none); states and arrays
+built from outside are validated.
 """
 
 from __future__ import annotations
@@ -51,23 +56,29 @@ from fake_autopilot.airframe import (
     AeroConstants,
     Airframe,
     ArrayMath,
-    ScalarMath,
     aero_constants,
     aerodynamic_forces_n,
     force_model,
     math_for,
 )
+from fake_autopilot.jit import CompiledMath
 
 __all__ = [
+    "COMMAND_COLUMNS",
+    "STATE_COLUMNS",
     "AttitudeCommand",
     "AttitudeCommands",
     "PlaneState",
     "PlaneStates",
     "StateRates",
+    "advance_fleet",
     "angle_of_attack_rad",
+    "command_array",
     "derivatives",
     "load_factor",
     "specific_energy_j_kg",
+    "state_array",
+    "states_from_array",
     "step",
     "step_batch",
     "velocity_ned_m_s",
@@ -265,28 +276,52 @@ def _constants(af: Airframe) -> _Constants:
     )
 
 
+_CONSTANTS_TYPE = (
+    "Tuple((UniTuple(float64, 7), float64, float64, float64, float64, float64, float64, float64,"
+    " float64, float64))"
+)
+#: Compiled signatures of the entry points (the compiled namespace converts arguments to them).
+_ADVANCE_SIGNATURE = (
+    f"Tuple((float64, float64, float64, float64, float64, float64, float64, float64, boolean))"
+    f"({_CONSTANTS_TYPE}, {', '.join(['float64'] * 11)}, boolean, float64)"
+)
+_RATES_SIGNATURE = f"UniTuple(float64, 8)({_CONSTANTS_TYPE}, {', '.join(['float64'] * 8)})"
+_WRAP_SIGNATURE = "float64(float64)"
+_FLEET_SIGNATURE = (
+    f"int64({_CONSTANTS_TYPE}, float64[:, :], float64[:, :], float64, int64, float64[:, :],"
+    " float64[:, :, :])"
+)
+
+
 class _Model:
     """The model's maths (Eq. 1, the inner loop, RK4 and the post-step rules), written once.
 
     ``_Model(xp)`` binds the namespace's functions (and the force model built on them) as
-    closure locals, so the same source runs on plain floats with :mod:`math` at the cost of a few
-    float operations per term, and element-wise on NumPy arrays. The attitude enters as the five
-    variables the right-hand side depends on (V, γ, ψ, φ, θ): the position feeds nothing back.
+    closure locals and wraps every definition in the namespace's decorators: ``xp.inline`` for
+    the helpers, ``xp.entry(signature)`` for what Python calls (``advance``, ``rates``, ``wrap``
+    and the fleet loop ``fleet``). With :class:`~fake_autopilot.jit.CompiledMath` the entry
+    points are numba-compiled functions on floats; with :class:`ArrayMath` the decorators are
+    the identity and the same source runs element-wise on NumPy arrays. The attitude enters as
+    the five variables the right-hand side depends on (V, γ, ψ, φ, θ): the position feeds nothing
+    back.
     """
 
-    __slots__ = ("advance", "rates", "wrap")
+    __slots__ = ("advance", "fleet", "rates", "wrap")
 
-    def __init__(self, xp: type[ScalarMath] | type[ArrayMath]) -> None:
+    def __init__(self, xp: type[CompiledMath] | type[ArrayMath]) -> None:
         sin, cos, floor = xp.sin, xp.cos, xp.floor
         clip, maximum, where, any_ = xp.clip, xp.maximum, xp.where, xp.any
+        inline = xp.inline
         forces = force_model(xp)
         pi, two_pi = math.pi, _TWO_PI
         half_pi = 0.5 * math.pi
 
+        @inline
         def wrap(angle: Any) -> Any:
             """Angle wrapped to [−π, π)."""
             return angle - two_pi * floor((angle + pi) / two_pi)
 
+        @inline
         def prepare(
             c: _Constants, roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any, cmd_thrust: Any
         ) -> tuple[Any, Any, Any, Any, Any]:
@@ -304,6 +339,7 @@ class _Model:
                 pitch = pitch_cmd + 0.0 * pitch
             return roll, pitch, roll_cmd, pitch_cmd, thrust
 
+        @inline
         def rates(
             c: _Constants,
             v: Any,
@@ -342,6 +378,7 @@ class _Model:
                 else 0.0 * pitch_error,
             )
 
+        @inline
         def advance(
             c: _Constants,
             n: Any,
@@ -421,12 +458,65 @@ class _Model:
             )
             return rates(c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust)
 
-        self.wrap = wrap
-        self.advance = advance
-        self.rates = state_rates
+        def fleet(
+            c: _Constants,
+            states: FloatArray,
+            cmds: FloatArray,
+            dt: float,
+            substeps: int,
+            out: FloatArray,
+            track: FloatArray,
+        ) -> int:
+            """Advance each row of ``states`` (N, 9) by ``substeps`` steps into ``out``.
+
+            The rows of ``cmds`` (N, 3) are held over the steps; the position after each step
+            goes to ``track[step, aircraft]`` unless ``track`` is empty. A row is read whole
+            before its output is written, so ``out`` may be ``states``. Returns 0, or i + 1 when
+            row i of the input is invalid (not finite, V < 0, crashed flag other than 0 or 1),
+            or −(i + 1) when its result left the finite range; the rows before i are done.
+            ``x − x`` is 0 for a finite float and NaN otherwise, so one sum tests them all.
+            """
+            record = track.shape[0] != 0
+            for i in range(states.shape[0]):
+                n, e, d, v = states[i, 0], states[i, 1], states[i, 2], states[i, 3]
+                gamma, heading, roll, pitch = states[i, 4], states[i, 5], states[i, 6], states[i, 7]
+                flag = states[i, 8]
+                cmd_roll, cmd_pitch, cmd_thrust = cmds[i, 0], cmds[i, 1], cmds[i, 2]
+                if not (
+                    (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading)
+                    + (roll - roll) + (pitch - pitch) + (cmd_roll - cmd_roll)
+                    + (cmd_pitch - cmd_pitch) + (cmd_thrust - cmd_thrust) == 0.0
+                    and v >= 0.0
+                    and (flag == 0.0 or flag == 1.0)
+                ):  # fmt: skip
+                    return i + 1
+                crashed = flag == 1.0
+                for k in range(substeps):
+                    n, e, d, v, gamma, heading, roll, pitch, crashed = advance(
+                        c, n, e, d, v, gamma, heading, roll, pitch, cmd_roll, cmd_pitch,
+                        cmd_thrust, crashed, dt,
+                    )  # fmt: skip
+                    if record:
+                        track[k, i, 0] = n
+                        track[k, i, 1] = e
+                        track[k, i, 2] = d
+                if (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading) + (
+                    roll - roll
+                ) + (pitch - pitch) != 0.0:
+                    return -(i + 1)
+                out[i, 0], out[i, 1], out[i, 2], out[i, 3] = n, e, d, v
+                out[i, 4], out[i, 5], out[i, 6], out[i, 7] = gamma, heading, roll, pitch
+                out[i, 8] = 1.0 if crashed else 0.0
+            return 0
+
+        entry = xp.entry
+        self.wrap = entry(_WRAP_SIGNATURE)(wrap)
+        self.advance = entry(_ADVANCE_SIGNATURE)(advance)
+        self.rates = entry(_RATES_SIGNATURE)(state_rates)
+        self.fleet = entry(_FLEET_SIGNATURE)(fleet)
 
 
-_SCALAR = _Model(ScalarMath)
+_COMPILED = _Model(CompiledMath)
 _ARRAY = _Model(ArrayMath)
 _INF = math.inf
 
@@ -484,7 +574,7 @@ def _integrated_state(
 
 def wrap_angle_rad(angle_rad: Any) -> Any:
     """Wrap an angle (float or array) to [−π, π)."""
-    return (_ARRAY if isinstance(angle_rad, np.ndarray) else _SCALAR).wrap(angle_rad)
+    return (_ARRAY if isinstance(angle_rad, np.ndarray) else _COMPILED).wrap(angle_rad)
 
 
 # --------------------------------------------------------------------------- public API
@@ -512,7 +602,7 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
         return state
     try:
         new = _integrated_state(
-            *_SCALAR.advance(
+            *_COMPILED.advance(
                 _constants(airframe),
                 state.north_m,
                 state.east_m,
@@ -585,6 +675,162 @@ def step_batch(
     )
 
 
+#: Columns of a fleet state array (:func:`advance_fleet`): the :class:`PlaneState` fields in
+#: order, ``crashed`` as 0.0 or 1.0.
+STATE_COLUMNS: tuple[str, ...] = (*_FLOAT_STATE_FIELDS, "crashed")
+#: Columns of a fleet command array: the :class:`AttitudeCommand` fields in order.
+COMMAND_COLUMNS = ("roll_rad", "pitch_rad", "thrust_frac")
+_NO_TRACK = np.empty((0, 0, 3))
+_LEFT_RANGE = (
+    "advance_fleet left the finite range{where} (airspeed or position far outside the model's "
+    "domain): {cmd}dt_s {dt_s}"
+)
+
+
+def state_array(states: Sequence[PlaneState] | PlaneStates) -> FloatArray:
+    """A fleet state array (N, 9) (columns :data:`STATE_COLUMNS`) from states (a copy)."""
+    if isinstance(states, PlaneStates):
+        columns = [getattr(states, name) for name in _FLOAT_STATE_FIELDS]
+        return np.column_stack([*columns, states.crashed.astype(np.float64)])
+    rows = [(*(getattr(s, name) for name in _FLOAT_STATE_FIELDS), float(s.crashed)) for s in states]
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(STATE_COLUMNS))
+
+
+def command_array(cmds: Sequence[AttitudeCommand]) -> FloatArray:
+    """A fleet command array (N, 3) (columns :data:`COMMAND_COLUMNS`) from commands."""
+    rows = [(c.roll_rad, c.pitch_rad, c.thrust_frac) for c in cmds]
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(COMMAND_COLUMNS))
+
+
+def states_from_array(states: FloatArray) -> list[PlaneState]:
+    """One :class:`PlaneState` per row of a fleet state array (validated like any state)."""
+    _fleet_rows("states", states, len(STATE_COLUMNS))
+    out = []
+    for *values, flag in states.tolist():
+        if flag != 0.0 and flag != 1.0:
+            raise ValueError(f"the crashed column must be 0.0 or 1.0, got {flag!r}")
+        state = _integrated_state(*values, flag == 1.0) if values[3] >= 0.0 else None
+        out.append(state if state is not None else PlaneState(*values, crashed=flag == 1.0))
+    return out
+
+
+def _fleet_rows(name: str, array: Any, columns: int, rows: int | None = None) -> int:
+    """Number of rows of ``array`` after checking it is a float64 (rows, columns) ndarray."""
+    if not (
+        type(array) is np.ndarray
+        and array.dtype == np.float64
+        and array.ndim == 2
+        and array.shape[1] == columns
+        and (rows is None or array.shape[0] == rows)
+    ):
+        shape = f"({'N' if rows is None else rows}, {columns})"
+        got = f"{array.dtype} array {array.shape}" if isinstance(array, np.ndarray) else type(array)
+        raise ValueError(f"{name} must be a float64 array of shape {shape}, got {got}")
+    return int(array.shape[0])
+
+
+def _check_fleet_arguments(states: Any, cmds: Any, substeps: Any, out: Any, track: Any) -> None:
+    """Raise a ValueError saying which argument of :func:`advance_fleet` is wrong, if any."""
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
+    n = _fleet_rows("states", states, len(STATE_COLUMNS))
+    _fleet_rows("cmds", cmds, len(COMMAND_COLUMNS), n)
+    _fleet_rows("out", out, len(STATE_COLUMNS), n)
+    if not (
+        type(track) is np.ndarray
+        and track.dtype == np.float64
+        and (track is _NO_TRACK or track.shape == (substeps, n, 3))
+    ):
+        raise ValueError(f"track must be a float64 array of shape ({substeps}, {n}, 3)")
+
+
+def advance_fleet(
+    states: FloatArray,
+    cmds: FloatArray,
+    airframe: Airframe,
+    dt_s: float,
+    substeps: int = 1,
+    *,
+    out: FloatArray | None = None,
+    track: FloatArray | None = None,
+) -> FloatArray:
+    """Advance N aircraft by ``substeps`` RK4 steps of ``dt_s``, each holding its command.
+
+    The same maths as :func:`step` (bit for bit: the one model definition, compiled), run by one
+    compiled loop over aircraft and steps, so a whole control period of a fleet costs one call
+    from Python.
+
+    Parameters
+    ----------
+    states : ndarray, shape (N, 9)
+        One row per aircraft, columns :data:`STATE_COLUMNS` (``state_array`` builds it); the
+        ``crashed`` column is 0.0 or 1.0 and a crashed row does not change.
+    cmds : ndarray, shape (N, 3)
+        Commands (columns :data:`COMMAND_COLUMNS`), clamped as :func:`step` clamps them.
+    airframe : Airframe
+        One airframe shared by every aircraft.
+    dt_s : float
+        Step length, > 0.
+    substeps : int
+        Number of steps, ≥ 1.
+    out : ndarray, shape (N, 9), optional
+        Where the new states go (may be ``states`` itself); a new array when omitted.
+    track : ndarray, shape (substeps, N, 3), optional
+        Filled with the NED position of every aircraft after every step, e.g. for judging
+        collisions at each physics step.
+
+    Returns
+    -------
+    ndarray, shape (N, 9)
+        ``out``: the states after the last step.
+
+    Raises
+    ------
+    ValueError
+        Arrays of the wrong type or shape, a row that is not a valid state or command (non-finite,
+        negative airspeed, crashed flag other than 0/1), or a result that left the finite range.
+        Rows before the offending one have then already been advanced into ``out``.
+    """
+    dt = _check_dt(dt_s)
+    if track is None:
+        track = _NO_TRACK
+    try:  # the shapes, which the compiled loop trusts; the types are its own check
+        n = states.shape[0]
+        if out is None:
+            out = np.empty((n, len(STATE_COLUMNS)))
+        shapes_ok = (
+            states.shape[1] == len(STATE_COLUMNS)
+            and cmds.shape == (n, len(COMMAND_COLUMNS))
+            and out.shape == states.shape
+            and (track is _NO_TRACK or track.shape == (substeps, n, 3))
+            and type(substeps) is int
+            and substeps >= 1
+        )
+    except (AttributeError, IndexError, TypeError):
+        shapes_ok = False
+    if not shapes_ok:
+        _check_fleet_arguments(states, cmds, substeps, out, track)
+    try:
+        status = _COMPILED.fleet(_constants(airframe), states, cmds, dt, substeps, out, track)
+    except TypeError:  # no compiled signature matches: an argument of the wrong type
+        _check_fleet_arguments(states, cmds, substeps, out, track)
+        raise
+    except (ValueError, OverflowError):  # interpreted (NUMBA_DISABLE_JIT): math of inf or NaN
+        raise ValueError(_LEFT_RANGE.format(where="", cmd="", dt_s=dt_s)) from None
+    if status > 0:
+        i = status - 1
+        raise ValueError(
+            f"advance_fleet: row {i} is not a valid state and command (finite, airspeed >= 0, "
+            f"crashed 0 or 1): state {states[i].tolist()}, command {cmds[i].tolist()}"
+        )
+    if status < 0:
+        i = -status - 1
+        raise ValueError(
+            _LEFT_RANGE.format(where=f" at row {i}", cmd=f"command {cmds[i].tolist()}, ", dt_s=dt_s)
+        )
+    return out
+
+
 def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> StateRates:
     """Right-hand side of Eq. 1 (plus the inner loop) at the start of a step.
 
@@ -593,7 +839,7 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
     for that (T, L, φ).
     """
     return StateRates(
-        *_SCALAR.rates(
+        *_COMPILED.rates(
             _constants(airframe),
             state.airspeed_m_s,
             state.gamma_rad,
