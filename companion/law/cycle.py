@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -361,12 +361,12 @@ def velocity_tracking(
     return mx, my, mz, (mx != rx) | (my != ry) | (mz != rz)
 
 
-@dataclass(frozen=True, slots=True)
-class _FollowerCommands:
+class _FollowerCommands(NamedTuple):
     """Steps 3–4 for every follower, as either path computes them."""
 
     mu: FloatArray
     achieved: FloatArray
+    lost: FloatArray
     vel_cmd: FloatArray
     thrust_n: FloatArray
     lift_n: FloatArray
@@ -436,16 +436,24 @@ def control_cycle(
         notes.append(f"dt_s={dt_s!r} replaced by {dt}")
 
     target = _vec3(target_m, "target_m")
-    target_replaced = not (np.abs(target) <= POSITION_ABS_MAX_M).all()
+    tx, ty, tz = target.tolist()
+    p_max = POSITION_ABS_MAX_M
+    # NaN compares False, so one bound check also catches NaN and ±inf.
+    target_replaced = not (abs(tx) <= p_max and abs(ty) <= p_max and abs(tz) <= p_max)
     if target_replaced:
         target = memory.leader.pos_m.copy() if memory.target_m is None else memory.target_m
+        tx, ty, tz = target.tolist()
         notes.append("non-finite or implausible target replaced by the previous one")
     if memory.target_m is None or dt == 0.0:
-        target_vel = np.zeros(3)
+        target_vel = (0.0, 0.0, 0.0)
     else:
-        tvx, tvy, tvz = ((target - memory.target_m) / dt).tolist()
-        target_vel = np.array(
-            saturate_components(ScalarMath, tvx, tvy, tvz, params.leader.target_speed_max_m_s)
+        px, py, pz = memory.target_m.tolist()
+        target_vel = saturate_components(
+            ScalarMath,
+            (tx - px) / dt,
+            (ty - py) / dt,
+            (tz - pz) / dt,
+            params.leader.target_speed_max_m_s,
         )
 
     leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
@@ -464,7 +472,7 @@ def control_cycle(
         in_region=cmd.in_region,
         inside_obstacle=cmd.inside,
         accel_saturated=cmd.accel_saturated,
-        accel_lost_m_s2=cmd.mu - cmd.achieved,
+        accel_lost_m_s2=cmd.lost,
         speed_limited=cmd.limited[0],
         gamma_limited=cmd.limited[1],
         lift_limited=cmd.limited[2],
@@ -543,7 +551,7 @@ def _followers_on_floats(
     leader_accel = tuple(leader.accel_m_s2.tolist())
     xp = ScalarMath
     none = int(AvoidanceMode.NONE)
-    values, flags, new_modes, in_region, inside = [], [], [], [], []
+    values, flags, new_modes = [], [], []
     for p, v, (fx, fy, fz), latched in zip(pos_rows, vel_rows, force, modes.tolist(), strict=True):
         vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
         terms = None
@@ -571,36 +579,29 @@ def _followers_on_floats(
         row = (mux, muy, muz, ax, ay, az, *vc, thrust, lift, bank, roll, pitch, frac)
         if not math.isfinite(math.fsum(row)):
             return None
-        values.append(row)
-        flags.append((saturated, *limited))
+        values.append((*row, mux - ax, muy - ay, muz - az))
+        flags.append((saturated, *limited, entered, hit, False))
         new_modes.append(mode)
-        in_region.append(entered)
-        inside.append(hit)
+    table = np.array(values).T
+    flag_table = np.array(flags, dtype=bool).T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
-    if any(inside):
-        notes.append(f"followers {[k for k, hit in enumerate(inside) if hit]}: inside an obstacle")
-    table = np.array(values)
-    flag_table = np.array(flags, dtype=bool)
+    if flag_table[7].any():
+        notes.append(f"followers {np.flatnonzero(flag_table[7]).tolist()}: inside an obstacle")
     return _FollowerCommands(
-        mu=table[:, 0:3],
-        achieved=table[:, 3:6],
-        vel_cmd=table[:, 6:9],
-        thrust_n=table[:, 9],
-        lift_n=table[:, 10],
-        bank_rad=table[:, 11],
-        setpoints=AttitudeSetpoints(table[:, 12], table[:, 13], table[:, 14]),
+        mu=table[0:3].T,
+        achieved=table[3:6].T,
+        lost=table[15:18].T,
+        vel_cmd=table[6:9].T,
+        thrust_n=table[9],
+        lift_n=table[10],
+        bank_rad=table[11],
+        setpoints=AttitudeSetpoints(table[12], table[13], table[14]),
         modes=np.array(new_modes, dtype=np.int8),
-        invalid=np.zeros(len(values), dtype=bool),
-        in_region=np.array(in_region, dtype=bool),
-        inside=np.array(inside, dtype=bool),
-        accel_saturated=flag_table[:, 0],
-        limited=(
-            flag_table[:, 1],
-            flag_table[:, 2],
-            flag_table[:, 3],
-            flag_table[:, 4],
-            flag_table[:, 5],
-        ),
+        invalid=flag_table[8],
+        in_region=flag_table[6],
+        inside=flag_table[7],
+        accel_saturated=flag_table[0],
+        limited=(flag_table[1], flag_table[2], flag_table[3], flag_table[4], flag_table[5]),
         n_close=n_close,
         nonfinite=False,
         notes=notes,
@@ -710,6 +711,7 @@ def _followers_on_arrays(
     return _FollowerCommands(
         mu=mu,
         achieved=achieved,
+        lost=mu - achieved,
         vel_cmd=vel_cmd,
         thrust_n=thrust,
         lift_n=lift,

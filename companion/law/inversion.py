@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,12 +239,75 @@ def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArr
     ndarray, [N]
         Drag in newtons (finite also at zero speed, where it is 0).
     """
-    return _drag(ArrayMath, np.asarray(speed_m_s), np.asarray(lift_n), env)
-
-
-def _drag(xp: Any, speed: Any, lift: Any, env: Envelope) -> Any:
+    speed = np.asarray(speed_m_s)
     qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
-    return qs * env.cd0 + env.cd_k * lift**2 / xp.maximum(qs, 1e-12)
+    return _drag(ArrayMath, qs, np.asarray(lift_n), env.cd0, env.cd_k)
+
+
+def _drag(xp: Any, qs: Any, lift: Any, cd0: float, cd_k: float) -> Any:
+    """D = q̄S C_D0 + k L²/(q̄S) of the dynamic pressure times wing area q̄S."""
+    return qs * cd0 + cd_k * lift**2 / xp.maximum(qs, 1e-12)
+
+
+class _EnvelopeConstants(NamedTuple):
+    """What :func:`envelope_components` reads from an :class:`Envelope`, derived once."""
+
+    g: float
+    mass: float
+    gamma_gain: float
+    gamma_max: float
+    half_rho_area: float
+    load_max_g: float
+    cl_max: float
+    load_min_g: float
+    tan_bank_max: float
+    speed_gain: float
+    speed_floor: float
+    speed_max: float
+    thrust_max: float
+    cd0: float
+    cd_k: float
+
+
+class _LastEnvelope:
+    """The constants of the envelope of the previous call, found again by identity.
+
+    The law passes the same (frozen) envelope for every follower and every cycle; the entry
+    holds a reference to it, so its identity cannot be reused while it lives.
+    """
+
+    __slots__ = ("constants", "env")
+
+    def __init__(self) -> None:
+        self.env: Envelope | None = None
+        self.constants: _EnvelopeConstants | None = None
+
+
+_LAST_ENVELOPE = _LastEnvelope()
+
+
+def _constants(env: Envelope) -> _EnvelopeConstants:
+    last = _LAST_ENVELOPE
+    if env is not last.env:
+        last.constants = _EnvelopeConstants(
+            env.g_m_s2,
+            env.mass_kg,
+            env.gamma_gain_per_s,
+            env.gamma_max_rad,
+            0.5 * env.air_density_kg_m3 * env.wing_area_m2,
+            env.load_factor_max * env.g_m_s2,
+            env.cl_max,
+            env.load_factor_min * env.g_m_s2,
+            math.tan(env.bank_max_rad),
+            env.speed_gain_per_s,
+            env.speed_floor_m_s,
+            env.airspeed_max_m_s,
+            env.thrust_max_n,
+            env.cd0,
+            env.cd_k,
+        )
+        last.env = env
+    return last.constants  # type: ignore[return-value]
 
 
 @dataclass(frozen=True, slots=True)
@@ -334,25 +397,40 @@ def envelope_components(
         bank_limited, thrust_limited).
     """
     speed, gamma, cg, sg, cp, sp, _ = basis
-    g, m = env.g_m_s2, env.mass_kg
+    (
+        g,
+        m,
+        kg,
+        gamma_max,
+        half_rho_area,
+        load_max_g,
+        cl_max,
+        load_min_g,
+        tan_bank_max,
+        kv,
+        speed_floor,
+        speed_max,
+        thrust_max,
+        cd0,
+        cd_k,
+    ) = _constants(env)
 
     # (T − D)/m, L cos φ / m, L sin φ / m as requested.
     along_req, den_req, num_req = _projections(mux, muy, muz, cg, sg, cp, sp, g)
 
     # Flight-path barrier on V γ̇ = den − g cos γ.
-    kg = env.gamma_gain_per_s
-    den_lo = g * cg - kg * (env.gamma_max_rad + gamma) * speed
-    den_hi = g * cg + kg * (env.gamma_max_rad - gamma) * speed
+    den_lo = g * cg - kg * (gamma_max + gamma) * speed
+    den_hi = g * cg + kg * (gamma_max - gamma) * speed
     den = xp.minimum(xp.maximum(den_req, den_lo), den_hi)
     gamma_limited = den != den_req
 
     # Lift: n_min g ≤ den ≤ ℓ_max, then |num| within the bank cone and the lift disc.
-    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
-    lift_max_per_kg = xp.minimum(env.load_factor_max * g, qs * env.cl_max / m)
-    den_clamped = xp.minimum(xp.maximum(den, env.load_factor_min * g), lift_max_per_kg)
+    qs = half_rho_area * speed**2
+    lift_max_per_kg = xp.minimum(load_max_g, qs * cl_max / m)
+    den_clamped = xp.minimum(xp.maximum(den, load_min_g), lift_max_per_kg)
     lift_limited = den_clamped != den
     den = den_clamped
-    num_cap_bank = den * math.tan(env.bank_max_rad)
+    num_cap_bank = den * tan_bank_max
     num_cap_lift = xp.sqrt(xp.maximum(lift_max_per_kg**2 - den**2, 0.0))
     num = xp.minimum(xp.maximum(num_req, -num_cap_bank), num_cap_bank)
     bank_limited = num != num_req
@@ -361,18 +439,17 @@ def envelope_components(
     num = num_lift
 
     lift = m * xp.hypot(num, den)
-    drag = _drag(xp, speed, lift, env)
+    drag = _drag(xp, qs, lift, cd0, cd_k)
 
     # Speed barrier on V̇ = along − g sin γ, then the thrust range (physical, so it wins).
-    kv = env.speed_gain_per_s
     vdot_req = along_req - g * sg
     vdot = xp.minimum(
-        xp.maximum(vdot_req, -kv * (speed - env.speed_floor_m_s)),
-        kv * (env.airspeed_max_m_s - speed),
+        xp.maximum(vdot_req, -kv * (speed - speed_floor)),
+        kv * (speed_max - speed),
     )
     speed_limited = vdot != vdot_req
     thrust_req = m * (vdot + g * sg) + drag
-    thrust = xp.minimum(xp.maximum(thrust_req, 0.0), env.thrust_max_n)
+    thrust = xp.minimum(xp.maximum(thrust_req, 0.0), thrust_max)
     thrust_limited = thrust != thrust_req
     along = (thrust - drag) / m
 
