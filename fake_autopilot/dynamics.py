@@ -217,6 +217,17 @@ class PlaneStates:
         }
         return cls(**columns, crashed=np.array([s.crashed for s in states], dtype=np.bool_))
 
+    @classmethod
+    def from_array(cls, states: FloatArray) -> PlaneStates:
+        """The columns of a fleet state array (N, 9) (see :func:`advance_fleet`), copied."""
+        if not (isinstance(states, np.ndarray) and states.ndim == 2 and states.shape[1] == 9):
+            raise ValueError(f"states must be an (N, 9) array, got {np.shape(states)}")
+        columns = np.array(states.T, dtype=np.float64, order="C")
+        flags = columns[8]
+        if not np.all((flags == 0.0) | (flags == 1.0)):
+            raise ValueError("the crashed column must hold 0.0 or 1.0")
+        return cls(*columns[:8], crashed=flags == 1.0)
+
     def to_states(self) -> list[PlaneState]:
         """Unpack into one :class:`PlaneState` per aircraft."""
         columns = [getattr(self, name).tolist() for name in _FLOAT_STATE_FIELDS]
@@ -289,7 +300,7 @@ _RATES_SIGNATURE = f"UniTuple(float64, 8)({_CONSTANTS_TYPE}, {', '.join(['float6
 _WRAP_SIGNATURE = "float64(float64)"
 _FLEET_SIGNATURE = (
     f"int64({_CONSTANTS_TYPE}, float64[:, :], float64[:, :], float64, int64, float64[:, :],"
-    " float64[:, :, :])"
+    " float64[:, :, :], float64[:, :])"
 )
 
 
@@ -441,6 +452,7 @@ class _Model:
                 )  # fmt: skip
             return new_n, new_e, new_d, new_v, new_gamma, new_heading, new_roll, new_pitch, hit
 
+        @inline
         def state_rates(
             c: _Constants,
             v: Any,
@@ -466,17 +478,21 @@ class _Model:
             substeps: int,
             out: FloatArray,
             track: FloatArray,
+            velocity: FloatArray,
         ) -> int:
             """Advance each row of ``states`` (N, 9) by ``substeps`` steps into ``out``.
 
             The rows of ``cmds`` (N, 3) are held over the steps; the position after each step
-            goes to ``track[step, aircraft]`` unless ``track`` is empty. A row is read whole
-            before its output is written, so ``out`` may be ``states``. Returns 0, or i + 1 when
+            goes to ``track[step, aircraft]`` unless ``track`` is empty, the inertial velocity
+            after the last (the kinematic rows of the right-hand side) to ``velocity[aircraft]``
+            unless ``velocity`` is empty. A row is read whole before its output is written, so
+            ``out`` may be ``states``. Returns 0, or i + 1 when
             row i of the input is invalid (not finite, V < 0, crashed flag other than 0 or 1),
             or −(i + 1) when its result left the finite range; the rows before i are done.
             ``x − x`` is 0 for a finite float and NaN otherwise, so one sum tests them all.
             """
             record = track.shape[0] != 0
+            kinematics = velocity.shape[0] != 0
             for i in range(states.shape[0]):
                 n, e, d, v = states[i, 0], states[i, 1], states[i, 2], states[i, 3]
                 gamma, heading, roll, pitch = states[i, 4], states[i, 5], states[i, 6], states[i, 7]
@@ -507,6 +523,10 @@ class _Model:
                 out[i, 0], out[i, 1], out[i, 2], out[i, 3] = n, e, d, v
                 out[i, 4], out[i, 5], out[i, 6], out[i, 7] = gamma, heading, roll, pitch
                 out[i, 8] = 1.0 if crashed else 0.0
+                if kinematics:
+                    velocity[i, 0], velocity[i, 1], velocity[i, 2] = state_rates(
+                        c, v, gamma, heading, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
+                    )[:3]
             return 0
 
         entry = xp.entry
@@ -681,6 +701,7 @@ STATE_COLUMNS: tuple[str, ...] = (*_FLOAT_STATE_FIELDS, "crashed")
 #: Columns of a fleet command array: the :class:`AttitudeCommand` fields in order.
 COMMAND_COLUMNS = ("roll_rad", "pitch_rad", "thrust_frac")
 _NO_TRACK = np.empty((0, 0, 3))
+_NO_VELOCITY = np.empty((0, 3))
 _LEFT_RANGE = (
     "advance_fleet left the finite range{where} (airspeed or position far outside the model's "
     "domain): {cmd}dt_s {dt_s}"
@@ -729,7 +750,9 @@ def _fleet_rows(name: str, array: Any, columns: int, rows: int | None = None) ->
     return int(array.shape[0])
 
 
-def _check_fleet_arguments(states: Any, cmds: Any, substeps: Any, out: Any, track: Any) -> None:
+def _check_fleet_arguments(
+    states: Any, cmds: Any, substeps: Any, out: Any, track: Any, velocity: Any
+) -> None:
     """Raise a ValueError saying which argument of :func:`advance_fleet` is wrong, if any."""
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
@@ -742,6 +765,8 @@ def _check_fleet_arguments(states: Any, cmds: Any, substeps: Any, out: Any, trac
         and (track is _NO_TRACK or track.shape == (substeps, n, 3))
     ):
         raise ValueError(f"track must be a float64 array of shape ({substeps}, {n}, 3)")
+    if velocity is not _NO_VELOCITY:
+        _fleet_rows("velocity", velocity, 3, n)
 
 
 def advance_fleet(
@@ -753,6 +778,7 @@ def advance_fleet(
     *,
     out: FloatArray | None = None,
     track: FloatArray | None = None,
+    velocity: FloatArray | None = None,
 ) -> FloatArray:
     """Advance N aircraft by ``substeps`` RK4 steps of ``dt_s``, each holding its command.
 
@@ -778,6 +804,9 @@ def advance_fleet(
     track : ndarray, shape (substeps, N, 3), optional
         Filled with the NED position of every aircraft after every step, e.g. for judging
         collisions at each physics step.
+    velocity : ndarray, shape (N, 3), optional
+        Filled with every aircraft's inertial NED velocity after the last step, the same
+        floats as :func:`velocity_ned_m_s` of the new state.
 
     Returns
     -------
@@ -794,6 +823,8 @@ def advance_fleet(
     dt = _check_dt(dt_s)
     if track is None:
         track = _NO_TRACK
+    if velocity is None:
+        velocity = _NO_VELOCITY
     try:  # the shapes, which the compiled loop trusts; the types are its own check
         n = states.shape[0]
         if out is None:
@@ -803,17 +834,20 @@ def advance_fleet(
             and cmds.shape == (n, len(COMMAND_COLUMNS))
             and out.shape == states.shape
             and (track is _NO_TRACK or track.shape == (substeps, n, 3))
+            and (velocity is _NO_VELOCITY or velocity.shape == (n, 3))
             and type(substeps) is int
             and substeps >= 1
         )
     except (AttributeError, IndexError, TypeError):
         shapes_ok = False
     if not shapes_ok:
-        _check_fleet_arguments(states, cmds, substeps, out, track)
+        _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
     try:
-        status = _COMPILED.fleet(_constants(airframe), states, cmds, dt, substeps, out, track)
+        status = _COMPILED.fleet(
+            _constants(airframe), states, cmds, dt, substeps, out, track, velocity
+        )
     except TypeError:  # no compiled signature matches: an argument of the wrong type
-        _check_fleet_arguments(states, cmds, substeps, out, track)
+        _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
         raise
     except (ValueError, OverflowError):  # interpreted (NUMBA_DISABLE_JIT): math of inf or NaN
         raise ValueError(_LEFT_RANGE.format(where="", cmd="", dt_s=dt_s)) from None

@@ -12,7 +12,10 @@ in [0, ``height_m``]. :func:`judge` finds, for N aircraft positions, who is insi
 which pairs are closer than the collision distance and who touched the ground; an ongoing
 collision is reported once, when it starts: the caller passes back the ``ongoing`` set of the
 previous call. It runs after every physics step, so a few aircraft are judged on plain floats
-without NumPy and far obstacles cost one bounding-box test each.
+without NumPy and far obstacles cost one bounding-box test each. A caller that advances a fleet
+through several steps at once can first ask a :class:`CollisionScreen` (one compiled pass over
+the positions of all those steps) whether any of them holds anything :func:`judge` could report,
+and judge the steps one by one only then.
 """
 
 from __future__ import annotations
@@ -22,8 +25,9 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
+import numba
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 __all__ = [
@@ -31,6 +35,7 @@ __all__ = [
     "PAIR_TREE_MIN_AIRCRAFT",
     "CollisionEvent",
     "CollisionKind",
+    "CollisionScreen",
     "Cylinder",
     "Home",
     "Judgement",
@@ -424,3 +429,77 @@ def _obstacle_events(
                     )
                 )
     return found
+
+
+#: Relative margin of the screen's pair test on squared distances: far above the rounding of a
+#: sum of three squares, far below anything that matters.
+_PAIR_MARGIN = 1e-6
+
+
+@numba.njit("boolean(float64[:, :, :], float64[:, :], float64)", cache=True)
+def _track_is_clear(
+    track: NDArray[np.float64], obstacles: NDArray[np.float64], limit: float
+) -> bool:
+    """True when no instant of ``track`` (K, N, 3) holds a candidate of :func:`judge`.
+
+    Candidates: down ≥ 0 or a non-finite coordinate; inside an obstacle's bounding box
+    (|Δnorth| and |Δeast| below the radius, altitude not above the top), which :func:`judge`'s
+    inside test implies; a pair whose squared distance is below the limit's square enlarged by
+    ``_PAIR_MARGIN``.
+    """
+    reach2 = limit * limit * (1.0 + _PAIR_MARGIN)
+    n_aircraft = track.shape[1]
+    for k in range(track.shape[0]):
+        for i in range(n_aircraft):
+            north, east, down = track[k, i, 0], track[k, i, 1], track[k, i, 2]
+            if not (down < 0.0 and north - north == 0.0 and east - east == 0.0):
+                return False  # on the ground, or not finite: judge decides (and raises)
+            for j in range(obstacles.shape[0]):
+                if (
+                    abs(north - obstacles[j, 0]) < obstacles[j, 2]
+                    and abs(east - obstacles[j, 1]) < obstacles[j, 2]
+                    and -down <= obstacles[j, 3]
+                ):
+                    return False
+            for m in range(i + 1, n_aircraft):
+                dn = north - track[k, m, 0]
+                de = east - track[k, m, 1]
+                dd = down - track[k, m, 2]
+                if dn * dn + de * de + dd * dd < reach2:
+                    return False
+    return True
+
+
+class CollisionScreen:
+    """A quick test that a stretch of fleet positions holds no collision :func:`judge` would see.
+
+    :meth:`clear` is conservative: when it says clear, :func:`judge` finds nothing (no event and
+    no ongoing collision) at any of the instants, whatever it was told before; when it does not,
+    the caller judges the instants one by one, so events keep their instant and their order.
+    """
+
+    __slots__ = ("_limit_m", "_obstacles")
+
+    def __init__(self, world: World) -> None:
+        self._obstacles = np.array(
+            [(o.north_m, o.east_m, o.radius_m, o.height_m) for o in world.obstacles],
+            dtype=np.float64,
+        ).reshape(len(world.obstacles), 4)
+        self._limit_m = world.collision_distance_m
+
+    def clear(self, track_ned_m: NDArray[np.float64]) -> bool:
+        """True when no instant of ``track_ned_m`` (K instants, N aircraft, 3) needs judging.
+
+        Raises
+        ------
+        ValueError
+            ``track_ned_m`` is not a float64 array of shape (K, N, 3).
+        """
+        if not (
+            type(track_ned_m) is np.ndarray
+            and track_ned_m.ndim == 3
+            and track_ned_m.shape[2] == 3
+            and track_ned_m.dtype == np.float64
+        ):
+            raise ValueError("track_ned_m must be a float64 array of shape (K, N, 3)")
+        return bool(_track_is_clear(track_ned_m, self._obstacles, self._limit_m))

@@ -2,7 +2,7 @@
 
 :func:`fly` runs the same code paths as a real flight except the sockets: the emulator's
 point-mass dynamics and inner loop (:mod:`fake_autopilot.dynamics`) at the physics rate, its
-collision judging (:mod:`fake_autopilot.world`) after every physics step, and the companion's
+collision judging (:mod:`fake_autopilot.world`) at every physics step, and the companion's
 control cycle (:mod:`companion.law.cycle`) at the control rate, fed the NED states through
 :mod:`companion.frames` and answering with the ``SET_ATTITUDE_TARGET`` fields (NED roll, pitch,
 thrust fraction), optionally rounded to float32 as on the wire. :func:`fly_scenario` flies a
@@ -30,24 +30,28 @@ from numpy.typing import NDArray
 
 from companion import frames
 from companion.law.baseline import khatib_repulsion
-from companion.law.cycle import CycleOutput, FollowerStates, control_cycle, initial_memory
+from companion.law.cycle import FollowerStates, control_cycle, initial_memory
 from companion.law.formation import equilibrium_radius_m, saturate_norm
 from companion.law.leader import conic_attraction
 from companion.law.obstacles import Obstacle, avoid, influence_field
 from companion.law.params import AvoidanceParams, Envelope, LawParams, fixed_wing_scale
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
-    AttitudeCommand,
+    COMMAND_COLUMNS,
+    STATE_COLUMNS,
     PlaneState,
     PlaneStates,
+    advance_fleet,
     load_factor,
-    step,
+    state_array,
+    states_from_array,
     velocity_ned_m_s,
 )
 from fake_autopilot.world import (
     CollisionEvent,
     CollisionKey,
     CollisionKind,
+    CollisionScreen,
     Cylinder,
     Home,
     World,
@@ -430,11 +434,13 @@ def fly(
     Each control period: the aircraft states (NED) are converted to ENU by
     ``companion.frames`` exactly as the telemetry would be, the law runs one
     :func:`companion.law.cycle.control_cycle`, and its ``SET_ATTITUDE_TARGET`` fields
-    (roll_ned, pitch, thrust_frac) are held over the period's physics steps of
-    :func:`fake_autopilot.dynamics.step`, the emulator's own inner loop and RK4. After every
-    physics step :func:`fake_autopilot.world.judge` judges collisions (each reported once, when
-    it starts). ``dt`` of the law is the
-    control period of the simulated clock, as the real program takes it from ``time_boot_ms``.
+    (roll_ned, pitch, thrust_frac) are held over the period's physics steps, the emulator's
+    own inner loop and RK4, all advanced by one :func:`fake_autopilot.dynamics.advance_fleet`
+    call. Collisions are judged at every physics step by :func:`fake_autopilot.world.judge`
+    (each reported once, when it starts); a :class:`fake_autopilot.world.CollisionScreen` lets
+    a period in which nobody comes near the ground, a tower or another aircraft skip that.
+    ``dt`` of the law is the control period of the simulated clock, as the real program takes
+    it from ``time_boot_ms``.
 
     Parameters
     ----------
@@ -468,32 +474,38 @@ def fly(
     dt_control = 1.0 / config.control_rate_hz
     dt_physics = dt_control / substeps
     n = int(np.shape(follower_pos_m)[0])
-    planes = (
+    initial = state_array(
         list(initial_states)
         if initial_states is not None
-        else trimmed_states(follower_pos_m, follower_vel_m_s, airframe).to_states()
+        else trimmed_states(follower_pos_m, follower_vel_m_s, airframe)
     )
-    if len(planes) != n:
-        raise ValueError(f"{len(planes)} initial states for {n} followers")
+    if len(initial) != n:
+        raise ValueError(f"{len(initial)} initial states for {n} followers")
     obstacles = law_obstacles(towers)
     world = World(SIM_HOME, world_cylinders(towers))
+    screen = CollisionScreen(world)
     ongoing: frozenset[CollisionKey] = frozenset()
     memory = initial_memory(leader_pos_m, leader_vel_m_s, n, len(obstacles), params)
     goal = np.asarray(goal_m, dtype=float)
-    cols: dict[str, list[Any]] = {k: [] for k in _SAMPLED}
-    events: list[tuple[float, str, int, int]] = []
+    wire = config.wire_float32
     n_cycles = math.floor(duration_s / dt_control + 1e-9) + 1
+    # Everything a sample holds, preallocated: the kernel writes each period's states and
+    # velocities straight into the next sample, the setpoints go where the kernel reads them.
+    states = np.empty((n_cycles, n, len(STATE_COLUMNS)))
+    states[0] = initial
+    vel_ned = np.empty((n_cycles, n, 3))
+    vel_ned[0] = [velocity_ned_m_s(s) for s in states_from_array(initial)]
+    setpoints = np.empty((n_cycles, n, len(COMMAND_COLUMNS)))
+    leader = np.empty((n_cycles, 2, 3))
+    modes = np.empty((n_cycles, n), dtype=np.int64)
+    track = np.empty((substeps, n, 3))
+    events: list[tuple[float, str, int, int]] = []
     stop_at = math.inf
-    t = 0.0
+    k = 0
     for k in range(n_cycles):
         t = k * dt_control
-        pos_ned = np.array([(p.north_m, p.east_m, p.down_m) for p in planes])
-        vel_ned = np.array([velocity_ned_m_s(p) for p in planes])
-        followers = FollowerStates.from_ned(
-            _f32(pos_ned, config.wire_float32), _f32(vel_ned, config.wire_float32)
-        )
-        # The record keeps the true states; without the float32 wire they are the law's input.
-        truth = FollowerStates.from_ned(pos_ned, vel_ned) if config.wire_float32 else followers
+        pos = states[k, :, :3]
+        followers = FollowerStates.from_ned(_f32(pos, wire), _f32(vel_ned[k], wire))
         out = control_cycle(
             memory,
             followers,
@@ -504,35 +516,45 @@ def fly(
         )
         memory = out.memory
         sp = out.setpoints
-        roll = _f32(sp.roll_ned_rad, config.wire_float32)
-        pitch = _f32(sp.pitch_rad, config.wire_float32)
-        thrust = _f32(sp.thrust_frac, config.wire_float32)
-        _append_sample(cols, t, planes, truth, out, roll, pitch, thrust, airframe)
-        centroid = truth.pos_m.mean(axis=0)
-        if (
-            config.stop_after_goal_s is not None
-            and math.isinf(stop_at)
-            and np.linalg.norm(centroid - goal) <= goal_radius_m
-        ):
-            stop_at = t + config.stop_after_goal_s
+        cmd = setpoints[k]
+        cmd[:, 0] = _f32(sp.roll_ned_rad, wire)
+        cmd[:, 1] = _f32(sp.pitch_rad, wire)
+        cmd[:, 2] = _f32(sp.thrust_frac, wire)
+        leader[k, 0] = out.leader_pos_m
+        leader[k, 1] = out.leader_vel_m_s
+        modes[k] = out.modes
+        if config.stop_after_goal_s is not None and math.isinf(stop_at):
+            # The record keeps the true states; without the float32 wire they are the law's input.
+            truth_pos = frames.vec_enu_from_ned(pos) if wire else followers.pos_m
+            if np.linalg.norm(truth_pos.mean(axis=0) - goal) <= goal_radius_m:
+                stop_at = t + config.stop_after_goal_s
         if t >= stop_at - 1e-9 or k == n_cycles - 1:
             break
-        cmds = [
-            AttitudeCommand(float(r), float(p), float(th))
-            for r, p, th in zip(roll, pitch, thrust, strict=True)
-        ]
+        advance_fleet(
+            states[k],
+            cmd,
+            airframe,
+            dt_physics,
+            substeps,
+            out=states[k + 1],
+            track=track,
+            velocity=vel_ned[k + 1],
+        )
+        if screen.clear(track):  # nobody near the ground, a tower or another aircraft
+            ongoing = frozenset()
+            continue
         for s in range(substeps):
-            planes = [step(p, c, airframe, dt_physics) for p, c in zip(planes, cmds, strict=True)]
-            verdict = judge(
-                [(p.north_m, p.east_m, p.down_m) for p in planes],
-                world,
-                t + (s + 1) * dt_physics,
-                ongoing,
-            )
+            verdict = judge(track[s].tolist(), world, t + (s + 1) * dt_physics, ongoing)
             ongoing = verdict.ongoing
             events.extend(_event_row(e) for e in verdict.events)
+    n_samples = k + 1
     return _build_record(
-        cols,
+        np.arange(n_samples) * dt_control,
+        states[:n_samples],
+        vel_ned[:n_samples],
+        setpoints[:n_samples],
+        leader[:n_samples],
+        modes[:n_samples],
         events,
         towers=law_towers(obstacles, params.avoidance),
         goal_m=goal,
@@ -560,40 +582,13 @@ _SAMPLED = (
 )
 
 
-def _append_sample(
-    cols: dict[str, list[Any]],
-    t_s: float,
-    planes: Sequence[PlaneState],
-    truth: FollowerStates,
-    out: CycleOutput,
-    roll: FloatArray,
-    pitch: FloatArray,
-    thrust: FloatArray,
-    airframe: Airframe,
-) -> None:
-    """Store one control-period sample (true states) and the setpoint answering it.
-
-    Heading and roll are stored in NED here and converted to the law's ENU convention once,
-    for the whole run, by :func:`_build_record`.
-    """
-    cols["time_s"].append(t_s)
-    cols["leader_pos_m"].append(out.leader_pos_m)
-    cols["leader_vel_m_s"].append(out.leader_vel_m_s)
-    cols["pos_m"].append(truth.pos_m)
-    cols["vel_m_s"].append(truth.vel_m_s)
-    cols["airspeed_m_s"].append([p.airspeed_m_s for p in planes])
-    cols["heading_rad"].append([p.heading_rad for p in planes])
-    cols["gamma_rad"].append([p.gamma_rad for p in planes])
-    cols["bank_rad"].append([p.roll_rad for p in planes])
-    cols["load_factor"].append([load_factor(p, airframe) for p in planes])
-    cols["roll_cmd_ned_rad"].append(roll)
-    cols["pitch_cmd_rad"].append(pitch)
-    cols["thrust_frac_cmd"].append(thrust)
-    cols["mode"].append(out.modes.astype(np.int64))
-
-
 def _build_record(
-    cols: dict[str, list[Any]],
+    time_s: FloatArray,
+    states: FloatArray,
+    vel_ned: FloatArray,
+    setpoints: FloatArray,
+    leader: FloatArray,
+    modes: NDArray[np.int64],
     events: Sequence[tuple[float, str, int, int]],
     *,
     towers: Sequence[Tower],
@@ -602,13 +597,30 @@ def _build_record(
     formation_radius_m: float,
     airframe: Airframe,
 ) -> TrajectoryRecord:
-    """Stack the sampled columns and the events into a record (NED heading/roll → ENU)."""
-    arrays = {k: np.asarray(v) for k, v in cols.items()}
-    arrays["time_s"] = arrays["time_s"].astype(float)
-    arrays["heading_rad"] = frames.heading_enu_from_heading_ned(arrays["heading_rad"])
-    arrays["bank_rad"] = frames.bank_enu_from_roll_ned(arrays["bank_rad"])
+    """A record from the run's sample arrays, converted to the law's ENU conventions at once.
+
+    ``states`` (T, N, 9) are fleet state rows (NED), ``vel_ned`` (T, N, 3) their velocities,
+    ``setpoints`` (T, N, 3) the commands answering each sample, ``leader`` (T, 2, 3) the
+    virtual leader's position and velocity.
+    """
+    n_samples, n = states.shape[:2]
     return TrajectoryRecord(
-        **arrays,
+        time_s=time_s,
+        leader_pos_m=leader[:, 0].copy(),
+        leader_vel_m_s=leader[:, 1].copy(),
+        pos_m=frames.vec_enu_from_ned(states[..., :3]),
+        vel_m_s=frames.vec_enu_from_ned(vel_ned),
+        airspeed_m_s=states[..., 3].copy(),
+        heading_rad=frames.heading_enu_from_heading_ned(states[..., 5]),
+        gamma_rad=states[..., 4].copy(),
+        bank_rad=frames.bank_enu_from_roll_ned(states[..., 6]),
+        load_factor=load_factor(PlaneStates.from_array(states.reshape(-1, 9)), airframe).reshape(
+            n_samples, n
+        ),
+        roll_cmd_ned_rad=setpoints[..., 0].copy(),
+        pitch_cmd_rad=setpoints[..., 1].copy(),
+        thrust_frac_cmd=setpoints[..., 2].copy(),
+        mode=modes,
         **_tower_arrays(towers),
         goal_m=np.asarray(goal_m, dtype=float),
         goal_radius_m=float(goal_radius_m),
