@@ -143,10 +143,10 @@ def test_directional_safety_removes_every_inward_component_below_the_level(
     args = (v_nom[None], p, vel[None], np.array([mode], np.int8), field)
     res = avoid(*args, on)
     res_off = avoid(*args, off)
-    if res.in_region[0]:  # outside every region the result reports the rim level
-        np.testing.assert_allclose(
-            res.safe_level, safety_level(p, res.rho, field, on.safety_m), rtol=1e-15
-        )
+    # In a region or not, the result reports the level the option defines.
+    np.testing.assert_allclose(
+        res.safe_level, safety_level(p, res.rho, field, on.safety_m), rtol=1e-15
+    )
     np.testing.assert_array_equal(res_off.safe_level, field.rho_safe[None, :])
     out, n_hat = res.vel_cmd_m_s[0], res.normal[0, 0]
     tol = 1e-9 * np.linalg.norm(v_nom)

@@ -1,0 +1,240 @@
+"""The obstacle term and the braking on plain floats equal the batched NumPy path.
+
+Followers are placed at chosen ellipsoid levels of one to three (possibly overlapping) towers:
+deep inside a region (some inside the solid), entering it, leaving it within the exit
+hysteresis with a latched mode, and released beyond it, with any latched mode, under every
+avoidance option (directional safety level on/off, finite/zero/no mode switch margin, the
+paper's mode rule, a forced mode, horizontal-only fields).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from unittest import mock
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.law import (
+    AvoidanceMode,
+    FollowerStates,
+    LawParams,
+    Obstacle,
+    control_cycle,
+    fixed_wing_scale,
+    initial_memory,
+    paper_scale,
+)
+from companion.law import cycle as cycle_module
+from companion.law.elementwise import ScalarMath
+from companion.law.obstacles import (
+    avoid,
+    avoid_components,
+    braking_components,
+    influence_field,
+    normal_braking,
+)
+from companion.law.params import AvoidanceParams, ModeRule
+from tests.law_strategies import accelerations, flight_velocity, obstacle
+from tests.test_law_properties import _GOLDEN_FLOATS, _field, _packed
+
+FW = fixed_wing_scale()
+PAPER = paper_scale()
+VARIANTS: dict[str, LawParams] = {
+    "fixed_wing": FW,
+    "options_off": dataclasses.replace(
+        FW,
+        avoidance=dataclasses.replace(
+            FW.avoidance, directional_safety=False, mode_switch_margin=math.inf
+        ),
+    ),
+    "margin_zero": dataclasses.replace(
+        FW, avoidance=dataclasses.replace(FW.avoidance, mode_switch_margin=0.0)
+    ),
+    "paper_rule": dataclasses.replace(
+        FW, avoidance=dataclasses.replace(FW.avoidance, mode_rule=ModeRule.PAPER)
+    ),
+    "forced_down": dataclasses.replace(
+        FW, avoidance=dataclasses.replace(FW.avoidance, forced_mode=AvoidanceMode.DOWN)
+    ),
+    "horizontal_only": dataclasses.replace(
+        FW, avoidance=dataclasses.replace(FW.avoidance, horizontal_only=True)
+    ),
+    "paper_scale": PAPER,
+}
+MODES = st.sampled_from([int(m) for m in AvoidanceMode])
+
+
+def _rows(a: np.ndarray) -> list[tuple[float, ...]]:
+    return [tuple(row) for row in a.tolist()]
+
+
+@st.composite
+def tower_scene(draw: st.DrawFn, max_n: int = 10):
+    """(params, obstacles, positions, velocities, nominal velocities, latched modes)."""
+    params = VARIANTS[draw(st.sampled_from(sorted(VARIANTS)))]
+    shrink = 10.0 if params is PAPER else 1.0
+    first = draw(obstacle(60.0))
+    towers = [first]
+    for _ in range(draw(st.integers(0, 2))):
+        # Neighbours within a few radii of the first: their regions often overlap.
+        near = first.center_m + np.array(
+            [draw(st.floats(-4.0, 4.0)) * first.radius_m for _ in range(2)] + [0.0]
+        )
+        towers.append(Obstacle(near, draw(st.floats(1.0, 30.0)), draw(st.floats(1.0, 100.0))))
+    towers = [Obstacle(o.center_m / shrink, o.radius_m / shrink, o.half_height_m) for o in towers]
+    field = influence_field(towers, params.avoidance)
+    n = draw(st.integers(1, max_n))
+    pos, vel, v_nom = [], [], []
+    for _ in range(n):
+        reg = field.regions[draw(st.integers(0, field.count - 1))]
+        # A direction and the ellipsoid level to put the follower at: ρ_E is homogeneous in
+        # the offset, so scaling a unit direction by ρ / ρ(direction) lands on level ρ.
+        az, el = draw(st.floats(-math.pi, math.pi)), draw(st.floats(-1.5, 1.5))
+        d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        level = math.sqrt((d[0] ** 2 + d[1] ** 2) * reg.inv_a2 + d[2] ** 2 * reg.inv_b2)
+        rho = draw(st.sampled_from([0.3, 0.6, 0.8, 0.95, 1.02, 1.2]) | st.floats(0.05, 1.3))
+        pos.append(np.array([reg.cx, reg.cy, reg.cz]) + d * rho / level)
+        zero = np.zeros(3)
+        vel.append(draw(flight_velocity(1.0, 30.0) | st.just(zero)) / math.sqrt(shrink))
+        v_nom.append(draw(flight_velocity(1.0, 30.0) | st.just(zero)) / math.sqrt(shrink))
+    modes = draw(st.lists(MODES, min_size=n, max_size=n))
+    return params, towers, np.array(pos), np.array(vel), np.array(v_nom), modes
+
+
+@settings(max_examples=300, deadline=None)
+@given(scene=tower_scene(), mu=st.lists(accelerations(20.0), min_size=10, max_size=10))
+def test_obstacle_term_and_braking_on_floats_equal_the_array_rows(scene, mu) -> None:
+    """``avoid_components`` and ``braking_components`` on one follower's floats give that
+    follower's row of the batched ``avoid`` / ``normal_braking``: modes and flags exactly,
+    velocities and accelerations to round-off."""
+    params, towers, pos, vel, v_nom, modes = scene
+    ap, a_max = params.avoidance, params.formation.accel_max_m_s2
+    field = influence_field(towers, ap)
+    accel = np.array(mu[: pos.shape[0]])
+    batched = avoid(v_nom, pos, vel, np.array(modes, np.int8), field, ap)
+    braked_mu, braked = normal_braking(accel, vel, batched, ap, a_max)
+    rows = zip(_rows(v_nom), _rows(pos), _rows(vel), modes, _rows(accel), strict=True)
+    for k, (vn, p, v, mode, a) in enumerate(rows):
+        one = avoid_components(ScalarMath, vn, p, v, mode, field.regions, ap)
+        assert one.mode == batched.modes[k]
+        assert one.in_region == batched.in_region[k]
+        assert one.inside_obstacle == batched.inside_obstacle[k]
+        scale = max(1.0, float(np.linalg.norm(v_nom[k])))
+        np.testing.assert_allclose(
+            one.vel_cmd, batched.vel_cmd_m_s[k], rtol=1e-9, atol=1e-9 * scale
+        )
+        if one.terms is None:  # outside every region: no braking
+            assert not braked[k]
+            np.testing.assert_array_equal(braked_mu[k], a)
+            continue
+        *got, was_braked = braking_components(ScalarMath, a, v, one.terms, ap.safety_m, a_max)
+        assert was_braked == braked[k]
+        np.testing.assert_allclose(got, braked_mu[k], rtol=1e-9, atol=1e-9 * a_max)
+
+
+@settings(max_examples=150, deadline=None)
+@given(scene=tower_scene(), target=st.sampled_from([(1600.0, 0.0, 100.0), (0.0, -900.0, 40.0)]))
+def test_cycle_on_floats_equals_the_batched_cycle_among_towers(scene, target) -> None:
+    """A whole cycle with followers in, entering and leaving the regions runs on floats (the
+    batched path is never called) and gives the batched path's outputs: floats to round-off
+    of each output's scale, modes, counts, flags and notes exactly."""
+    params, towers, pos, vel, _, modes = scene
+    n = pos.shape[0]
+    memory = dataclasses.replace(
+        initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), n, 1, params),
+        follower_modes=np.array(modes, dtype=np.int8),
+    )
+    args = (memory, FollowerStates(pos, vel), np.array(target), towers, params, 0.02)
+    with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
+        fast_out = control_cycle(*args)
+    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
+        batched_out = control_cycle(*args)
+    for name in _GOLDEN_FLOATS:
+        want = _field(batched_out, name)
+        scale = max(1.0, float(np.max(np.abs(want), initial=0.0)))
+        np.testing.assert_allclose(
+            _field(fast_out, name), want, rtol=1e-9, atol=1e-9 * scale, err_msg=name
+        )
+    fast, batched = _packed(fast_out), _packed(batched_out)
+    np.testing.assert_array_equal(fast["i"], batched["i"])
+    np.testing.assert_array_equal(fast["b"], batched["b"])
+    assert str(fast["notes"]) == str(batched["notes"])
+
+
+def _head_on(params: AvoidanceParams, latched: int, vel: np.ndarray) -> int:
+    """Mode after one call for an aircraft on the −x side of a tower at the origin, in its
+    region, flying ``vel`` with v_d0 = ``vel`` (so the switch re-scores the entry scores)."""
+    tower = Obstacle(np.zeros(3), 20.0, 100.0)
+    field = influence_field([tower], params)
+    p = np.array([[-0.5 / math.sqrt(field.inv_axes2[0, 0]), 0.0, 0.0]])
+    v = vel[None]
+    return int(avoid(v, p, v, np.array([latched], np.int8), field, params).modes[0])
+
+
+def test_margin_switch_picks_in_the_entry_rules_tie_order() -> None:
+    """Toward the tower, a little left and up, cw scores ≈ 0.028 and up ≈ 0.055 (penalty off):
+    with a tie tolerance of 0.05 the entry rule takes cw, the first within the tolerance of the
+    best. A latched ccw (≈ −0.028) beaten by more than the margin switches to that same cw,
+    not to the single highest score (up)."""
+    params = dataclasses.replace(
+        FW.avoidance, vertical_penalty=0.0, tie_tolerance=0.05, mode_switch_margin=0.02
+    )
+    vel = np.array([18.0, 0.5, 1.0])
+    entry = _head_on(params, int(AvoidanceMode.NONE), vel)
+    assert entry == int(AvoidanceMode.CW)
+    assert _head_on(params, int(AvoidanceMode.CCW), vel) == entry
+    # Without the tolerance the best is up, and the switch follows the entry rule there too.
+    exact = dataclasses.replace(params, tie_tolerance=1e-12)
+    assert _head_on(exact, int(AvoidanceMode.NONE), vel) == int(AvoidanceMode.UP)
+    assert _head_on(exact, int(AvoidanceMode.CCW), vel) == int(AvoidanceMode.UP)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    scene=tower_scene(max_n=1),
+    tolerance=st.floats(0.0, 0.5),
+    penalty=st.floats(-0.3, 0.3),
+    margin=st.floats(0.0, 0.5),
+)
+def test_a_margin_switch_lands_on_the_mode_the_entry_rule_picks(
+    scene, tolerance: float, penalty: float, margin: float
+) -> None:
+    """With v_d0 along the velocity, the switch scores the same tangents as the entry rule,
+    so whenever a latched mode switches it switches to the mode an aircraft entering at that
+    point would be given, ties within the tolerance included."""
+    _, towers, pos, vel, _, modes = scene
+    params = dataclasses.replace(
+        FW.avoidance, tie_tolerance=tolerance, vertical_penalty=penalty, mode_switch_margin=margin
+    )
+    field = influence_field(towers, params)
+    latched = np.array([max(modes[0], 1)], np.int8)
+    res = avoid(vel, pos, vel, latched, field, params)
+    entry = avoid(vel, pos, vel, np.zeros(1, np.int8), field, params)
+    if res.in_region[0] and res.modes[0] != latched[0]:
+        assert res.modes[0] == entry.modes[0]
+
+
+def test_safe_level_is_the_directional_one_outside_every_region_too() -> None:
+    """With the directional level on, ``safe_level`` and the clearance are the same functions
+    of the position whether or not anybody is in a region."""
+    params = FW.avoidance
+    tower = Obstacle(np.array([0.0, 0.0, 150.0]), 20.0, 150.0)
+    field = influence_field([tower], params)
+    a = 1.0 / math.sqrt(field.inv_axes2[0, 0])
+    v = np.array([[18.0, 0.0, 0.0]])
+    outside = np.array([[-1.5 * a, 0.0, 150.0]])
+    both = np.array([[-1.5 * a, 0.0, 150.0], [-0.5 * a, 0.0, 150.0]])
+    alone = avoid(v, outside, v, np.zeros(1, np.int8), field, params)
+    assert not alone.in_region.any()
+    together = avoid(
+        np.repeat(v, 2, 0), both, np.repeat(v, 2, 0), np.zeros(2, np.int8), field, params
+    )
+    assert together.in_region.tolist() == [False, True]
+    np.testing.assert_array_equal(alone.safe_level[0], together.safe_level[0])
+    np.testing.assert_array_equal(alone.clearance_m[0], together.clearance_m[0])
+    # The directional level beside the middle of the tower is far below the rim's.
+    assert alone.safe_level[0, 0] < 0.5 * field.rho_safe[0]
+    assert alone.clearance_m[0, 0] == 1.5 * a - tower.radius_m
