@@ -4,12 +4,14 @@ Usage::
 
     python -m tools.bench_sim [--repeat 3] [--scenario fw3a|fw3b|fw1] [--top 15]
 
-Pins itself to one CPU, flies the scenario ``--repeat`` times without a profiler (median
-wall time → × real time), then once under cProfile and reports where the time goes: the share
-of the emulator's physics (``fake_autopilot.dynamics.step``), its collision judging
-(``fake_autopilot.world.judge``), the law (``companion.law.cycle.control_cycle``) and the rest
-(recording, frame conversion), plus the top entries by own time. A benchmark, not a test:
-nothing is asserted.
+Pins itself to one CPU, flies the scenario once to load (or compile) the compiled physics,
+then ``--repeat`` times without a profiler (median wall time → × real time), then once under
+cProfile and reports where the time goes: the share of the emulator's physics (one
+``fake_autopilot.dynamics.advance_fleet`` call per control period), its collision judging
+(``fake_autopilot.world.CollisionScreen.clear`` per period, ``judge`` per physics step only
+when the screen sees someone near), the law (``companion.law.cycle.control_cycle``) and the
+rest (the simulation loop: frame conversion, setpoint packing, recording), plus the top entries
+by own time. A benchmark, not a test: nothing is asserted.
 """
 
 from __future__ import annotations
@@ -33,9 +35,12 @@ SCENARIOS = {
     "fw1": fw.fw1,
 }
 COMPONENTS = {
-    "physics (dynamics.step)": ("fake_autopilot/dynamics.py", "step"),
-    "collision judging (world.judge)": ("fake_autopilot/world.py", "judge"),
-    "law (cycle.control_cycle)": ("companion/law/cycle.py", "control_cycle"),
+    "physics (dynamics.advance_fleet)": (("fake_autopilot/dynamics.py", "advance_fleet"),),
+    "collision judging (world.CollisionScreen.clear, world.judge)": (
+        ("fake_autopilot/world.py", "clear"),
+        ("fake_autopilot/world.py", "judge"),
+    ),
+    "law (cycle.control_cycle)": (("companion/law/cycle.py", "control_cycle"),),
 }
 
 
@@ -78,6 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenario = SCENARIOS[args.scenario]()
     config = SimConfig(physics_rate_hz=args.physics_rate_hz)
 
+    fly_scenario(scenario, config=config)  # loads the compiled physics from numba's cache
     walls = []
     sim_s = 0.0
     for _ in range(args.repeat):
@@ -116,8 +122,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("| component | share |")
     print("|---|---|")
     accounted = 0.0
-    for label, (suffix, name) in COMPONENTS.items():
-        part = _cumulative_s(stats, suffix, name)
+    for label, functions in COMPONENTS.items():
+        part = sum(_cumulative_s(stats, suffix, name) for suffix, name in functions)
         accounted += part
         print(f"| {label} | {100.0 * part / total:.0f} % |")
     print(f"| rest (recording, frames, loop) | {100.0 * (total - accounted) / total:.0f} % |")

@@ -414,6 +414,13 @@ def _f32(values: FloatArray, enabled: bool) -> FloatArray:
     return values.astype(np.float32).astype(np.float64) if enabled else values
 
 
+def _centroid_distance_m(pos_ned_m: FloatArray, goal_enu_m: Sequence[float]) -> float:
+    """Distance from the centroid of N true NED positions to a goal given in ENU (floats)."""
+    north, east, down = map(sum, zip(*pos_ned_m.tolist(), strict=True))
+    n = len(pos_ned_m)
+    return math.dist((east / n, north / n, -down / n), goal_enu_m)
+
+
 def fly(
     follower_pos_m: FloatArray,
     follower_vel_m_s: FloatArray,
@@ -487,6 +494,7 @@ def fly(
     ongoing: frozenset[CollisionKey] = frozenset()
     memory = initial_memory(leader_pos_m, leader_vel_m_s, n, len(obstacles), params)
     goal = np.asarray(goal_m, dtype=float)
+    goal_enu = goal.tolist()
     wire = config.wire_float32
     n_cycles = math.floor(duration_s / dt_control + 1e-9) + 1
     # Everything a sample holds, preallocated: the kernel writes each period's states and
@@ -523,11 +531,12 @@ def fly(
         leader[k, 0] = out.leader_pos_m
         leader[k, 1] = out.leader_vel_m_s
         modes[k] = out.modes
-        if config.stop_after_goal_s is not None and math.isinf(stop_at):
-            # The record keeps the true states; without the float32 wire they are the law's input.
-            truth_pos = frames.vec_enu_from_ned(pos) if wire else followers.pos_m
-            if np.linalg.norm(truth_pos.mean(axis=0) - goal) <= goal_radius_m:
-                stop_at = t + config.stop_after_goal_s
+        if (
+            config.stop_after_goal_s is not None
+            and math.isinf(stop_at)
+            and _centroid_distance_m(pos, goal_enu) <= goal_radius_m
+        ):
+            stop_at = t + config.stop_after_goal_s
         if t >= stop_at - 1e-9 or k == n_cycles - 1:
             break
         advance_fleet(
