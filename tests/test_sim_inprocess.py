@@ -14,16 +14,21 @@ import numpy as np
 import pytest
 
 from companion.law.params import AvoidanceMethod
+from fake_autopilot.dynamics import AttitudeCommand, step
+from fake_autopilot.world import World, judge
 from tools import fw_scenarios as fw
 from tools import metrics
 from tools.sim import (
+    SIM_HOME,
     SimConfig,
     TrajectoryRecord,
+    _event_row,
     envelope_from_airframe,
     fixed_target,
     fly,
     fly_scenario,
     scenario_params,
+    trimmed_states,
     world_cylinders,
 )
 
@@ -138,6 +143,76 @@ def test_world_reports_flying_into_the_tower_without_avoidance() -> None:
     # Nearest follower (bearing 330°: 25 m ahead, 14.5 m south) reaches x = 700 − 26 m first.
     assert 30.0 < t_hit < 40.0
     assert metrics.summarize(rec)["min_clearance_m"] < 0.0
+
+
+def test_collisions_are_found_at_the_same_physics_step_as_by_a_step_by_step_loop() -> None:
+    """Tower, pair and ground events of a run equal those of the per-step reference loop.
+
+    ``fly`` advances each control period with one fleet-kernel call and judges the physics
+    steps only when the collision screen sees someone near; the reference replays the run's
+    setpoints through ``dynamics.step`` per aircraft and ``world.judge`` after every step.
+    Events (time, kind, parties) and the final states must be identical.
+    """
+    sc = fw.fw3(False)
+    af = fw.fw_airframe()
+    params = scenario_params(sc, af)
+    params = dataclasses.replace(
+        params, avoidance=dataclasses.replace(params.avoidance, method=AvoidanceMethod.NONE)
+    )
+    pos = np.array(sc.follower_pos_m)
+    vel = np.array(sc.follower_vel_m_s)
+    pos[1] = pos[0] + np.array([0.0, 1.5, 0.0])  # a pair 1.5 m apart (limit 2 m)
+    states = trimmed_states(pos, vel, af).to_states()
+    states[2] = dataclasses.replace(states[2], down_m=-2.0, gamma_rad=-0.3, pitch_rad=-0.3)
+    rec = fly(
+        pos,
+        vel,
+        sc.leader_pos_m,
+        sc.leader_vel_m_s,
+        sc.towers,
+        fixed_target(sc.goal_m),
+        params,
+        af,
+        40.0,
+        sc.goal_m,
+        sc.goal_radius_m,
+        initial_states=states,
+    )
+    got = list(
+        zip(
+            rec.event_time_s.tolist(),
+            rec.event_kind.tolist(),
+            rec.event_aircraft.tolist(),
+            rec.event_other.tolist(),
+            strict=True,
+        )
+    )
+    assert {"pair", "ground", "obstacle"} <= {kind for _, kind, _, _ in got}
+    world = World(SIM_HOME, world_cylinders(sc.towers))
+    dt = 1.0 / 250.0
+    planes, ongoing, want = states, frozenset(), []
+    for k in range(len(rec.time_s) - 1):
+        cmds = [
+            AttitudeCommand(r, p, th)
+            for r, p, th in zip(
+                rec.roll_cmd_ned_rad[k].tolist(),
+                rec.pitch_cmd_rad[k].tolist(),
+                rec.thrust_frac_cmd[k].tolist(),
+                strict=True,
+            )
+        ]
+        for s in range(5):
+            planes = [step(p, c, af, dt) for p, c in zip(planes, cmds, strict=True)]
+            verdict = judge(
+                [(p.north_m, p.east_m, p.down_m) for p in planes],
+                world,
+                float(rec.time_s[k]) + (s + 1) * dt,
+                ongoing,
+            )
+            ongoing = verdict.ongoing
+            want.extend(_event_row(e) for e in verdict.events)
+    assert got == want
+    assert rec.pos_m[-1].tolist() == [[p.east_m, p.north_m, -p.down_m] for p in planes]
 
 
 def test_bad_configuration_is_rejected_clearly() -> None:
