@@ -550,10 +550,14 @@ def _followers_on_floats(
     lead_dir = _unit_leader_dir(leader)
     leader_accel = tuple(leader.accel_m_s2.tolist())
     xp = ScalarMath
+
+    def lead_fallback() -> tuple[float, float, float]:
+        return lead_dir
+
     none = int(AvoidanceMode.NONE)
-    values, flags, new_modes = [], [], []
+    values, flags, new_modes, hits = [], [], [], []
     for p, v, (fx, fy, fz), latched in zip(pos_rows, vel_rows, force, modes.tolist(), strict=True):
-        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lambda: lead_dir)
+        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lead_fallback)
         terms = None
         mode, entered, hit = none, False, False
         if regions:
@@ -571,22 +575,47 @@ def _followers_on_floats(
                 xp, (mux, muy, muz), v, terms, ap.safety_m, fp.accel_max_m_s2
             )
             saturated = saturated and not braked
-        basis = basis_components(xp, v[0], v[1], v[2], *lead_dir)
+        vx, vy, vz = v
+        basis = basis_components(xp, vx, vy, vz, *lead_dir)
         thrust, lift, bank, ax, ay, az, *limited = envelope_components(
             xp, mux, muy, muz, basis, env
         )
         roll, pitch, frac = setpoint_components(xp, thrust, lift, bank, basis[0], basis[1], env)
-        row = (mux, muy, muz, ax, ay, az, *vc, thrust, lift, bank, roll, pitch, frac)
-        if not math.isfinite(math.fsum(row)):
+        vcx, vcy, vcz = vc
+        row = (
+            mux,
+            muy,
+            muz,
+            ax,
+            ay,
+            az,
+            vcx,
+            vcy,
+            vcz,
+            thrust,
+            lift,
+            bank,
+            roll,
+            pitch,
+            frac,
+            mux - ax,
+            muy - ay,
+            muz - az,
+        )
+        # One sum is non-finite iff an output is (or, harmlessly, overflows: the batched
+        # path then runs and finds them finite).
+        if not math.isfinite(sum(row)):
             return None
-        values.append((*row, mux - ax, muy - ay, muz - az))
+        values.append(row)
         flags.append((saturated, *limited, entered, hit, False))
         new_modes.append(mode)
+        if hit:
+            hits.append(len(new_modes) - 1)
     table = np.array(values).T
     flag_table = np.array(flags, dtype=bool).T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
-    if flag_table[7].any():
-        notes.append(f"followers {np.flatnonzero(flag_table[7]).tolist()}: inside an obstacle")
+    if hits:
+        notes.append(f"followers {hits}: inside an obstacle")
     return _FollowerCommands(
         mu=table[0:3].T,
         achieved=table[3:6].T,

@@ -49,6 +49,12 @@ class ScalarMath:
         return b if b > a else a
 
     @staticmethod
+    def clip(a: float, lo: float, hi: float) -> float:
+        """``minimum(maximum(a, lo), hi)`` (so ``hi`` wins if ``lo > hi``)."""
+        a = lo if lo > a else a
+        return hi if hi < a else a
+
+    @staticmethod
     def where(cond: bool, a: Any, b: Any) -> Any:
         return a if cond else b
 
@@ -76,6 +82,11 @@ class ArrayMath:
     maximum = staticmethod(np.maximum)
     where = staticmethod(np.where)
     wrap_pi = staticmethod(wrap_pi)
+
+    @staticmethod
+    def clip(a: Any, lo: Any, hi: Any) -> Any:
+        """``minimum(maximum(a, lo), hi)`` (so ``hi`` wins if ``lo > hi``)."""
+        return np.minimum(np.maximum(a, lo), hi)
 
     @staticmethod
     def choose(index: Any, options: Sequence[Any]) -> Any:

@@ -213,7 +213,7 @@ def pair_components(
         floored = xp.maximum(dist, floor_m)
         stretch = xp.where(close, floored / dist, 1.0)
         dx, dy, dz, dist = dx * stretch, dy * stretch, dz * stretch, floored
-    mag = k_r_q2 / dist**2
+    mag = k_r_q2 / (dist * dist)
     if cutoff_m is not None:
         mag = xp.maximum(mag - k_r_q2 / cutoff_m**2, 0.0)
     scale = mag / dist
@@ -377,7 +377,7 @@ def nominal_components(
     if params.speed_min_m_s <= 0.0 and math.isinf(params.speed_max_m_s):
         return vx, vy, vz
     speed = xp.sqrt(vx * vx + vy * vy + vz * vz)
-    clipped = xp.minimum(xp.maximum(speed, params.speed_min_m_s), params.speed_max_m_s)
+    clipped = xp.clip(speed, params.speed_min_m_s, params.speed_max_m_s)
     moving = speed > 0.0
     if xp.all(moving):
         scale = clipped / speed

@@ -246,7 +246,7 @@ def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArr
 
 def _drag(xp: Any, qs: Any, lift: Any, cd0: float, cd_k: float) -> Any:
     """D = q̄S C_D0 + k L²/(q̄S) of the dynamic pressure times wing area q̄S."""
-    return qs * cd0 + cd_k * lift**2 / xp.maximum(qs, 1e-12)
+    return qs * cd0 + cd_k * (lift * lift) / xp.maximum(qs, 1e-12)
 
 
 class _EnvelopeConstants(NamedTuple):
@@ -421,20 +421,20 @@ def envelope_components(
     # Flight-path barrier on V γ̇ = den − g cos γ.
     den_lo = g * cg - kg * (gamma_max + gamma) * speed
     den_hi = g * cg + kg * (gamma_max - gamma) * speed
-    den = xp.minimum(xp.maximum(den_req, den_lo), den_hi)
+    den = xp.clip(den_req, den_lo, den_hi)
     gamma_limited = den != den_req
 
     # Lift: n_min g ≤ den ≤ ℓ_max, then |num| within the bank cone and the lift disc.
-    qs = half_rho_area * speed**2
+    qs = half_rho_area * (speed * speed)
     lift_max_per_kg = xp.minimum(load_max_g, qs * cl_max / m)
-    den_clamped = xp.minimum(xp.maximum(den, load_min_g), lift_max_per_kg)
+    den_clamped = xp.clip(den, load_min_g, lift_max_per_kg)
     lift_limited = den_clamped != den
     den = den_clamped
     num_cap_bank = den * tan_bank_max
-    num_cap_lift = xp.sqrt(xp.maximum(lift_max_per_kg**2 - den**2, 0.0))
-    num = xp.minimum(xp.maximum(num_req, -num_cap_bank), num_cap_bank)
+    num_cap_lift = xp.sqrt(xp.maximum(lift_max_per_kg * lift_max_per_kg - den * den, 0.0))
+    num = xp.clip(num_req, -num_cap_bank, num_cap_bank)
     bank_limited = num != num_req
-    num_lift = xp.minimum(xp.maximum(num, -num_cap_lift), num_cap_lift)
+    num_lift = xp.clip(num, -num_cap_lift, num_cap_lift)
     lift_limited = lift_limited | (num_lift != num)
     num = num_lift
 
@@ -443,13 +443,10 @@ def envelope_components(
 
     # Speed barrier on V̇ = along − g sin γ, then the thrust range (physical, so it wins).
     vdot_req = along_req - g * sg
-    vdot = xp.minimum(
-        xp.maximum(vdot_req, -kv * (speed - speed_floor)),
-        kv * (speed_max - speed),
-    )
+    vdot = xp.clip(vdot_req, -kv * (speed - speed_floor), kv * (speed_max - speed))
     speed_limited = vdot != vdot_req
     thrust_req = m * (vdot + g * sg) + drag
-    thrust = xp.minimum(xp.maximum(thrust_req, 0.0), thrust_max)
+    thrust = xp.clip(thrust_req, 0.0, thrust_max)
     thrust_limited = thrust != thrust_req
     along = (thrust - drag) / m
 
@@ -533,5 +530,5 @@ def setpoint_components(
     qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
     cl = xp.minimum(lift / xp.maximum(qs, 1e-12), env.cl_max)
     alpha = (cl - env.cl0) / env.cl_alpha_per_rad
-    thrust_frac = xp.minimum(xp.maximum(thrust / env.thrust_max_n, 0.0), 1.0)
+    thrust_frac = xp.clip(thrust / env.thrust_max_n, 0.0, 1.0)
     return roll_ned_from_bank_enu(bank), gamma + alpha, thrust_frac

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from companion.law.elementwise import ArrayMath, ScalarMath
 from companion.law.params import LeaderForce, LeaderParams
@@ -143,14 +143,19 @@ def leader_force(
     if params.force is LeaderForce.SECTION_VI:
         attraction = section_vi_attraction(state.pos_m, params)
         return attraction + damping_force(state.vel_m_s, np.zeros(3), params.k_m)
-    px, py, pz = np.asarray(state.pos_m, dtype=np.float64).tolist()
-    tx, ty, tz = np.asarray(target_m, dtype=np.float64).tolist()
-    vx, vy, vz = np.asarray(state.vel_m_s, dtype=np.float64).tolist()
-    wx, wy, wz = np.asarray(target_vel_m_s, dtype=np.float64).tolist()
+    px, py, pz = state.pos_m.tolist()
+    tx, ty, tz = _floats(target_m)
+    vx, vy, vz = state.vel_m_s.tolist()
+    wx, wy, wz = _floats(target_vel_m_s)
     ax, ay, az = conic_components(ScalarMath, px - tx, py - ty, pz - tz, params.k_t, params.r_t_m)
     k_m = params.k_m
     # + damping_force(v, v_t, k_m) = −k_m (v − v_t), on floats
     return np.array((ax - k_m * (vx - wx), ay - k_m * (vy - wy), az - k_m * (vz - wz)))
+
+
+def _floats(vec: ArrayLike) -> list[float]:
+    """The three components of a vector as Python floats."""
+    return np.asarray(vec, dtype=np.float64).reshape(3).tolist()  # type: ignore[no-any-return]
 
 
 def step_double_integrator(
@@ -197,28 +202,31 @@ def step_fixed_wing(
     LeaderState
     """
     speed = params.speed_m_s
-    vx, vy, vz = np.asarray(state.vel_m_s, dtype=np.float64).tolist()
+    clip = ScalarMath.clip
+    vx, vy, vz = state.vel_m_s.tolist()
     psi = math.atan2(vy, vx)
     gamma = math.atan2(vz, math.hypot(vx, vy))
-    dx, dy, dz = np.asarray(desired_dir, dtype=np.float64).tolist()
+    dx, dy, dz = _floats(desired_dir)
     g_max = params.gamma_max_rad
     if math.hypot(dx, dy) > 0.0:
         psi_d = math.atan2(dy, dx)
-        gamma_d = min(max(math.atan2(dz, math.hypot(dx, dy)), -g_max), g_max)
+        gamma_d = clip(math.atan2(dz, math.hypot(dx, dy)), -g_max, g_max)
     else:
-        psi_d, gamma_d = psi, min(max(gamma, -g_max), g_max)
+        psi_d, gamma_d = psi, clip(gamma, -g_max, g_max)
     max_turn = speed / params.turn_radius_min_m * dt_s
     turn = math.remainder(psi_d - psi, 2.0 * math.pi)
-    psi_new = psi + min(max(turn, -max_turn), max_turn)
-    gamma_new = gamma + min(max(gamma_d - gamma, -max_turn), max_turn)
+    psi_new = psi + clip(turn, -max_turn, max_turn)
+    gamma_new = gamma + clip(gamma_d - gamma, -max_turn, max_turn)
     cg = math.cos(gamma_new)
     nx = speed * cg * math.cos(psi_new)
     ny = speed * cg * math.sin(psi_new)
     nz = speed * math.sin(gamma_new)
     if dt_s > 0.0:
-        accel = np.array(((nx - vx) / dt_s, (ny - vy) / dt_s, (nz - vz) / dt_s))
+        accel = ((nx - vx) / dt_s, (ny - vy) / dt_s, (nz - vz) / dt_s)
     else:
-        accel = np.zeros(3)
-    px, py, pz = np.asarray(state.pos_m, dtype=np.float64).tolist()
+        accel = (0.0, 0.0, 0.0)
+    px, py, pz = state.pos_m.tolist()
     pos = (px + 0.5 * (vx + nx) * dt_s, py + 0.5 * (vy + ny) * dt_s, pz + 0.5 * (vz + nz) * dt_s)
-    return LeaderState(pos_m=np.array(pos), vel_m_s=np.array((nx, ny, nz)), accel_m_s2=accel)
+    # One array for the three vectors, viewed as its rows.
+    pos_m, vel_m_s, accel_m_s2 = np.array((pos, (nx, ny, nz), accel))
+    return LeaderState(pos_m=pos_m, vel_m_s=vel_m_s, accel_m_s2=accel_m_s2)

@@ -645,7 +645,7 @@ def avoid_components(
         active = rho < 1.0
         r = xp.maximum(rho, 1e-12)
         phi = phi + xp.where(active, 1.0 / r - 1.0, 0.0)
-        w2 = xp.where(active, 1.0 / r**2, 0.0)
+        w2 = xp.where(active, 1.0 / (r * r), 0.0)
         ox, oy, oz = ox + w2 * grad[0], oy + w2 * grad[1], oz + w2 * grad[2]
         if j == 0:
             near_rho, near_grad, near_c = rho, grad, (reg.cx, reg.cy, reg.cz)
@@ -723,7 +723,7 @@ def avoid_components(
     # Normal modulation, per obstacle: v ← v − λ min(v·n̂, 0) n̂, λ = clip((1 − ρ)/(1 − ρ_s)).
     for term in terms:
         nx, ny, nz = term.normal
-        lam = xp.minimum(xp.maximum((1.0 - term.rho) / (1.0 - term.safe_level), 0.0), 1.0)
+        lam = xp.clip((1.0 - term.rho) / (1.0 - term.safe_level), 0.0, 1.0)
         push = lam * xp.minimum(vx * nx + vy * ny + vz * nz, 0.0)
         vx, vy, vz = vx - push * nx, vy - push * ny, vz - push * nz
     return Avoided((vx, vy, vz), mode, rho_min, in_region, inside_obstacle, offsets, terms)
@@ -888,7 +888,7 @@ def braking_components(
         nx = xp.where(closer, term.normal[0], nx)
         ny = xp.where(closer, term.normal[1], ny)
         nz = xp.where(closer, term.normal[2], nz)
-    a_n = xp.minimum(xp.maximum(mux * nx + muy * ny + muz * nz, -accel_max_m_s2), accel_max_m_s2)
+    a_n = xp.clip(mux * nx + muy * ny + muz * nz, -accel_max_m_s2, accel_max_m_s2)
     tx, ty, tz = mux - a_n * nx, muy - a_n * ny, muz - a_n * nz
     room = xp.sqrt(xp.maximum(accel_max_m_s2**2 - a_n * a_n, 0.0))
     scale = xp.minimum(1.0, room / xp.maximum(xp.sqrt(tx * tx + ty * ty + tz * tz), 1e-300))
