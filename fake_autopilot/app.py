@@ -42,12 +42,12 @@ from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, Realti
 from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.dynamics import (
     AttitudeCommand,
-    AttitudeCommands,
     PlaneState,
-    PlaneStates,
+    advance_fleet,
+    command_array,
     derivatives,
-    step,
-    step_batch,
+    state_array,
+    states_from_array,
     velocity_ned_m_s,
 )
 from fake_autopilot.link import Address, Link, bind_link, is_loopback
@@ -85,7 +85,7 @@ from fake_autopilot.vehicle import (
     waypoints_from_items,
 )
 from fake_autopilot.vehicle import MissionCurrentChanged as VehicleMissionCurrent
-from fake_autopilot.world import Home, judge, lla_to_ned, ned_to_lla
+from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT, Home, judge, lla_to_ned, ned_to_lla
 
 COMPID = 1
 #: Wall-time period of the housekeeping task (parameter pacing wants ≤ 20 ms).
@@ -336,62 +336,60 @@ class Summary:
 
 
 # --------------------------------------------------------------------------- true states
-#: From this many aircraft on, physics runs as one numpy batch (when they share an airframe);
-#: below it the scalar path is faster (docs/benchmarks.md, "Physics").
-BATCH_MIN_AIRCRAFT = 30
+#: From this many aircraft on, the fleet hands the collision judge its positions as one (N, 3)
+#: array (the judge's NumPy and tree path); below, as rows of floats (its plain-float path).
+BATCH_MIN_AIRCRAFT = PAIR_TREE_MIN_AIRCRAFT
 
 
 class Fleet:
     """The true states of every aircraft and the commands they fly, stepped together.
 
-    States live either as one :class:`PlaneState` per aircraft (scalar path) or, from
-    ``BATCH_MIN_AIRCRAFT`` aircraft sharing one airframe on, as :class:`PlaneStates` arrays
-    stepped by :func:`step_batch`; the per-aircraft view is then unpacked only when something
-    reads it in that step.
+    The states live in one fleet state array (N, 9) advanced by the compiled fleet kernel
+    (:func:`~fake_autopilot.dynamics.advance_fleet`): one call per physics step when every
+    aircraft flies the same airframe, one per aircraft otherwise. The per-aircraft
+    :class:`PlaneState` view is unpacked only when something reads it in that step.
     """
 
     def __init__(self, states: list[PlaneState], commands: list[AttitudeCommand]) -> None:
-        self._states = list(states)
+        self._array = state_array(states)
+        self._next = self._array.copy()
         self._commands = list(commands)
-        self._arrays: PlaneStates | None = None
-        self._command_arrays: AttitudeCommands | None = None
-        self._unpacked = True
+        self._command_array = command_array(commands)
+        self._states: list[PlaneState] | None = list(states)
 
     def state(self, index: int) -> PlaneState:
         """Current true state of aircraft ``index``."""
-        if not self._unpacked:
-            assert self._arrays is not None
-            self._states = self._arrays.to_states()
-            self._unpacked = True
+        if self._states is None:
+            self._states = states_from_array(self._array)
         return self._states[index]
 
     def set_command(self, index: int, command: AttitudeCommand) -> None:
         """The command aircraft ``index`` flies from the next step on."""
         if command != self._commands[index]:
             self._commands[index] = command
-            self._command_arrays = None
+            self._command_array[index] = (command.roll_rad, command.pitch_rad, command.thrust_frac)
 
     def step(self, airframes: list[Airframe], shared: Airframe | None, dt_s: float) -> None:
-        """Advance every aircraft one physics step (``shared``: the common airframe, if any)."""
-        if shared is not None and len(self._commands) >= BATCH_MIN_AIRCRAFT:
-            if self._arrays is None:  # coming from the scalar path (unpacking keeps arrays)
-                self._arrays = PlaneStates.from_states(self._states)
-            if self._command_arrays is None:
-                self._command_arrays = AttitudeCommands.from_commands(self._commands)
-            self._arrays = step_batch(self._arrays, self._command_arrays, shared, dt_s)
-            self._unpacked = False
-            return
-        states = [self.state(i) for i in range(len(self._commands))]
-        self._states = [
-            step(s, c, a, dt_s) for s, c, a in zip(states, self._commands, airframes, strict=True)
-        ]
-        self._arrays = None
+        """Advance every aircraft one physics step (``shared``: the common airframe, if any).
+
+        The new states are written to a second array that replaces the current one only once
+        every aircraft is done, so a step that raises leaves the fleet as it was.
+        """
+        if shared is not None:
+            advance_fleet(self._array, self._command_array, shared, dt_s, out=self._next)
+        else:
+            for i, airframe in enumerate(airframes):
+                row = slice(i, i + 1)
+                advance_fleet(
+                    self._array[row], self._command_array[row], airframe, dt_s, out=self._next[row]
+                )
+        self._array, self._next = self._next, self._array
+        self._states = None
 
     def positions_ned_m(self) -> Any:
-        """(N, 3) positions, from whichever form is current."""
-        if not self._unpacked and self._arrays is not None:
-            return self._arrays.positions_ned_m()
-        return [(s.north_m, s.east_m, s.down_m) for s in self._states]
+        """(N, 3) positions in the form the collision judge is fastest with for N aircraft."""
+        positions = self._array[:, :3]
+        return positions.tolist() if len(positions) < BATCH_MIN_AIRCRAFT else positions.copy()
 
 
 # --------------------------------------------------------------------------- one aircraft
