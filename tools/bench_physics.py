@@ -1,32 +1,44 @@
-"""Benchmark the emulator's physics step and its collision judging, optionally before/after.
+"""Benchmark the emulator's physics and its collision judging, optionally before/after.
 
-Physics: for N aircraft, one physics step is either N calls of ``dynamics.step`` (plain floats) or
-one call of ``dynamics.step_batch`` (NumPy struct-of-arrays). Judging: one call of
-``world.judge`` for N aircraft positions, in a *clear* scene (every obstacle far from the fleet)
-and a *near* scene (the fleet spread around a tower, nobody inside it). The positions are passed
-as the emulator passes them: a list of (north, east, down) tuples for a scalar fleet, an (N, 3)
-array once the fleet is stepped as a batch.
+Physics, for N aircraft: N calls of ``dynamics.step`` per physics step (the compiled model on
+plain floats), one call of the compiled fleet kernel ``dynamics.advance_fleet`` per physics step,
+one call per control period (5 steps, with the position track and the velocities the in-process
+simulation asks for), and one call of ``dynamics.step_batch`` (NumPy struct-of-arrays) per step.
+The fleet kernel is also timed *interpreted*: the same workloads run in a child process started
+with ``NUMBA_DISABLE_JIT=1``, where the model's definitions are plain Python, timed alternately
+with the compiled ones in every repeat. Judging: one call of ``world.judge`` for N aircraft
+positions, in a *clear* scene (every obstacle far from the fleet) and a *near* scene (the fleet
+spread around a tower, nobody inside it), positions passed as the emulator passes them (rows of
+floats below ``app.BATCH_MIN_AIRCRAFT`` aircraft, an (N, 3) array from there), and one call of
+``world.CollisionScreen.clear`` on a control period's track.
 
-With ``--baseline REV`` the same measurements are also made on ``fake_autopilot/airframe.py``,
-``dynamics.py`` and ``world.py`` as they were at git revision REV (read with ``git show`` and
-loaded as separate modules), timed alternately with the current code in every repeat, so the
-before/after ratios come from the same run on the same, possibly busy, host.
+With ``--baseline REV`` the step, batch and judge measurements are also made on
+``fake_autopilot/airframe.py``, ``dynamics.py``, ``world.py`` (and ``jit.py`` where it exists) as
+they were at git revision REV (read with ``git show`` and loaded as separate modules), timed
+alternately with the current code in every repeat, so the before/after ratios come from the same
+run on the same, possibly busy, host. ``--compile-times`` measures the import and first call of
+the compiled physics in fresh processes, with an empty numba cache (cold) and with the cache it
+left (warm).
 
 Usage::
 
     python -m tools.bench_physics [--sizes 1 3 10 30 100 1000] [--judge-sizes 3 100]
                                   [--seconds 0.5] [--repeats 5] [--baseline REV]
+                                  [--compile-times]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import json
+import os
 import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
-import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -39,6 +51,7 @@ from fake_autopilot import world as world_module
 from fake_autopilot.app import BATCH_MIN_AIRCRAFT
 
 DT_S = 0.004  # the emulator's default 250 Hz physics rate
+SUBSTEPS = 5  # physics steps per 50 Hz control period
 _ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -53,24 +66,33 @@ class Impl:
 
 
 def load_baseline(rev: str) -> Impl:
-    """The three physics modules as they were at git revision ``rev``.
+    """The physics modules as they were at git revision ``rev``.
 
-    Each file is read with ``git show`` and executed as a module of its own name
-    (``_baseline_airframe`` ...); its imports of the other two are pointed at those modules.
+    Each file is read with ``git show``, its imports of the others pointed at the copies, and
+    written to a temporary directory as a module of its own name (``_baseline_airframe`` ...),
+    then imported from there: real files, so numba can cache what a compiled revision compiles.
     """
     short = _git("rev-parse", "--short", rev).strip()
-    names = ("airframe", "dynamics", "world")
-    loaded: dict[str, types.ModuleType] = {}
+    present = set(_git("ls-tree", "--name-only", rev, "fake_autopilot/").split())
+    names = tuple(
+        name
+        for name in ("airframe", "jit", "dynamics", "world")
+        if f"fake_autopilot/{name}.py" in present
+    )
+    folder = Path(_BASELINE_DIR.name) / short
+    folder.mkdir(exist_ok=True)
     for name in names:
         source = _git("show", f"{rev}:fake_autopilot/{name}.py")
         for other in names:
             source = source.replace(f"fake_autopilot.{other} ", f"_baseline_{other} ")
-        module = types.ModuleType(f"_baseline_{name}")
-        module.__file__ = f"<{short}:fake_autopilot/{name}.py>"
-        sys.modules[module.__name__] = module
-        exec(compile(source, module.__file__, "exec"), module.__dict__)
-        loaded[name] = module
+        (folder / f"_baseline_{name}.py").write_text(source, encoding="utf-8")
+    sys.path.insert(0, str(folder))
+    loaded = {name: importlib.import_module(f"_baseline_{name}") for name in names}
     return Impl(f"baseline {short}", loaded["airframe"], loaded["dynamics"], loaded["world"])
+
+
+#: Where :func:`load_baseline` writes the old modules (removed when the process ends).
+_BASELINE_DIR = tempfile.TemporaryDirectory(prefix="bench_physics_")
 
 
 def _git(*args: str) -> str:
@@ -110,8 +132,27 @@ def _fleet(n: int, dyn: Any) -> tuple[list[Any], list[Any]]:
     return states, cmds
 
 
-def physics_runs(impl: Impl, n: int) -> tuple[Callable[[int], None], Callable[[int], None]]:
-    """(scalar, batch): each advances the N-aircraft fleet by k steps."""
+Run = Callable[[int], float]
+"""``run(k)``: do a workload k times, return the seconds it took."""
+
+
+def _timed(body: Callable[[int], None]) -> Run:
+    def run(k: int) -> float:
+        start = time.perf_counter()
+        body(k)
+        return time.perf_counter() - start
+
+    return run
+
+
+def physics_runs(impl: Impl, n: int) -> dict[str, Run]:
+    """The physics workloads of ``impl`` for N aircraft, each advancing the fleet k times.
+
+    ``step``: N calls of ``step`` per physics step; ``batch``: one ``step_batch`` call per step;
+    ``fleet``: one ``advance_fleet`` call per step; ``period``: one ``advance_fleet`` call of
+    ``SUBSTEPS`` steps with track and velocities. The last two only where ``advance_fleet``
+    exists (not in revisions before it).
+    """
     dyn = impl.dynamics
     airframe = impl.airframe.Airframe.default()
     states, cmds = _fleet(n, dyn)
@@ -128,7 +169,80 @@ def physics_runs(impl: Impl, n: int) -> tuple[Callable[[int], None], Callable[[i
         for _ in range(k):
             fleet = step_batch(fleet, batch_cmds, airframe, DT_S)
 
-    return scalar, batch
+    runs = {"step": _timed(scalar), "batch": _timed(batch)}
+    advance_fleet = getattr(dyn, "advance_fleet", None)
+    if advance_fleet is not None:
+        x0 = dyn.state_array(states)
+        u = dyn.command_array(cmds)
+        track = np.empty((SUBSTEPS, n, 3))
+        velocity = np.empty((n, 3))
+
+        def fleet(k: int) -> None:
+            x, spare = x0.copy(), np.empty_like(x0)
+            for _ in range(k):
+                advance_fleet(x, u, airframe, DT_S, out=spare)
+                x, spare = spare, x
+
+        def period(k: int) -> None:
+            x, spare = x0.copy(), np.empty_like(x0)
+            for _ in range(k):
+                advance_fleet(
+                    x, u, airframe, DT_S, SUBSTEPS, out=spare, track=track, velocity=velocity
+                )
+                x, spare = spare, x
+
+        runs["fleet"] = _timed(fleet)
+        runs["period"] = _timed(period)
+    return runs
+
+
+class InterpretedWorker:
+    """The current code's physics workloads in a child process with ``NUMBA_DISABLE_JIT=1``.
+
+    The child (``python -m tools.bench_physics --worker``) reads one JSON request per line,
+    ``[name, n, k]``, runs that workload of :func:`physics_runs` k times and answers with the
+    seconds it took, so its runs can be timed alternately with in-process ones.
+    """
+
+    def __init__(self) -> None:
+        self._child = subprocess.Popen(
+            [sys.executable, "-m", "tools.bench_physics", "--worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=_ROOT,
+            env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
+        )
+
+    def run(self, name: str, n: int) -> Run:
+        """The workload ``name`` for N aircraft, run in the child."""
+        return lambda k: self._ask(name, n, k)
+
+    def _ask(self, name: str, n: int, k: int) -> float:
+        assert self._child.stdin is not None and self._child.stdout is not None
+        self._child.stdin.write(json.dumps([name, n, k]) + "\n")
+        self._child.stdin.flush()
+        answer = self._child.stdout.readline()
+        if not answer:
+            raise RuntimeError("the interpreted benchmark worker exited")
+        return float(answer)
+
+    def close(self) -> None:
+        """End the child."""
+        if self._child.stdin is not None:
+            self._child.stdin.close()
+        self._child.wait(timeout=30)
+
+
+def _serve_worker() -> int:
+    """The child side of :class:`InterpretedWorker`."""
+    current = Impl("interpreted", airframe_module, dynamics_module, world_module)
+    cache: dict[int, dict[str, Run]] = {}
+    for line in sys.stdin:
+        name, n, k = json.loads(line)
+        runs = cache.setdefault(n, physics_runs(current, n))
+        print(runs[name](k), flush=True)
+    return 0
 
 
 def _formation(n: int) -> list[tuple[float, float, float]]:
@@ -162,7 +276,7 @@ def judge_run(impl: Impl, n: int, scene: str) -> Callable[[int], None]:
         2.0,
     )
     points = _formation(n)
-    positions: Any = points if n < BATCH_MIN_AIRCRAFT else np.array(points)
+    positions: Any = [list(p) for p in points] if n < BATCH_MIN_AIRCRAFT else np.array(points)
     judge = w.judge
     verdict = judge(positions, world, 0.0)
     if verdict.events or not verdict.ongoing == frozenset():
@@ -173,23 +287,40 @@ def judge_run(impl: Impl, n: int, scene: str) -> Callable[[int], None]:
         for i in range(k):
             ongoing = judge(positions, world, i * DT_S, ongoing).ongoing
 
-    return run
+    return _timed(run)
+
+
+def screen_run(impl: Impl, n: int, scene: str) -> Run | None:
+    """k calls of ``CollisionScreen.clear`` on a control period's track (None if absent)."""
+    w = impl.world
+    if not hasattr(w, "CollisionScreen"):
+        return None
+    world = w.World(
+        w.Home(47.397742, 8.545594, 488.0), tuple(w.Cylinder(*c) for c in SCENES[scene]), 2.0
+    )
+    screen = w.CollisionScreen(world)
+    track = np.repeat(np.array(_formation(n))[None], SUBSTEPS, axis=0)
+    clear = screen.clear
+
+    def run(k: int) -> None:
+        for _ in range(k):
+            clear(track)
+
+    return _timed(run)
 
 
 # --------------------------------------------------------------------------- timing
-def _calibrate(run: Callable[[int], None], seconds: float) -> int:
+def _calibrate(run: Run, seconds: float) -> int:
     """Number of iterations per call that makes ``run`` take about ``seconds``."""
     k = 1
     while True:
-        start = time.perf_counter()
-        run(k)
-        elapsed = time.perf_counter() - start
+        elapsed = run(k)
         if elapsed > seconds / 10 or k > 1 << 20:
             return max(1, int(k * seconds / max(elapsed, 1e-9)))
         k *= 2
 
 
-def race(runs: list[Callable[[int], None]], seconds: float, repeats: int) -> list[list[float]]:
+def race(runs: list[Run], seconds: float, repeats: int) -> list[list[float]]:
     """Seconds per iteration of each run, one list entry per repeat.
 
     The runs are timed one after the other inside every repeat, so a shared, busy host slows
@@ -200,9 +331,7 @@ def race(runs: list[Callable[[int], None]], seconds: float, repeats: int) -> lis
     times: list[list[float]] = [[] for _ in runs]
     for _ in range(repeats):
         for run, k, out in zip(runs, ks, times, strict=True):
-            start = time.perf_counter()
-            run(k)
-            out.append((time.perf_counter() - start) / k)
+            out.append(run(k) / k)
     return times
 
 
@@ -214,6 +343,47 @@ def _us(values: list[float], per: int = 1) -> str:
     return f"{statistics.median(values) * 1e6 / per:,.1f}"
 
 
+# --------------------------------------------------------------------------- compile times
+_FIRST_CALL = """
+import time
+start = time.perf_counter()
+import numba
+numba_s = time.perf_counter() - start
+from fake_autopilot import dynamics, world
+import_s = time.perf_counter() - start
+from fake_autopilot.airframe import Airframe
+state = dynamics.PlaneState(0.0, 0.0, -100.0, 18.0, 0.0, 0.0, 0.0, 0.05)
+cmd = dynamics.AttitudeCommand(0.1, 0.05, 0.5)
+dynamics.step(state, cmd, Airframe(), 0.004)
+x = dynamics.state_array([state])
+dynamics.advance_fleet(x, dynamics.command_array([cmd]), Airframe(), 0.004, 5)
+print(numba_s, import_s, time.perf_counter() - start)
+"""
+
+
+def compile_times() -> list[tuple[str, float, float, float]]:
+    """(label, numba import s, physics import s, import + first calls s) in fresh processes.
+
+    The first process gets an empty numba cache directory, so it compiles every entry point;
+    the second finds what the first cached there.
+    """
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold (empty cache)", "warm (cached)"):
+            done = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL],
+                capture_output=True,
+                text=True,
+                cwd=_ROOT,
+                env=env,
+                check=True,
+            )
+            numba_s, import_s, total_s = map(float, done.stdout.split())
+            rows.append((label, numba_s, import_s, total_s))
+    return rows
+
+
 # --------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks and print Markdown tables."""
@@ -223,7 +393,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--baseline", metavar="REV", help="git revision to compare against")
+    parser.add_argument("--compile-times", action="store_true", help="cold and warm start-up")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        return _serve_worker()
     sizes = [*args.sizes, *args.judge_sizes]
     if any(n < 1 for n in sizes) or args.seconds <= 0 or args.repeats < 1:
         parser.error("sizes must be >= 1, seconds > 0, repeats >= 1")
@@ -234,38 +408,63 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     print(
         f"Python {platform.python_version()}, NumPy {np.__version__}, {platform.machine()}, "
-        f"dt = {DT_S} s, RK4, default airframe, median of {args.repeats} repeats"
-        + (f"; {baseline.label}" if baseline else "")
+        f"load average {os.getloadavg()[0]:.1f}, dt = {DT_S} s, RK4, default airframe, "
+        f"median of {args.repeats} repeats" + (f"; {baseline.label}" if baseline else "")
     )
     print()
-    _physics_table(current, baseline, args.sizes, args.seconds, args.repeats)
+    worker = InterpretedWorker()
+    try:
+        _physics_table(current, worker, baseline, args.sizes, args.seconds, args.repeats)
+    finally:
+        worker.close()
     print()
     _judge_table(current, baseline, args.judge_sizes, args.seconds, args.repeats)
+    if args.compile_times:
+        print()
+        print("| start-up | import numba s | import physics s | import + first calls s |")
+        print("|---|---:|---:|---:|")
+        for label, numba_s, import_s, total_s in compile_times():
+            print(f"| {label} | {numba_s:.2f} | {import_s:.2f} | {total_s:.2f} |")
     return 0
 
 
 def _physics_table(
-    current: Impl, baseline: Impl | None, sizes: list[int], seconds: float, repeats: int
+    current: Impl,
+    worker: InterpretedWorker,
+    baseline: Impl | None,
+    sizes: list[int],
+    seconds: float,
+    repeats: int,
 ) -> None:
-    head = "| N | scalar µs / aircraft step | batch µs / fleet step | batch / scalar speed |"
-    rule = "|---:|---:|---:|---:|"
+    head = (
+        "| N | step µs / aircraft step | kernel µs / fleet step | kernel µs / aircraft step "
+        f"| kernel µs / control period ({SUBSTEPS} steps) | batch µs / fleet step "
+        "| interpreted kernel µs / fleet step | compiled / interpreted kernel speed |"
+    )
+    rule = "|---:|---:|---:|---:|---:|---:|---:|---:|"
     if baseline:
-        head += " before: scalar µs / aircraft step | scalar speed-up |"
+        head += " before: step µs / aircraft step | step speed-up |"
         head += " before: batch µs / fleet step | batch speed-up |"
         rule += "---:|---:|---:|---:|"
     print(head)
     print(rule)
     for n in sizes:
-        runs = list(physics_runs(current, n))
+        mine = physics_runs(current, n)
+        names = ["step", "fleet", "period", "batch"]
+        runs = [mine[name] for name in names] + [worker.run("fleet", n)]
         if baseline:
-            runs += list(physics_runs(baseline, n))
+            old = physics_runs(baseline, n)
+            runs += [old["step"], old["batch"]]
         times = race(runs, seconds, repeats)
-        scalar, batch = times[0], times[1]
-        row = f"| {n} | {_us(scalar, n)} | {_us(batch)} | {_median_ratio(scalar, batch):.2f} |"
+        step, fleet, period, batch, interpreted = times[:5]
+        row = (
+            f"| {n} | {_us(step, n)} | {_us(fleet)} | {_us(fleet, n)} | {_us(period)} "
+            f"| {_us(batch)} | {_us(interpreted)} | {_median_ratio(interpreted, fleet):.0f} |"
+        )
         if baseline:
-            old_scalar, old_batch = times[2], times[3]
+            old_step, old_batch = times[5], times[6]
             row += (
-                f" {_us(old_scalar, n)} | {_median_ratio(old_scalar, scalar):.2f} "
+                f" {_us(old_step, n)} | {_median_ratio(old_step, step):.2f} "
                 f"| {_us(old_batch)} | {_median_ratio(old_batch, batch):.2f} |"
             )
         print(row, flush=True)
@@ -274,23 +473,25 @@ def _physics_table(
 def _judge_table(
     current: Impl, baseline: Impl | None, sizes: list[int], seconds: float, repeats: int
 ) -> None:
-    head = "| N | scene | positions | judge µs / call |"
-    rule = "|---:|---|---|---:|"
+    head = f"| N | scene | positions | judge µs / call | screen µs / period ({SUBSTEPS} steps) |"
+    rule = "|---:|---|---|---:|---:|"
     if baseline:
-        head += " before: µs / call | speed-up |"
+        head += " before: judge µs / call | speed-up |"
         rule += "---:|---:|"
     print(head)
     print(rule)
     for n in sizes:
         for scene in SCENES:
-            runs = [judge_run(current, n, scene)]
+            screen = screen_run(current, n, scene)
+            assert screen is not None
+            runs = [judge_run(current, n, scene), screen]
             if baseline:
                 runs.append(judge_run(baseline, n, scene))
             times = race(runs, seconds, repeats)
-            form = "tuples" if n < BATCH_MIN_AIRCRAFT else "array"
-            row = f"| {n} | {scene} | {form} | {_us(times[0])} |"
+            form = "rows of floats" if n < BATCH_MIN_AIRCRAFT else "array"
+            row = f"| {n} | {scene} | {form} | {_us(times[0])} | {_us(times[1])} |"
             if baseline:
-                row += f" {_us(times[1])} | {_median_ratio(times[1], times[0]):.2f} |"
+                row += f" {_us(times[2])} | {_median_ratio(times[2], times[0]):.2f} |"
             print(row, flush=True)
 
 
