@@ -64,6 +64,11 @@ class ScalarMath:
         return options[index]
 
     @staticmethod
+    def choose_vec(index: int, vectors: Sequence[tuple[Any, Any, Any]]) -> tuple[Any, Any, Any]:
+        """``vectors[index]``."""
+        return vectors[index]
+
+    @staticmethod
     def wrap_pi(angle: float) -> float:
         """The angle wrapped to (−π, π] (:func:`companion.frames.wrap_pi` on a float)."""
         return math.pi - (math.pi - angle) % _TWO_PI
@@ -92,6 +97,12 @@ class ArrayMath:
     def choose(index: Any, options: Sequence[Any]) -> Any:
         """Element-wise ``options[index]`` (``index`` an integer array)."""
         return np.choose(index, options)
+
+    @staticmethod
+    def choose_vec(index: Any, vectors: Sequence[tuple[Any, Any, Any]]) -> tuple[Any, Any, Any]:
+        """Element-wise ``vectors[index]`` of (x, y, z) vectors (``index`` an integer array)."""
+        x, y, z = (np.choose(index, [v[axis] for v in vectors]) for axis in range(3))
+        return x, y, z
 
     @staticmethod
     def any(a: Any) -> bool:

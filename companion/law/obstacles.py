@@ -345,30 +345,34 @@ def _gradient(xp: Any, dx: Any, dy: Any, dz: Any, rho: Any, region: Region) -> V
     return gx, gy, gz
 
 
-def _clearance(xp: Any, dx: Any, dy: Any, dz: Any, region: Region) -> Any:
-    """Signed distance of offsets Δ from the solid cylinder (negative inside)."""
-    radial = xp.hypot(dx, dy) - region.radius_m
-    axial = xp.abs(dz) - region.half_height_m
+def _clearance(xp: Any, horiz: Any, vert: Any, region: Region) -> Any:
+    """Signed distance from the solid cylinder of offsets with |Δ_h| = ``horiz``, |Δz| = ``vert``
+    (negative inside)."""
+    radial = horiz - region.radius_m
+    axial = vert - region.half_height_m
     outside = xp.hypot(xp.maximum(radial, 0.0), xp.maximum(axial, 0.0))
     return outside + xp.minimum(xp.maximum(radial, axial), 0.0)
 
 
-def _safety_level(
-    xp: Any, dx: Any, dy: Any, dz: Any, rho: Any, region: Region, safety_m: float
-) -> Any:
-    """:func:`safety_level` of offsets Δ on components."""
-    scale_h = (region.radius_m + safety_m) / xp.maximum(xp.hypot(dx, dy), 1e-12)
-    scale_v = (region.half_height_m + safety_m) / xp.maximum(xp.abs(dz), 1e-12)
+def _safety_level(xp: Any, horiz: Any, vert: Any, rho: Any, region: Region, safety_m: float) -> Any:
+    """:func:`safety_level` of offsets with |Δ_h| = ``horiz``, |Δz| = ``vert`` and level ρ_E."""
+    scale_h = (region.radius_m + safety_m) / xp.maximum(horiz, 1e-12)
+    scale_v = (region.half_height_m + safety_m) / xp.maximum(vert, 1e-12)
     return xp.minimum(xp.minimum(scale_h, scale_v) * rho, region.rho_safe)
 
 
-def _unit(xp: Any, x: Any, y: Any, z: Any, fallback: Callable[[], Vec]) -> Vec:
-    """(x, y, z) normalised; where shorter than 1e-12, ``fallback()`` (called only then)."""
+_X = (1.0, 0.0, 0.0)
+_Z = (0.0, 0.0, 1.0)
+
+
+def _unit(xp: Any, x: Any, y: Any, z: Any, fallback: Vec | Callable[[], Vec]) -> Vec:
+    """(x, y, z) normalised; where shorter than 1e-12, the fallback vector (or ``fallback()``,
+    called only then)."""
     norm = xp.sqrt(x * x + y * y + z * z)
     long_enough = norm > 1e-12
     if xp.all(long_enough):
         return x / norm, y / norm, z / norm
-    fx, fy, fz = fallback()
+    fx, fy, fz = fallback() if callable(fallback) else fallback
     safe = xp.maximum(norm, 1e-300)
     return (
         xp.where(long_enough, x / safe, fx),
@@ -421,7 +425,10 @@ def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
     """
     px, py, pz = _columns(pos_m)
     return np.stack(
-        [_clearance(ArrayMath, px - r.cx, py - r.cy, pz - r.cz, r) for r in field.regions],
+        [
+            _clearance(ArrayMath, np.hypot(px - r.cx, py - r.cy), np.abs(pz - r.cz), r)
+            for r in field.regions
+        ],
         axis=-1,
     ).reshape(pos_m.shape[0], field.count)
 
@@ -452,7 +459,9 @@ def safety_level(
     px, py, pz = _columns(pos_m)
     return np.stack(
         [
-            _safety_level(ArrayMath, px - r.cx, py - r.cy, pz - r.cz, rho[:, j], r, safety_m)
+            _safety_level(
+                ArrayMath, np.hypot(px - r.cx, py - r.cy), np.abs(pz - r.cz), rho[:, j], r, safety_m
+            )
             for j, r in enumerate(field.regions)
         ],
         axis=-1,
@@ -468,10 +477,10 @@ def tangent_components(xp: Any, outward: Vec, heading: Vec) -> tuple[Vec, Vec]:
     g_x, g_y, g_z = outward
     # −ẑ × g = (g_y, −g_x, 0). On the ellipsoid's axis g is vertical and the horizontal
     # rotation has no direction: take +x there (any fixed choice ⊥ g).
-    t_cw = _unit(xp, g_y, -g_x, 0.0, lambda: (1.0, 0.0, 0.0))
+    t_cw = _unit(xp, g_y, -g_x, 0.0, _X)
     # ê⊥ = ẑ × ê_h = (−h_y, h_x, 0);  t_up = ê⊥ × g.
     p_x, p_y = -heading[1], heading[0]
-    t_up = _unit(xp, p_y * g_z, -p_x * g_z, p_x * g_y - p_y * g_x, lambda: (0.0, 0.0, 1.0))
+    t_up = _unit(xp, p_y * g_z, -p_x * g_z, p_x * g_y - p_y * g_x, _Z)
     return t_cw, t_up
 
 
@@ -580,11 +589,12 @@ def _terms(
     grad = _gradient(xp, dx, dy, dz, rho, region)
     g_norm = xp.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2])
     normal = (grad[0] / g_norm, grad[1] / g_norm, grad[2] / g_norm)
+    horiz, vert = xp.hypot(dx, dy), xp.abs(dz)
     if params.directional_safety:
-        safe = _safety_level(xp, dx, dy, dz, rho, region, params.safety_m)
+        safe = _safety_level(xp, horiz, vert, rho, region, params.safety_m)
     else:
         safe = region.rho_safe
-    return grad, ObstacleTerms(rho, normal, _clearance(xp, dx, dy, dz, region), safe)
+    return grad, ObstacleTerms(rho, normal, _clearance(xp, horiz, vert, region), safe)
 
 
 def avoid_components(
@@ -658,7 +668,7 @@ def avoid_components(
                 for c, d in zip((reg.cx, reg.cy, reg.cz), near_c, strict=True)
             )
 
-    outward = _unit(xp, ox, oy, oz, lambda: _unit(xp, *near_grad, lambda: (0.0, 0.0, 1.0)))
+    outward = _unit(xp, ox, oy, oz, lambda: _unit(xp, *near_grad, _Z))
     vel_dir = _unit(
         xp, *vel, lambda: _unit(xp, *v_nominal, lambda: (-outward[0], -outward[1], -outward[2]))
     )
@@ -667,7 +677,7 @@ def avoid_components(
         vel_dir[0],
         vel_dir[1],
         0.0,
-        lambda: _unit(xp, -outward[0], -outward[1], 0.0, lambda: (1.0, 0.0, 0.0)),
+        lambda: _unit(xp, -outward[0], -outward[1], 0.0, _X),
     )
     t_cw, t_up = tangent_components(xp, outward, heading)
 
@@ -691,7 +701,7 @@ def avoid_components(
         and params.forced_mode is AvoidanceMode.NONE
         and xp.any(latched)
     ):
-        wish = _unit(xp, *v_nominal, lambda: vel_dir)
+        wish = _unit(xp, *v_nominal, vel_dir)
         scores = _scores(xp, wish, t_cw, t_up, params)
         best = _least_steering(xp, scores, params.tie_tolerance)
         gain = xp.choose(best, scores) - xp.choose(idx, scores)
@@ -701,13 +711,8 @@ def avoid_components(
 
     # Direction-form blend of Eq. 29/30, |v_d0|·unit(v̂_d0 + w t̂) with w = k_w Φ, and t̂ the
     # latched tangent (Eq. 39 as a vector normalisation).
-    t_cw_x, t_cw_y, t_cw_z = t_cw
-    t_up_x, t_up_y, t_up_z = t_up
-    t_hat = (
-        xp.choose(idx, (t_cw_x, -t_cw_x, t_up_x, -t_up_x)),
-        xp.choose(idx, (t_cw_y, -t_cw_y, t_up_y, -t_up_y)),
-        xp.choose(idx, (t_cw_z, -t_cw_z, t_up_z, -t_up_z)),
-    )
+    t_ccw = (-t_cw[0], -t_cw[1], -t_cw[2])
+    t_hat = xp.choose_vec(idx, (t_cw, t_ccw, t_up, (-t_up[0], -t_up[1], -t_up[2])))
     weight = xp.where(in_region & (mode != _NONE), params.k_w * phi, 0.0)
     vnx, vny, vnz = v_nominal
     speed = xp.sqrt(vnx * vnx + vny * vny + vnz * vnz)
@@ -717,7 +722,7 @@ def avoid_components(
         vnx / safe_speed + weight * t_hat[0],
         vny / safe_speed + weight * t_hat[1],
         vnz / safe_speed + weight * t_hat[2],
-        lambda: t_hat,
+        t_hat,
     )
     vx, vy, vz = speed * mx, speed * my, speed * mz
     # Normal modulation, per obstacle: v ← v − λ min(v·n̂, 0) n̂, λ = clip((1 − ρ)/(1 − ρ_s)).
