@@ -51,7 +51,12 @@ from companion.law.inversion import (
     envelope_components,
     setpoint_components,
 )
-from companion.law.leader import LeaderState, leader_force, step_double_integrator, step_fixed_wing
+from companion.law.leader import (
+    LeaderState,
+    leader_force_components,
+    step_double_integrator,
+    step_fixed_wing,
+)
 from companion.law.obstacles import (
     Obstacle,
     avoid_components,
@@ -291,7 +296,7 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
 def _advance_leader(
     memory: LawMemory,
     target: FloatArray,
-    target_vel: FloatArray,
+    target_vel: tuple[float, float, float],
     obstacles: Sequence[Obstacle],
     n_followers: int,
     params: LawParams,
@@ -301,9 +306,9 @@ def _advance_leader(
     state = memory.leader
     if dt == 0.0:
         return state, memory.leader_mode
-    force = leader_force(state, target, target_vel, lp)
+    force = leader_force_components(state, target, target_vel, lp)
     if lp.model is LeaderModel.DOUBLE_INTEGRATOR:
-        return step_double_integrator(state, force, lp.mass_kg, dt), memory.leader_mode
+        return step_double_integrator(state, np.array(force), lp.mass_kg, dt), memory.leader_mode
     direction = force
     mode = memory.leader_mode
     if lp.avoid_obstacles and obstacles:
@@ -315,18 +320,21 @@ def _advance_leader(
             reaction_turn_radius_m=lp.turn_radius_min_m,
         )
         field = influence_field(obstacles, leader_avoidance, inflate_m=r_star)
-        f_norm = float(np.linalg.norm(force))
-        wish = (lp.speed_m_s / f_norm) * force if f_norm > 0.0 else state.vel_m_s
+        fx, fy, fz = force
+        f_norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        vel = tuple(state.vel_m_s.tolist())
+        gain = lp.speed_m_s / f_norm if f_norm > 0.0 else 0.0
+        wish = (gain * fx, gain * fy, gain * fz) if f_norm > 0.0 else vel
         res = avoid_components(
             ScalarMath,
-            tuple(wish.tolist()),
+            wish,
             tuple(state.pos_m.tolist()),
-            tuple(state.vel_m_s.tolist()),
+            vel,
             mode,
             field.regions,
             leader_avoidance,
         )
-        direction, mode = np.array(res.vel_cmd), int(res.mode)
+        direction, mode = res.vel_cmd, int(res.mode)
     return step_fixed_wing(state, direction, lp, dt), mode
 
 
@@ -424,8 +432,8 @@ def control_cycle(
         Only for wrong shapes: follower arrays not [N, 3] with N = len(memory.follower_modes),
         or a target that does not have three components.
     """
-    pos = np.array(followers.pos_m, dtype=np.float64)
-    vel = np.array(followers.vel_m_s, dtype=np.float64)
+    pos = np.asarray(followers.pos_m, dtype=np.float64)
+    vel = np.asarray(followers.vel_m_s, dtype=np.float64)
     n = memory.follower_modes.shape[0]
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
@@ -645,10 +653,7 @@ def _followers_on_arrays(
     obstacles: Sequence[Obstacle],
     params: LawParams,
 ) -> _FollowerCommands:
-    """Steps 1 (follower states) and 3–4 for any number of followers on NumPy arrays.
-
-    ``pos`` and ``vel`` are this cycle's own copies (invalid rows are overwritten).
-    """
+    """Steps 1 (follower states) and 3–4 for any number of followers on NumPy arrays."""
     fp, ap, env = params.formation, params.avoidance, params.envelope
     n = pos.shape[0]
     notes: list[str] = []
@@ -659,6 +664,7 @@ def _followers_on_arrays(
     any_invalid = bool(invalid.any())
     if any_invalid:
         notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
+        pos, vel = pos.copy(), vel.copy()  # the caller's arrays stay as they were
         pos[invalid] = leader.pos_m
         vel[invalid] = leader.vel_m_s
         valid = ~invalid

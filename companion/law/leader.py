@@ -18,6 +18,7 @@ of at most V_c / R_l,min and a bounded flight-path angle.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +36,7 @@ __all__ = [
     "conic_components",
     "damping_force",
     "leader_force",
+    "leader_force_components",
     "section_vi_attraction",
     "step_double_integrator",
     "step_fixed_wing",
@@ -125,14 +127,14 @@ def section_vi_attraction(pos_m: FloatArray, params: LeaderParams) -> FloatArray
 
 
 def leader_force(
-    state: LeaderState, target_m: FloatArray, target_vel_m_s: FloatArray, params: LeaderParams
+    state: LeaderState, target_m: ArrayLike, target_vel_m_s: ArrayLike, params: LeaderParams
 ) -> FloatArray:
     """Resultant leader force F_l = F_a + F_dam (Eq. 15).
 
     Parameters
     ----------
     state : LeaderState
-    target_m, target_vel_m_s : ndarray, [3]
+    target_m, target_vel_m_s : array_like, [3]
         Target position and velocity (unused by the Sec. VI forcing, where v_t = 0).
     params : LeaderParams
 
@@ -140,9 +142,17 @@ def leader_force(
     -------
     ndarray, [3]
     """
+    return np.array(leader_force_components(state, target_m, target_vel_m_s, params))
+
+
+def leader_force_components(
+    state: LeaderState, target_m: ArrayLike, target_vel_m_s: ArrayLike, params: LeaderParams
+) -> tuple[float, float, float]:
+    """:func:`leader_force` as three floats."""
     if params.force is LeaderForce.SECTION_VI:
         attraction = section_vi_attraction(state.pos_m, params)
-        return attraction + damping_force(state.vel_m_s, np.zeros(3), params.k_m)
+        fx, fy, fz = (attraction + damping_force(state.vel_m_s, np.zeros(3), params.k_m)).tolist()
+        return fx, fy, fz
     px, py, pz = state.pos_m.tolist()
     tx, ty, tz = _floats(target_m)
     vx, vy, vz = state.vel_m_s.tolist()
@@ -150,11 +160,13 @@ def leader_force(
     ax, ay, az = conic_components(ScalarMath, px - tx, py - ty, pz - tz, params.k_t, params.r_t_m)
     k_m = params.k_m
     # + damping_force(v, v_t, k_m) = −k_m (v − v_t), on floats
-    return np.array((ax - k_m * (vx - wx), ay - k_m * (vy - wy), az - k_m * (vz - wz)))
+    return ax - k_m * (vx - wx), ay - k_m * (vy - wy), az - k_m * (vz - wz)
 
 
-def _floats(vec: ArrayLike) -> list[float]:
-    """The three components of a vector as Python floats."""
+def _floats(vec: ArrayLike) -> Sequence[float]:
+    """The three components of a vector as Python floats (a tuple of three is taken as is)."""
+    if isinstance(vec, tuple) and len(vec) == 3:
+        return vec
     return np.asarray(vec, dtype=np.float64).reshape(3).tolist()  # type: ignore[no-any-return]
 
 
@@ -180,7 +192,7 @@ def step_double_integrator(
 
 
 def step_fixed_wing(
-    state: LeaderState, desired_dir: FloatArray, params: LeaderParams, dt_s: float
+    state: LeaderState, desired_dir: ArrayLike, params: LeaderParams, dt_s: float
 ) -> LeaderState:
     """Fixed-wing leader: cruise speed, course turned toward ``desired_dir`` at a bounded rate.
 
@@ -192,7 +204,7 @@ def step_fixed_wing(
     Parameters
     ----------
     state : LeaderState
-    desired_dir : ndarray, [3]
+    desired_dir : array_like, [3]
         Direction to fly (any length; typically F_l or an avoidance velocity).
     params : LeaderParams
     dt_s : float
