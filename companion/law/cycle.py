@@ -405,9 +405,9 @@ def control_cycle(
 ) -> CycleOutput:
     """Run one cycle of the law (module docstring).
 
-    Up to :data:`SCALAR_MAX_FOLLOWERS` valid followers outside every influence region are
-    computed on plain floats, otherwise on NumPy arrays; both paths run the same per-follower
-    functions, so the results agree to round-off.
+    Up to :data:`SCALAR_MAX_FOLLOWERS` followers with valid states are computed on plain
+    floats (inside influence regions too), otherwise on NumPy arrays; both paths run the same
+    per-follower functions, so the results agree to round-off.
 
     Parameters
     ----------

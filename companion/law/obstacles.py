@@ -56,7 +56,14 @@ that is *worse* aligned with the velocity (Eq. 37–38); it is kept behind
 ``ModeRule.PAPER`` for comparison. A latched mode chosen from the velocity at entry can turn
 out to lead the wrong way round once v_d0 turns (a formation slot that moves past the
 obstacle); with a finite ``mode_switch_margin`` the least-steering rule is re-applied to v̂_d0
-while latched, and the mode switches when another tangent fits v̂_d0 better by that margin.
+while latched (the same scores and the same tie order as at entry), and the mode switches when
+the tangent it picks fits v̂_d0 better than the latched one by that margin.
+
+Every term is written once, on vector components, against the math namespaces of
+:mod:`companion.law.elementwise`: :func:`avoid_components` and :func:`braking_components` run on
+plain floats for one aircraft (the cycle's path for a few followers, and the virtual leader) and
+on [N] columns, one obstacle at a time, for a whole formation (:func:`avoid`,
+:func:`normal_braking` and the cycle's batched path).
 """
 
 from __future__ import annotations
