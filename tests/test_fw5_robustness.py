@@ -131,20 +131,24 @@ PASSING_TODAY = [
     sweep.Fw5Case(bearing_deg=90.0, offset_m=40.0),
     sweep.Fw5Case(bearing_deg=180.0, offset_m=40.0),
     sweep.Fw5Case(bearing_deg=315.0, offset_m=40.0),
+    sweep.Fw5Case(bearing_deg=0.0, offset_m=40.0, radius_m=40.0),
+    sweep.Fw5Case(bearing_deg=0.0, offset_m=60.0),
     sweep.Fw5Case(bearing_deg=90.0, offset_m=60.0),
     sweep.Fw5Case(bearing_deg=180.0, offset_m=60.0),
+    sweep.Fw5Case(bearing_deg=270.0, offset_m=60.0),
 ]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", PASSING_TODAY, ids=lambda c: c.label())
-def test_fixed_wing_preset_flies_fw5_at_other_tower_bearings(case: sweep.Fw5Case) -> None:
-    """The preset meets every FW-5 criterion with the tower north, west or south-east.
+def test_fixed_wing_preset_flies_fw5_at_other_tower_geometries(case: sweep.Fw5Case) -> None:
+    """The preset meets every FW-5 criterion for towers at other bearings, gaps and radii.
 
     Assumed: the realistic airframe (inner-loop lags on), start 400 m west of the loiter
-    centre heading east, 40 s capture then two laps judged; tower r = 30 m, 200 m tall.
+    centre heading east, 40 s capture then two laps judged; towers 200 m tall.
     """
-    assert case == sweep.Fw5Case(case.bearing_deg, case.offset_m)  # the preset's options
+    preset = sweep.Fw5Case(case.bearing_deg, case.offset_m, case.radius_m)
+    assert case == preset  # the preset's avoidance options
     record = sweep.fly_case(case)
     result = sweep.judge(record, case)
     assert result.failures == ()
