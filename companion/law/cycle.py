@@ -563,7 +563,9 @@ def _followers_on_floats(
         return lead_dir
 
     none = int(AvoidanceMode.NONE)
-    values, flags, new_modes, hits = [], [], [], []
+    values: list[float] = []
+    flags: list[bool] = []
+    new_modes, hits = [], []
     for p, v, (fx, fy, fz), latched in zip(pos_rows, vel_rows, force, modes.tolist(), strict=True):
         vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lead_fallback)
         terms = None
@@ -614,13 +616,15 @@ def _followers_on_floats(
         # path then runs and finds them finite).
         if not math.isfinite(sum(row)):
             return None
-        values.append(row)
-        flags.append((saturated, *limited, entered, hit, False))
+        values += row
+        flags += (saturated, *limited, entered, hit, False)
         new_modes.append(mode)
         if hit:
             hits.append(len(new_modes) - 1)
-    table = np.array(values).T
-    flag_table = np.array(flags, dtype=bool).T
+    n = len(new_modes)
+    # One flat list of floats and one of flags, viewed as a row per output.
+    table = np.fromiter(values, np.float64, len(values)).reshape(n, -1).T
+    flag_table = np.array(flags, dtype=bool).reshape(n, -1).T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
     if hits:
         notes.append(f"followers {hits}: inside an obstacle")
