@@ -16,7 +16,10 @@ model definitions are wrapped in:
 The helpers are registered functions rather than compiled dispatchers on purpose: numba keys
 the cache of a closure on the pickled contents of its cells, and a dispatcher pickles with a
 random per-process identifier, which would make every process miss the cache. Plain functions
-pickle the same way in every process.
+pickle the same way in every process. The cache of an entry point is invalidated when its
+source file changes or the code of a helper it closes over does; the namespace's operations are
+referenced by name, so after an edit of those alone (``ScalarMath.clip`` ...) the stale cache
+must be removed (``fake_autopilot/__pycache__/*.nbi``, ``*.nbc``) or ``dynamics.py`` touched.
 
 With ``NUMBA_DISABLE_JIT=1`` every decorator returns the Python function unchanged, so the same
 code runs interpreted (slowly, with the same results).
