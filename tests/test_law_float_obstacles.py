@@ -14,6 +14,7 @@ import math
 from unittest import mock
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -238,3 +239,36 @@ def test_safe_level_is_the_directional_one_outside_every_region_too() -> None:
     # The directional level beside the middle of the tower is far below the rim's.
     assert alone.safe_level[0, 0] < 0.5 * field.rho_safe[0]
     assert alone.clearance_m[0, 0] == 1.5 * a - tower.radius_m
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # NumPy warns on the overflowed axes
+@settings(max_examples=200, deadline=None)
+@given(
+    exponents=st.lists(
+        st.tuples(st.floats(-300, 300), st.floats(-300, 300)), min_size=1, max_size=2
+    ),
+    n=st.integers(1, 6),
+    seed=st.integers(0, 2**32 - 1),
+    preset=st.sampled_from(["fixed_wing", "paper_scale"]),
+    batched=st.booleans(),
+)
+def test_degenerate_tower_sizes_never_raise(exponents, n: int, seed: int, preset: str, batched):
+    """Towers from 1e-300 m to 1e300 m (their influence axes overflow or underflow) around
+    followers at rest or flying: neither path raises, and every output is finite."""
+    params = VARIANTS[preset]
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(size=(n, 3)) * 50.0
+    vel = rng.normal(size=(n, 3)) * rng.choice([0.0, 1e-9, 15.0])
+    towers = [
+        Obstacle(pos[k % n] + rng.normal(size=3) * min(10.0**r, 100.0), 10.0**r, 10.0**h)
+        for k, (r, h) in enumerate(exponents)
+    ]
+    memory = dataclasses.replace(
+        initial_memory(pos[0] + 5.0, np.array([18.0, 0.0, 0.0]), n, len(towers), params),
+        follower_modes=rng.integers(0, 5, n).astype(np.int8),
+    )
+    limit = 0 if batched else cycle_module.SCALAR_MAX_FOLLOWERS
+    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", limit):
+        out = control_cycle(memory, FollowerStates(pos, vel), pos[0] + 300.0, towers, params, 0.02)
+    for name in _GOLDEN_FLOATS:
+        assert np.all(np.isfinite(_field(out, name))), name

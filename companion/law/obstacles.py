@@ -594,7 +594,8 @@ def _terms(
     """Gradient and :class:`ObstacleTerms` of one obstacle at offsets Δ with level ρ_E."""
     dx, dy, dz, rho = offset
     grad = _gradient(xp, dx, dy, dz, rho, region)
-    g_norm = xp.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2])
+    # Never zero for a finite field; the floor keeps a degenerate one from dividing by it.
+    g_norm = xp.maximum(xp.sqrt(grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]), 1e-300)
     normal = (grad[0] / g_norm, grad[1] / g_norm, grad[2] / g_norm)
     horiz, vert = xp.hypot(dx, dy), xp.abs(dz)
     if params.directional_safety:
