@@ -571,13 +571,8 @@ def _followers_on_floats(
         terms = None
         mode, entered, hit = none, False, False
         if regions:
-            res = avoid_components(xp, vc, p, v, latched, regions, ap)
-            vc, mode, entered, hit, terms = (
-                res.vel_cmd,
-                res.mode,
-                res.in_region,
-                res.inside_obstacle,
-                res.terms,
+            vc, mode, _, entered, hit, _, terms = avoid_components(
+                xp, vc, p, v, latched, regions, ap
             )
         mux, muy, muz, saturated = velocity_tracking(xp, vc, v, leader_accel, fp)
         if terms is not None:
