@@ -295,7 +295,7 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
 
 def _advance_leader(
     memory: LawMemory,
-    target: FloatArray,
+    target: tuple[float, float, float],
     target_vel: tuple[float, float, float],
     obstacles: Sequence[Obstacle],
     n_followers: int,
@@ -464,7 +464,9 @@ def control_cycle(
             params.leader.target_speed_max_m_s,
         )
 
-    leader, leader_mode = _advance_leader(memory, target, target_vel, obstacles, n, params, dt)
+    leader, leader_mode = _advance_leader(
+        memory, (tx, ty, tz), target_vel, obstacles, n, params, dt
+    )
     cmd = None
     if 0 < n <= SCALAR_MAX_FOLLOWERS:
         cmd = _followers_on_floats(pos, vel, memory.follower_modes, leader, obstacles, params)
