@@ -105,6 +105,7 @@ __all__ = [
     "reaction_distance_m",
     "rotational_tangents",
     "safety_level",
+    "tangent_components",
 ]
 
 RHO_SAFE_MAX = 0.8
@@ -580,8 +581,11 @@ class Avoided(NamedTuple):
     mode: Any
     """Latched mode (AvoidanceMode code)."""
     rho_min: Any
+    """Smallest ellipsoid level over the obstacles."""
     in_region: Any
+    """Inside at least one influence region."""
     inside_obstacle: Any
+    """Inside a solid cylinder (False when nobody is in a region)."""
     offsets: list[tuple[Any, Any, Any, Any]]
     """Per obstacle (Δx, Δy, Δz, ρ_E)."""
     terms: list[ObstacleTerms] | None
