@@ -23,7 +23,10 @@ import numpy as np
 
 from companion.frames import wrap_pi
 
-__all__ = ["ArrayMath", "ScalarMath"]
+__all__ = ["ArrayMath", "ScalarMath", "Vec"]
+
+Vec = tuple[Any, Any, Any]
+"""Three components: floats, or [N] columns of the same length."""
 
 _TWO_PI = 2.0 * math.pi
 

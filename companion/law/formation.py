@@ -28,12 +28,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from companion.law.elementwise import ArrayMath, ScalarMath
+from companion.law.elementwise import ArrayMath, ScalarMath, Vec
 from companion.law.params import FormationParams
 
 FloatArray = NDArray[np.float64]
-Vec = tuple[Any, Any, Any]
-"""Three components: floats, or [N] columns of the same length."""
 
 __all__ = [
     "PAIRS_ON_FLOATS_MAX_N",

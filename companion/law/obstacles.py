@@ -77,14 +77,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.law.elementwise import ArrayMath
+from companion.law.elementwise import ArrayMath, Vec
 from companion.law.params import AvoidanceMode, AvoidanceParams, ModeRule
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int8]
 BoolArray = NDArray[np.bool_]
-Vec = tuple[Any, Any, Any]
-"""Three components: floats, or [N] columns of the same length."""
 
 __all__ = [
     "AvoidanceResult",
