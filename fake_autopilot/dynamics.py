@@ -486,10 +486,10 @@ class _Model:
             goes to ``track[step, aircraft]`` unless ``track`` is empty, the inertial velocity
             after the last (the kinematic rows of the right-hand side) to ``velocity[aircraft]``
             unless ``velocity`` is empty. A row is read whole before its output is written, so
-            ``out`` may be ``states``. Returns 0, or i + 1 when
-            row i of the input is invalid (not finite, V < 0, crashed flag other than 0 or 1),
-            or −(i + 1) when its result left the finite range; the rows before i are done.
-            ``x − x`` is 0 for a finite float and NaN otherwise, so one sum tests them all.
+            ``out`` may be ``states``. Returns 0, or i + 1 when row i of the input is invalid
+            (not finite, V < 0, crashed flag other than 0 or 1), or −(i + 1) when its result
+            left the finite range; the rows before i are done then. ``x − x`` is 0 for a finite
+            float and NaN otherwise, so one sum tests them all.
             """
             record = track.shape[0] != 0
             kinematics = velocity.shape[0] != 0
