@@ -35,6 +35,7 @@ from companion.law.formation import equilibrium_radius_m, saturate_norm
 from companion.law.leader import conic_attraction
 from companion.law.obstacles import Obstacle, avoid, influence_field
 from companion.law.params import AvoidanceParams, Envelope, LawParams, fixed_wing_scale
+from companion.loiter import DEFAULT_LEAD_RAD, LoiterEnd, LoiterOrbit
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
     COMMAND_COLUMNS,
@@ -337,21 +338,18 @@ def path_target(scale: float, lookahead_m: float = 60.0) -> TargetFn:
     return lambda _t, leader: curved_path_point(float(leader[0]) + lookahead_m, scale)
 
 
-def loiter_target(center_m: Sequence[float], radius_m: float, lead_rad: float = 0.6) -> TargetFn:
+def loiter_target(
+    center_m: Sequence[float], radius_m: float, lead_rad: float = DEFAULT_LEAD_RAD
+) -> TargetFn:
     """A carrot that makes a pursuing leader orbit ``center_m`` counter-clockwise at ``radius_m``.
 
-    The carrot sits ``lead_rad`` ahead of the leader's polar angle on a circle of radius
-    R / cos(lead): a leader flying straight at it is tangent to the circle of radius R exactly
-    when it is on it (pure pursuit of a carrot on the circle itself would settle at R cos(lead)).
+    The companion's own formation-loiter carrot (:meth:`companion.loiter.LoiterOrbit.carrot_m`,
+    ``lead_rad`` ahead of the leader on a circle of radius R / cos(lead)), so the in-process
+    FW-5 flies exactly what the companion flies for a plan's final loiter item.
     """
-    c = np.asarray(center_m, dtype=float)
-    reach = radius_m / math.cos(lead_rad)
-
-    def target(_t: float, leader: FloatArray) -> FloatArray:
-        ang = math.atan2(float(leader[1] - c[1]), float(leader[0] - c[0])) + lead_rad
-        return c + reach * np.array([math.cos(ang), math.sin(ang), 0.0])
-
-    return target
+    cx, cy, cz = (float(c) for c in center_m)
+    orbit = LoiterOrbit((cx, cy, cz), radius_m, False, LoiterEnd.UNLIMITED, lead_rad=lead_rad)
+    return lambda _t, leader: orbit.carrot_m(leader)
 
 
 def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
