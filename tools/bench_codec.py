@@ -139,7 +139,9 @@ def measure(case: Case, repeats: int, number: int) -> tuple[float, float, float]
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the Markdown table of every case."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument(
+        "--repeats", type=int, default=7, help="alternating repeats; medians are reported"
+    )
     p.add_argument("--number", type=int, default=20_000, help="calls per timing")
     args = p.parse_args(argv)
     print(

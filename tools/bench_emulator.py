@@ -470,16 +470,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the whole benchmark (or one role of it) and print a Markdown report."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
-        "--role", choices=("bench", "responder", "ceiling", "client", "inprocess"), default="bench"
+        "--role",
+        choices=("bench", "responder", "ceiling", "client", "inprocess"),
+        default="bench",
+        help="bench (default) runs everything and prints the report; the other roles are the "
+        "child processes it starts (a pymavlink responder, the ping-pong ceiling server, the "
+        "setpoint load client, the in-process load run)",
     )
-    p.add_argument("--api-ports", default="")
-    p.add_argument("--aircraft", type=int, default=3)
-    p.add_argument("--frames", type=int, default=2000, help="control cycles per measurement")
-    p.add_argument("--cpu", type=int, default=None)
-    p.add_argument("--rate", type=float, default=50.0)
-    p.add_argument("--wall-limit", type=float, default=120.0)
-    p.add_argument("--realtime-aircraft", type=int, default=100)
-    p.add_argument("--realtime-seconds", type=float, default=10.0)
+    p.add_argument(
+        "--api-ports",
+        default="",
+        help="child roles: comma-separated UDP ports of the emulator's API links on 127.0.0.1",
+    )
+    p.add_argument(
+        "--aircraft", type=int, default=3, help="aircraft in the lockstep rows (default 3)"
+    )
+    p.add_argument(
+        "--frames", type=int, default=2000, help="control cycles per measurement (default 2000)"
+    )
+    p.add_argument(
+        "--cpu",
+        type=int,
+        default=None,
+        help="child roles: CPU to pin to (default: not pinned)",
+    )
+    p.add_argument(
+        "--rate", type=float, default=50.0, help="control and setpoint rate, Hz (default 50)"
+    )
+    p.add_argument(
+        "--wall-limit",
+        type=float,
+        default=120.0,
+        help="give up a measurement after this many wall seconds (default 120)",
+    )
+    p.add_argument(
+        "--realtime-aircraft",
+        type=int,
+        default=100,
+        help="aircraft in the real-time load rows (default 100)",
+    )
+    p.add_argument(
+        "--realtime-seconds",
+        type=float,
+        default=10.0,
+        help="wall seconds of the real-time load run (default 10)",
+    )
     args = p.parse_args(argv)
     if args.role == "responder":
         role_responder(args)

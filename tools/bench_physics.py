@@ -388,12 +388,46 @@ def compile_times() -> list[tuple[str, float, float, float]]:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks and print Markdown tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 3, 10, 30, 100, 1000])
-    parser.add_argument("--judge-sizes", type=int, nargs="+", default=[3, 100])
-    parser.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--baseline", metavar="REV", help="git revision to compare against")
-    parser.add_argument("--compile-times", action="store_true", help="cold and warm start-up")
+    parser.add_argument(
+        "--sizes",
+        type=int,
+        nargs="+",
+        default=[1, 3, 10, 30, 100, 1000],
+        metavar="N",
+        help="fleet sizes for the physics rows (default: 1 3 10 30 100 1000)",
+    )
+    parser.add_argument(
+        "--judge-sizes",
+        type=int,
+        nargs="+",
+        default=[3, 100],
+        metavar="N",
+        help="fleet sizes for the collision-judging rows (default: 3 100)",
+    )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=0.5,
+        help="wall time spent on each measurement, per repeat (default: 0.5)",
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="alternating repeats; each row reports the median (default: 5)",
+    )
+    parser.add_argument(
+        "--baseline",
+        metavar="REV",
+        help="also time the physics and judging of this git revision, alternately with the "
+        "current code, and report per-repeat speed-ups",
+    )
+    parser.add_argument(
+        "--compile-times",
+        action="store_true",
+        help="also measure start-up in fresh processes: cold (empty numba cache, everything "
+        "compiles) and warm (cache loaded)",
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:

@@ -71,10 +71,24 @@ def _cumulative_s(stats: pstats.Stats, file_suffix: str, name: str) -> float:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print a Markdown report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="fw3a")
-    parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--top", type=int, default=15)
-    parser.add_argument("--physics-rate-hz", type=float, default=250.0)
+    parser.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default="fw3a",
+        help="fw3a: head-on tower (default); fw3b: the leader avoids too; fw1: assembly",
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="unprofiled flights; the median is reported"
+    )
+    parser.add_argument(
+        "--top", type=int, default=15, help="entries of the profile's own-time table"
+    )
+    parser.add_argument(
+        "--physics-rate-hz",
+        type=float,
+        default=250.0,
+        help="physics steps per second (a multiple of the 50 Hz control rate; default 250)",
+    )
     parser.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: last)")
     args = parser.parse_args(argv)
     if args.repeat < 1:
