@@ -127,7 +127,7 @@ def test_obstacle_term_and_braking_on_floats_equal_the_array_rows(scene, mu) -> 
         np.testing.assert_allclose(
             one.vel_cmd, batched.vel_cmd_m_s[k], rtol=1e-9, atol=1e-9 * scale
         )
-        if one.terms is None:  # outside every region: no braking
+        if not one.terms:  # outside every region: no braking
             assert not braked[k]
             np.testing.assert_array_equal(braked_mu[k], a)
             continue

@@ -28,22 +28,29 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.frames import vec_enu_from_ned
 from companion.law.baseline import khatib_repulsion
+from companion.law.compiled import followers_compiled, region_array
 from companion.law.elementwise import ArrayMath, ScalarMath
+from companion.law.flat import avoidance_constants, envelope_constants, formation_constants
+from companion.law.followers import (
+    FLAG_COLUMNS,
+    POSITION_ABS_MAX_M,
+    VALUE_COLUMNS,
+    VELOCITY_ABS_MAX_M_S,
+    follower_rows,
+)
 from companion.law.formation import (
-    Vec,
     equilibrium_radius_m,
     formation_force,
-    formation_force_rows,
-    nominal_components,
     nominal_velocity,
     saturate_components,
+    velocity_tracking,
 )
 from companion.law.inversion import (
     AttitudeSetpoints,
@@ -59,6 +66,7 @@ from companion.law.leader import (
 )
 from companion.law.obstacles import (
     Obstacle,
+    Region,
     avoid_components,
     braking_components,
     influence_field,
@@ -66,7 +74,6 @@ from companion.law.obstacles import (
 from companion.law.params import (
     AvoidanceMethod,
     AvoidanceMode,
-    FormationParams,
     LawParams,
     LeaderModel,
 )
@@ -87,11 +94,6 @@ __all__ = [
     "initial_memory",
     "velocity_tracking",
 ]
-
-POSITION_ABS_MAX_M = 1.0e7
-"""A coordinate beyond this is treated like NaN (no aircraft is 10 000 km from home)."""
-VELOCITY_ABS_MAX_M_S = 1.0e3
-"""A velocity component beyond this is treated like NaN."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -338,37 +340,6 @@ def _advance_leader(
     return step_fixed_wing(state, direction, lp, dt), mode
 
 
-def velocity_tracking(
-    xp: Any,
-    vel_cmd: Vec,
-    vel: Vec,
-    leader_accel: tuple[float, float, float],
-    params: FormationParams,
-) -> tuple[Any, Any, Any, Any]:
-    """μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2) on components, and whether |μ| was saturated.
-
-    Parameters
-    ----------
-    xp : ScalarMath or ArrayMath
-        Namespace of the components (:mod:`companion.law.elementwise`).
-    vel_cmd, vel : (x, y, z)
-        v_d and v_n: floats or [N] columns.
-    leader_accel : (float, float, float)
-        v̇_l.
-    params : FormationParams
-
-    Returns
-    -------
-    (μ_x, μ_y, μ_z, saturated)
-    """
-    k_v = params.k_v_per_s
-    rx = k_v * (vel_cmd[0] - vel[0]) + leader_accel[0]
-    ry = k_v * (vel_cmd[1] - vel[1]) + leader_accel[1]
-    rz = k_v * (vel_cmd[2] - vel[2]) + leader_accel[2]
-    mx, my, mz = saturate_components(xp, rx, ry, rz, params.accel_max_m_s2)
-    return mx, my, mz, (mx != rx) | (my != ry) | (mz != rz)
-
-
 class _FollowerCommands(NamedTuple):
     """Steps 3–4 for every follower, as either path computes them."""
 
@@ -393,6 +364,9 @@ class _FollowerCommands(NamedTuple):
 
 SCALAR_MAX_FOLLOWERS = 10
 """Up to this many followers the cycle runs on plain floats (docs/benchmarks.md)."""
+COMPILED_FLOAT_PATH = True
+"""The float path runs compiled (:mod:`companion.law.compiled`); off, the same code runs
+interpreted on Python floats."""
 
 
 def control_cycle(
@@ -531,116 +505,78 @@ def _followers_on_floats(
 ) -> _FollowerCommands | None:
     """Steps 3–4 for a few followers on plain floats, one follower at a time.
 
-    The same component functions as :func:`_followers_on_arrays`, with
+    :func:`companion.law.followers.follower_rows`: the same component functions as
+    :func:`_followers_on_arrays`, compiled (:mod:`companion.law.compiled`) or, with
+    :data:`COMPILED_FLOAT_PATH` off, interpreted with
     :class:`~companion.law.elementwise.ScalarMath`. Returns None where the batched path must
     run instead: a follower with an invalid state, the general APF, or a non-finite output.
     """
-    fp, ap, env = params.formation, params.avoidance, params.envelope
+    fp, ap = params.formation, params.avoidance
     if ap.method is AvoidanceMethod.GENERAL_APF:
         return None
-    pos_rows, vel_rows = pos.tolist(), vel.tolist()
-    p_max, v_max = POSITION_ABS_MAX_M, VELOCITY_ABS_MAX_M_S
-    for (x, y, z), (vx, vy, vz) in zip(pos_rows, vel_rows, strict=True):
-        # NaN compares False, so one bound check also catches NaN and ±inf.
-        if not (
-            abs(x) <= p_max
-            and abs(y) <= p_max
-            and abs(z) <= p_max
-            and abs(vx) <= v_max
-            and abs(vy) <= v_max
-            and abs(vz) <= v_max
-        ):
-            return None
-    regions = ()
+    regions: tuple[Region, ...] = ()
     if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
         regions = influence_field(obstacles, ap).regions
-
-    force, n_close = formation_force_rows(pos_rows, leader.pos_m.tolist(), fp)
-    lvx, lvy, lvz = leader.vel_m_s.tolist()
     lead_dir = _unit_leader_dir(leader)
-    leader_accel = tuple(leader.accel_m_s2.tolist())
-    xp = ScalarMath
-
-    def lead_fallback() -> tuple[float, float, float]:
-        return lead_dir
-
-    none = int(AvoidanceMode.NONE)
-    values: list[float] = []
-    flags: list[bool] = []
-    new_modes, hits = [], []
-    for p, v, (fx, fy, fz), latched in zip(pos_rows, vel_rows, force, modes.tolist(), strict=True):
-        vc = nominal_components(xp, lvx, lvy, lvz, fx, fy, fz, fp, lead_fallback)
-        terms = None
-        mode, entered, hit = none, False, False
-        if regions:
-            vc, mode, _, entered, hit, _, terms = avoid_components(
-                xp, vc, p, v, latched, regions, ap
-            )
-        mux, muy, muz, saturated = velocity_tracking(xp, vc, v, leader_accel, fp)
-        if terms is not None:
-            mux, muy, muz, braked = braking_components(
-                xp, (mux, muy, muz), v, terms, ap.safety_m, fp.accel_max_m_s2
-            )
-            saturated = saturated and not braked
-        vx, vy, vz = v
-        basis = basis_components(xp, vx, vy, vz, *lead_dir)
-        thrust, lift, bank, ax, ay, az, *limited = envelope_components(
-            xp, mux, muy, muz, basis, env
+    env = envelope_constants(params.envelope)
+    n = pos.shape[0]
+    values = np.empty((n, VALUE_COLUMNS))
+    flags = np.empty((n, FLAG_COLUMNS), dtype=bool)
+    new_modes = np.empty(n, dtype=np.int8)
+    if COMPILED_FLOAT_PATH:
+        n_close = followers_compiled(
+            pos,
+            vel,
+            modes,
+            np.concatenate((leader.pos_m, leader.vel_m_s, leader.accel_m_s2, lead_dir)),
+            region_array(regions),
+            formation_constants(fp),
+            avoidance_constants(ap),
+            env,
+            values,
+            flags,
+            new_modes,
         )
-        roll, pitch, frac = setpoint_components(xp, thrust, lift, bank, basis[0], basis[1], env)
-        vcx, vcy, vcz = vc
-        row = (
-            mux,
-            muy,
-            muz,
-            ax,
-            ay,
-            az,
-            vcx,
-            vcy,
-            vcz,
-            thrust,
-            lift,
-            bank,
-            roll,
-            pitch,
-            frac,
-            mux - ax,
-            muy - ay,
-            muz - az,
+    else:
+        n_close = follower_rows(
+            ScalarMath,
+            pos.tolist(),
+            vel.tolist(),
+            modes.tolist(),
+            tuple(leader.pos_m.tolist()),
+            tuple(leader.vel_m_s.tolist()),
+            tuple(leader.accel_m_s2.tolist()),
+            lead_dir,
+            regions,
+            fp,
+            ap,
+            env,
+            values,
+            flags,
+            new_modes,
         )
-        # One sum is non-finite iff an output is (or, harmlessly, overflows: the batched
-        # path then runs and finds them finite).
-        if not math.isfinite(sum(row)):
-            return None
-        values += row
-        flags += (saturated, *limited, entered, hit, False)
-        new_modes.append(mode)
-        if hit:
-            hits.append(len(new_modes) - 1)
-    n = len(new_modes)
-    # One flat list of floats and one of flags, viewed as a row per output.
-    table = np.fromiter(values, np.float64, len(values)).reshape(n, -1).T
-    flag_table = np.array(flags, dtype=bool).reshape(n, -1).T
+    if n_close < 0:
+        return None
+    table, flag_table = values.T, flags.T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
-    if hits:
-        notes.append(f"followers {hits}: inside an obstacle")
+    if flag_table[7].any():
+        notes.append(f"followers {np.flatnonzero(flag_table[7]).tolist()}: inside an obstacle")
     return _FollowerCommands(
-        mu=table[0:3].T,
-        achieved=table[3:6].T,
-        lost=table[15:18].T,
-        vel_cmd=table[6:9].T,
+        mu=values[:, 0:3],
+        achieved=values[:, 3:6],
+        lost=values[:, 15:18],
+        vel_cmd=values[:, 6:9],
         thrust_n=table[9],
         lift_n=table[10],
         bank_rad=table[11],
         setpoints=AttitudeSetpoints(table[12], table[13], table[14]),
-        modes=np.array(new_modes, dtype=np.int8),
-        invalid=flag_table[8],
+        modes=new_modes,
+        invalid=np.zeros(n, dtype=bool),
         in_region=flag_table[6],
         inside=flag_table[7],
         accel_saturated=flag_table[0],
         limited=(flag_table[1], flag_table[2], flag_table[3], flag_table[4], flag_table[5]),
-        n_close=n_close,
+        n_close=int(n_close),
         nonfinite=False,
         notes=notes,
     )
@@ -655,7 +591,8 @@ def _followers_on_arrays(
     params: LawParams,
 ) -> _FollowerCommands:
     """Steps 1 (follower states) and 3–4 for any number of followers on NumPy arrays."""
-    fp, ap, env = params.formation, params.avoidance, params.envelope
+    fp, ap = params.formation, params.avoidance
+    env = envelope_constants(params.envelope)
     n = pos.shape[0]
     notes: list[str] = []
     # NaN compares False, so one bound check also catches NaN and ±inf.
@@ -686,7 +623,7 @@ def _followers_on_arrays(
     in_region = np.zeros(n, dtype=bool)
     inside = np.zeros(n, dtype=bool)
     new_modes = np.zeros(n, dtype=np.int8)
-    terms = None
+    terms = []
     if ap.method is AvoidanceMethod.ROTATIONAL and field.count:
         res = avoid_components(
             ArrayMath,
@@ -699,7 +636,7 @@ def _followers_on_arrays(
         )
         terms, in_region = res.terms, res.in_region
         new_modes = np.asarray(res.mode, dtype=np.int8)
-        if terms is not None:
+        if terms:
             vel_cmd = np.stack(res.vel_cmd, axis=1)
             inside = np.asarray(res.inside_obstacle, dtype=bool)
     if inside.any():
@@ -712,7 +649,7 @@ def _followers_on_arrays(
         tuple(leader.accel_m_s2.tolist()),
         fp,
     )
-    if terms is not None:
+    if terms:
         *mu_cols, braked = braking_components(
             ArrayMath, mu_cols, vel_cols, terms, ap.safety_m, fp.accel_max_m_s2
         )

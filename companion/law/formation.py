@@ -20,7 +20,6 @@ shifted, k_r q² (1/d² − 1/d_c²), so it goes to zero continuously at the cut
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -28,13 +27,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from companion.law.elementwise import ArrayMath, ScalarMath, Vec
+from companion.law.elementwise import ArrayMath, Vec
 from companion.law.params import FormationParams
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
-    "PAIRS_ON_FLOATS_MAX_N",
     "THOMSON_ENERGY",
     "attraction_components",
     "coulomb_repulsion",
@@ -49,6 +47,7 @@ __all__ = [
     "saturate_components",
     "saturate_norm",
     "sphere_attraction",
+    "velocity_tracking",
 ]
 
 THOMSON_ENERGY = {1: 0.0, 2: 0.5, 3: math.sqrt(3.0), 4: 3.674234614, 5: 6.474691495, 6: 9.985281374}
@@ -218,68 +217,55 @@ def pair_components(
     return dx * scale, dy * scale, dz * scale, close
 
 
-PAIRS_ON_FLOATS_MAX_N = 8
-"""Up to this many followers :func:`formation_force_rows` sums the pairs on floats."""
-
-
 def formation_force_rows(
-    pos_m: Sequence[Sequence[float]], leader_pos_m: Sequence[float], params: FormationParams
+    xp: Any, pos_m: Any, leader_pos_m: Vec, params: FormationParams
 ) -> tuple[list[Vec], int]:
     """:func:`formation_force` for a few followers held as rows of floats (exact pairs).
 
     Parameters
     ----------
+    xp : ScalarMath or the compiled namespace
     pos_m : sequence of (x, y, z)
-        Follower positions (finite), fewer than ``params.neighbour_min_n``. Above
-        :data:`PAIRS_ON_FLOATS_MAX_N` the pairs are summed by :func:`coulomb_repulsion`.
+        Follower positions (finite), fewer than ``params.neighbour_min_n``; the pair loop
+        grows like N², so this is for a handful of followers.
     leader_pos_m : (x, y, z)
-    params : FormationParams
+    params : FormationParams or FormationConstants
 
     Returns
     -------
     force : list of (F_x, F_y, F_z)
     n_coincident : int
     """
-    xp = ScalarMath
     lx, ly, lz = leader_pos_m
-    force = []
-    for x, y, z in pos_m:
+    n = len(pos_m)
+    force_x, force_y, force_z = [], [], []
+    for i in range(n):
+        x, y, z = pos_m[i]
         rx, ry, rz = x - lx, y - ly, z - lz
         fx, fy, fz = attraction_components(
             xp, rx, ry, rz, params.k_s, params.r_a_m, params.attraction_max
         )
         if params.k_plane:
             fz = fz - params.k_plane * rz
-        force.append([fx, fy, fz])
-    n = len(force)
-    if n > PAIRS_ON_FLOATS_MAX_N:
-        # The pair loop grows like N²: from here one batched call is cheaper.
-        rep, n_close = coulomb_repulsion(
-            np.array(pos_m, dtype=np.float64), params.k_r_q2, params.separation_floor_m
-        )
-        for f, (px, py, pz) in zip(force, rep.tolist(), strict=True):
-            f[0] += px
-            f[1] += py
-            f[2] += pz
-        return [(f[0], f[1], f[2]) for f in force], n_close
+        force_x.append(fx)
+        force_y.append(fy)
+        force_z.append(fz)
     n_close = 0
     for i in range(n):
         xi, yi, zi = pos_m[i]
-        fi = force[i]
         for j in range(i + 1, n):
             xj, yj, zj = pos_m[j]
             px, py, pz, close = pair_components(
                 xp, xi - xj, yi - yj, zi - zj, params.k_r_q2, params.separation_floor_m, None
             )
-            fj = force[j]
-            fi[0] += px
-            fi[1] += py
-            fi[2] += pz
-            fj[0] -= px
-            fj[1] -= py
-            fj[2] -= pz
+            force_x[i] += px
+            force_y[i] += py
+            force_z[i] += pz
+            force_x[j] -= px
+            force_y[j] -= py
+            force_z[j] -= pz
             n_close += close
-    return [(f[0], f[1], f[2]) for f in force], n_close
+    return [(force_x[i], force_y[i], force_z[i]) for i in range(n)], n_close
 
 
 def planarity_force(rel_m: FloatArray, k_plane: float) -> FloatArray:
@@ -337,16 +323,20 @@ def nominal_velocity(
     -------
     ndarray, [N, 3]
     """
-
-    def fallback() -> Vec:
-        lead = leader_vel_m_s if leader_vel_m_s.any() else np.array([1.0, 0.0, 0.0])
-        x, y, z = (lead / math.sqrt(float(lead @ lead))).tolist()
-        return x, y, z
-
+    lead = leader_vel_m_s if leader_vel_m_s.any() else np.array([1.0, 0.0, 0.0])
+    fbx, fby, fbz = (lead / math.sqrt(float(lead @ lead))).tolist()
     lvx, lvy, lvz = leader_vel_m_s.tolist()
     return np.stack(
         nominal_components(
-            ArrayMath, lvx, lvy, lvz, force[:, 0], force[:, 1], force[:, 2], params, fallback
+            ArrayMath,
+            lvx,
+            lvy,
+            lvz,
+            force[:, 0],
+            force[:, 1],
+            force[:, 2],
+            params,
+            (fbx, fby, fbz),
         ),
         axis=1,
     )
@@ -361,12 +351,13 @@ def nominal_components(
     fy: Any,
     fz: Any,
     params: FormationParams,
-    fallback: Callable[[], Vec],
+    fallback: Vec,
 ) -> Vec:
     """:func:`nominal_velocity` on components (floats or [N] columns, ``xp`` their namespace).
 
-    ``fallback()`` gives the unit direction of a follower whose v_d0 is exactly zero (the
-    leader's direction, +x if the leader is at rest); it is called only if one is.
+    ``fallback`` is the unit direction of a follower whose v_d0 is exactly zero (the leader's
+    direction, +x if the leader is at rest); ``params`` a FormationParams or its
+    FormationConstants (:mod:`companion.law.flat`).
     """
     ux, uy, uz = saturate_components(
         xp, params.k_f_s * fx, params.k_f_s * fy, params.k_f_s * fz, params.rel_speed_max_m_s
@@ -380,13 +371,44 @@ def nominal_components(
     if xp.all(moving):
         scale = clipped / speed
         return vx * scale, vy * scale, vz * scale
-    fbx, fby, fbz = fallback()
+    fbx, fby, fbz = fallback
     safe = xp.where(moving, speed, 1.0)
     return (
         xp.where(moving, vx / safe, fbx) * clipped,
         xp.where(moving, vy / safe, fby) * clipped,
         xp.where(moving, vz / safe, fbz) * clipped,
     )
+
+
+def velocity_tracking(
+    xp: Any,
+    vel_cmd: Vec,
+    vel: Vec,
+    leader_accel: Vec,
+    params: FormationParams,
+) -> tuple[Any, Any, Any, Any]:
+    """μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2) on components, and whether |μ| was saturated.
+
+    Parameters
+    ----------
+    xp : ScalarMath or ArrayMath
+        Namespace of the components (:mod:`companion.law.elementwise`).
+    vel_cmd, vel : (x, y, z)
+        v_d and v_n: floats or [N] columns.
+    leader_accel : (float, float, float)
+        v̇_l.
+    params : FormationParams or FormationConstants
+
+    Returns
+    -------
+    (μ_x, μ_y, μ_z, saturated)
+    """
+    k_v = params.k_v_per_s
+    rx = k_v * (vel_cmd[0] - vel[0]) + leader_accel[0]
+    ry = k_v * (vel_cmd[1] - vel[1]) + leader_accel[1]
+    rz = k_v * (vel_cmd[2] - vel[2]) + leader_accel[2]
+    mx, my, mz = saturate_components(xp, rx, ry, rz, params.accel_max_m_s2)
+    return mx, my, mz, (mx != rx) | (my != ry) | (mz != rz)
 
 
 def equilibrium_radius_m(params: FormationParams, n: int) -> float:

@@ -33,15 +33,14 @@ The commanded (T, L, φ) becomes a ``SET_ATTITUDE_TARGET`` through the lift curv
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.frames import roll_ned_from_bank_enu
 from companion.law.elementwise import ArrayMath
+from companion.law.flat import EnvelopeConstants, envelope_constants
 from companion.law.params import Envelope
 
 FloatArray = NDArray[np.float64]
@@ -249,67 +248,6 @@ def _drag(xp: Any, qs: Any, lift: Any, cd0: float, cd_k: float) -> Any:
     return qs * cd0 + cd_k * (lift * lift) / xp.maximum(qs, 1e-12)
 
 
-class _EnvelopeConstants(NamedTuple):
-    """What :func:`envelope_components` reads from an :class:`Envelope`, derived once."""
-
-    g: float
-    mass: float
-    gamma_gain: float
-    gamma_max: float
-    half_rho_area: float
-    load_max_g: float
-    cl_max: float
-    load_min_g: float
-    tan_bank_max: float
-    speed_gain: float
-    speed_floor: float
-    speed_max: float
-    thrust_max: float
-    cd0: float
-    cd_k: float
-
-
-class _LastEnvelope:
-    """The constants of the envelope of the previous call, found again by identity.
-
-    The law passes the same (frozen) envelope for every follower and every cycle; the entry
-    holds a reference to it, so its identity cannot be reused while it lives.
-    """
-
-    __slots__ = ("constants", "env")
-
-    def __init__(self) -> None:
-        self.env: Envelope | None = None
-        self.constants: _EnvelopeConstants | None = None
-
-
-_LAST_ENVELOPE = _LastEnvelope()
-
-
-def _constants(env: Envelope) -> _EnvelopeConstants:
-    last = _LAST_ENVELOPE
-    if env is not last.env:
-        last.constants = _EnvelopeConstants(
-            env.g_m_s2,
-            env.mass_kg,
-            env.gamma_gain_per_s,
-            env.gamma_max_rad,
-            0.5 * env.air_density_kg_m3 * env.wing_area_m2,
-            env.load_factor_max * env.g_m_s2,
-            env.cl_max,
-            env.load_factor_min * env.g_m_s2,
-            math.tan(env.bank_max_rad),
-            env.speed_gain_per_s,
-            env.speed_floor_m_s,
-            env.airspeed_max_m_s,
-            env.thrust_max_n,
-            env.cd0,
-            env.cd_k,
-        )
-        last.env = env
-    return last.constants  # type: ignore[return-value]
-
-
 @dataclass(frozen=True, slots=True)
 class EnvelopeResult:
     """Eq. 3 outputs after the envelope clamps, and what the clamps took away.
@@ -370,14 +308,14 @@ def invert_within_envelope(
         ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], *_unit_fallback(fallback_dir)
     )
     thrust, lift, bank, ax, ay, az, *limited = envelope_components(
-        ArrayMath, mu[:, 0], mu[:, 1], mu[:, 2], parts, env
+        ArrayMath, mu[:, 0], mu[:, 1], mu[:, 2], parts, envelope_constants(env)
     )
     achieved = np.stack((ax, ay, az), axis=1)
     return EnvelopeResult(thrust, lift, bank, achieved, mu - achieved, *limited, _basis(parts))
 
 
 def envelope_components(
-    xp: Any, mux: Any, muy: Any, muz: Any, basis: BasisParts, env: Envelope
+    xp: Any, mux: Any, muy: Any, muz: Any, basis: BasisParts, consts: EnvelopeConstants
 ) -> tuple[Any, ...]:
     """Eq. 3 within the envelope on components (floats or [N] columns; module docstring).
 
@@ -388,7 +326,8 @@ def envelope_components(
         Requested μ.
     basis : tuple
         From :func:`basis_components` of the current velocity.
-    env : Envelope
+    consts : EnvelopeConstants
+        ``envelope_constants(env)`` (:mod:`companion.law.flat`).
 
     Returns
     -------
@@ -413,7 +352,9 @@ def envelope_components(
         thrust_max,
         cd0,
         cd_k,
-    ) = _constants(env)
+        _,
+        _,
+    ) = consts
 
     # (T − D)/m, L cos φ / m, L sin φ / m as requested.
     along_req, den_req, num_req = _projections(mux, muy, muz, cg, sg, cp, sp, g)
@@ -518,17 +459,27 @@ def attitude_setpoints(
         np.asarray(bank_rad),
         np.asarray(speed_m_s),
         np.asarray(gamma_rad),
-        env,
+        envelope_constants(env),
     )
     return AttitudeSetpoints(roll_ned_rad=roll, pitch_rad=pitch, thrust_frac=frac)
 
 
 def setpoint_components(
-    xp: Any, thrust: Any, lift: Any, bank: Any, speed: Any, gamma: Any, env: Envelope
+    xp: Any,
+    thrust: Any,
+    lift: Any,
+    bank: Any,
+    speed: Any,
+    gamma: Any,
+    consts: EnvelopeConstants,
 ) -> tuple[Any, Any, Any]:
-    """(roll_ned, pitch, thrust_frac) of :func:`attitude_setpoints` on floats or [N] columns."""
-    qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
-    cl = xp.minimum(lift / xp.maximum(qs, 1e-12), env.cl_max)
-    alpha = (cl - env.cl0) / env.cl_alpha_per_rad
-    thrust_frac = xp.clip(thrust / env.thrust_max_n, 0.0, 1.0)
-    return roll_ned_from_bank_enu(bank), gamma + alpha, thrust_frac
+    """(roll_ned, pitch, thrust_frac) of :func:`attitude_setpoints` on floats or [N] columns.
+
+    ``consts`` is ``envelope_constants(env)``; the roll is −φ
+    (:func:`companion.frames.roll_ned_from_bank_enu`, written out for compiled code).
+    """
+    qs = consts.half_rho_area * speed**2
+    cl = xp.minimum(lift / xp.maximum(qs, 1e-12), consts.cl_max)
+    alpha = (cl - consts.cl0) / consts.cl_alpha
+    thrust_frac = xp.clip(thrust / consts.thrust_max, 0.0, 1.0)
+    return -bank, gamma + alpha, thrust_frac

@@ -69,7 +69,7 @@ on [N] columns, one obstacle at a time, for a whole formation (:func:`avoid`,
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -78,7 +78,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.law.elementwise import ArrayMath, Vec
-from companion.law.params import AvoidanceMode, AvoidanceParams, ModeRule
+from companion.law.params import AvoidanceMode, AvoidanceParams
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int8]
@@ -110,6 +110,12 @@ RHO_SAFE_MAX = 0.8
 """Largest ellipsoid level allowed for the rim of the safety cylinder."""
 _BRAKE_ROOM_MIN_M = 0.05
 _NONE = int(AvoidanceMode.NONE)
+_CW, _CCW, _UP, _DOWN = (
+    int(AvoidanceMode.CW),
+    int(AvoidanceMode.CCW),
+    int(AvoidanceMode.UP),
+    int(AvoidanceMode.DOWN),
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -371,14 +377,13 @@ _X = (1.0, 0.0, 0.0)
 _Z = (0.0, 0.0, 1.0)
 
 
-def _unit(xp: Any, x: Any, y: Any, z: Any, fallback: Vec | Callable[[], Vec]) -> Vec:
-    """(x, y, z) normalised; where shorter than 1e-12, the fallback vector (or ``fallback()``,
-    called only then)."""
+def _unit(xp: Any, x: Any, y: Any, z: Any, fallback: Vec) -> Vec:
+    """(x, y, z) normalised; where shorter than 1e-12, the fallback vector."""
     norm = xp.sqrt(x * x + y * y + z * z)
     long_enough = norm > 1e-12
     if xp.all(long_enough):
         return x / norm, y / norm, z / norm
-    fx, fy, fz = fallback() if callable(fallback) else fallback
+    fx, fy, fz = fallback
     safe = xp.maximum(norm, 1e-300)
     return (
         xp.where(long_enough, x / safe, fx),
@@ -551,10 +556,10 @@ def _paper_rule(
     zeta = xp.arctan2(vz, vx * xp.cos(phi) + vy * xp.sin(phi))
     # Strict "<" as printed: a tie takes the "else" branch (Eq. 38, the vertical field).
     use_xy = xp.abs(xp.wrap_pi(gamma - zeta)) < xp.abs(xp.wrap_pi(phi - chi)) - tol
-    mode_xy = xp.where(cw, int(AvoidanceMode.CW), int(AvoidanceMode.CCW))
+    mode_xy = xp.where(cw, _CW, _CCW)
     if params.horizontal_only:
         return mode_xy
-    mode_v = xp.where(up, int(AvoidanceMode.UP), int(AvoidanceMode.DOWN))
+    mode_v = xp.where(up, _UP, _DOWN)
     return xp.where(use_xy, mode_xy, mode_v)
 
 
@@ -586,8 +591,8 @@ class Avoided(NamedTuple):
     """Inside a solid cylinder (False when nobody is in a region)."""
     offsets: list[tuple[Any, Any, Any, Any]]
     """Per obstacle (Δx, Δy, Δz, ρ_E)."""
-    terms: list[ObstacleTerms] | None
-    """Per obstacle; None when nobody is in a region (nothing to blend, modulate or brake)."""
+    terms: list[ObstacleTerms]
+    """Per obstacle; empty when nobody is in a region (nothing to blend, modulate or brake)."""
 
 
 def _terms(
@@ -631,7 +636,9 @@ def avoid_components(
         Latched mode from the previous cycle.
     regions : sequence of Region
         At least one (``ObstacleField.regions``).
-    params : AvoidanceParams
+    params : AvoidanceParams or AvoidanceConstants
+        Either serves (:mod:`companion.law.flat`: the same names; compiled code takes the
+        constants).
 
     Returns
     -------
@@ -639,6 +646,7 @@ def avoid_components(
     """
     px, py, pz = pos
     offsets = []
+    terms = []
     rho_min = math.inf
     for reg in regions:
         dx, dy, dz = px - reg.cx, py - reg.cy, pz - reg.cz
@@ -649,14 +657,14 @@ def avoid_components(
     mode = xp.where(rho_min > 1.0 + params.exit_hysteresis, _NONE, mode)
     if not xp.any(in_region):
         # Far from every obstacle: nothing to blend; the cylinders lie inside the regions.
-        return Avoided(v_nominal, mode, rho_min, in_region, in_region, offsets, None)
+        return Avoided(v_nominal, mode, rho_min, in_region, in_region, offsets, terms)
 
-    terms = []
     phi = 0.0
     ox = oy = oz = 0.0
     inside_obstacle = False
-    for j, (offset, reg) in enumerate(zip(offsets, regions, strict=True)):
-        grad, term = _terms(xp, offset, reg, params)
+    for j in range(len(regions)):
+        reg = regions[j]
+        grad, term = _terms(xp, offsets[j], reg, params)
         terms.append(term)
         rho = term.rho
         inside_obstacle = inside_obstacle | (term.clearance_m < 0.0)
@@ -672,32 +680,34 @@ def avoid_components(
         else:
             closer = rho < near_rho
             near_rho = xp.where(closer, rho, near_rho)
-            near_grad = tuple(xp.where(closer, g, h) for g, h in zip(grad, near_grad, strict=True))
-            near_c = tuple(
-                xp.where(closer, c, d)
-                for c, d in zip((reg.cx, reg.cy, reg.cz), near_c, strict=True)
+            near_grad = (
+                xp.where(closer, grad[0], near_grad[0]),
+                xp.where(closer, grad[1], near_grad[1]),
+                xp.where(closer, grad[2], near_grad[2]),
+            )
+            near_c = (
+                xp.where(closer, reg.cx, near_c[0]),
+                xp.where(closer, reg.cy, near_c[1]),
+                xp.where(closer, reg.cz, near_c[2]),
             )
 
-    outward = _unit(xp, ox, oy, oz, lambda: _unit(xp, *near_grad, _Z))
-    vel_dir = _unit(
-        xp, *vel, lambda: _unit(xp, *v_nominal, lambda: (-outward[0], -outward[1], -outward[2]))
-    )
-    heading = _unit(
-        xp,
-        vel_dir[0],
-        vel_dir[1],
-        0.0,
-        lambda: _unit(xp, -outward[0], -outward[1], 0.0, _X),
-    )
+    # The fallbacks are evaluated eagerly (they are cheap and pure): the nearest gradient's
+    # direction for the outward normal, v̂_d0 then −g for the velocity's direction, and the
+    # horizontal part of −g then +x for the course.
+    vnx, vny, vnz = v_nominal
+    outward = _unit(xp, ox, oy, oz, _unit(xp, near_grad[0], near_grad[1], near_grad[2], _Z))
+    inward = (-outward[0], -outward[1], -outward[2])
+    vel_dir = _unit(xp, vel[0], vel[1], vel[2], _unit(xp, vnx, vny, vnz, inward))
+    heading = _unit(xp, vel_dir[0], vel_dir[1], 0.0, _unit(xp, inward[0], inward[1], 0.0, _X))
     t_cw, t_up = tangent_components(xp, outward, heading)
 
     # Mode at entry, latched while inside (released above by the hysteresis).
     latched = in_region & (mode != _NONE)
     entering = in_region & (mode == _NONE)
     if xp.any(entering):
-        if params.forced_mode is not AvoidanceMode.NONE:
+        if params.forced_mode != _NONE:
             chosen = int(params.forced_mode)
-        elif params.mode_rule is ModeRule.PAPER:
+        elif params.paper_mode_rule:
             to_centre = (near_c[0] - px, near_c[1] - py, near_c[2] - pz)
             chosen = _paper_rule(xp, vel_dir, t_cw, t_up, to_centre, params)
         else:
@@ -707,11 +717,11 @@ def avoid_components(
     idx = xp.maximum(mode - 1, 0)
     if (
         math.isfinite(params.mode_switch_margin)
-        and params.mode_rule is ModeRule.LEAST_STEERING
-        and params.forced_mode is AvoidanceMode.NONE
+        and not params.paper_mode_rule
+        and params.forced_mode == _NONE
         and xp.any(latched)
     ):
-        wish = _unit(xp, *v_nominal, vel_dir)
+        wish = _unit(xp, vnx, vny, vnz, vel_dir)
         scores = _scores(xp, wish, t_cw, t_up, params)
         best = _least_steering(xp, scores, params.tie_tolerance)
         gain = xp.choose(best, scores) - xp.choose(idx, scores)
@@ -724,7 +734,6 @@ def avoid_components(
     t_ccw = (-t_cw[0], -t_cw[1], -t_cw[2])
     t_hat = xp.choose_vec(idx, (t_cw, t_ccw, t_up, (-t_up[0], -t_up[1], -t_up[2])))
     weight = xp.where(in_region & (mode != _NONE), params.k_w * phi, 0.0)
-    vnx, vny, vnz = v_nominal
     speed = xp.sqrt(vnx * vnx + vny * vny + vnz * vnz)
     safe_speed = xp.maximum(speed, 1e-300)
     mx, my, mz = _unit(
@@ -838,7 +847,7 @@ def avoid(
         params,
     )
     terms = res.terms
-    if terms is None:
+    if not terms:
         terms = [
             _terms(ArrayMath, o, r, params)[1]
             for o, r in zip(res.offsets, field.regions, strict=True)

@@ -307,6 +307,11 @@ class AvoidanceParams:
     khatib_eta: float = 4000.0
     """η of the general APF repulsion η (1/d − 1/ρ0)/d² (baseline)."""
 
+    @property
+    def paper_mode_rule(self) -> bool:
+        """``mode_rule is ModeRule.PAPER`` (the name the obstacle term reads)."""
+        return self.mode_rule is ModeRule.PAPER
+
     def __post_init__(self) -> None:
         # NaN would silently disable switching and a negative margin would switch every cycle.
         if not self.mode_switch_margin >= 0.0:
