@@ -48,9 +48,9 @@ def _interpreted(*args):
 
 def _compiled(*args):
     """The cycle, asserting that the compiled entry ran and the batched path did not."""
-    entry = mock.Mock(wraps=cycle_module.followers_compiled)
+    entry = mock.Mock(wraps=cycle_module.cycle_compiled)
     with (
-        mock.patch.object(cycle_module, "followers_compiled", entry),
+        mock.patch.object(cycle_module, "cycle_compiled", entry),
         mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError),
     ):
         out = control_cycle(*args)
@@ -73,7 +73,7 @@ def _assert_same(got, want) -> None:
 
 def test_the_entry_point_is_compiled_for_its_signature() -> None:
     """Compiled once, eagerly, for the one explicit signature (no per-call specialisation)."""
-    entry = compiled_module.followers_compiled
+    entry = compiled_module.cycle_compiled
     assert isinstance(entry, numba.core.registry.CPUDispatcher)
     assert len(entry.signatures) == 1
 
@@ -166,7 +166,7 @@ for _ in range(4):
 _CHILD = (
     "import json, sys, numba\n"
     "from companion.law import compiled\n"
-    "assert not isinstance(compiled.followers_compiled, numba.core.registry.CPUDispatcher)\n"
+    "assert not isinstance(compiled.cycle_compiled, numba.core.registry.CPUDispatcher)\n"
     + _SCENE
     + "json.dump(rows, sys.stdout)\n"
 )

@@ -1,7 +1,9 @@
-"""Steps 3–4 of the cycle for a few followers in one numba-compiled call.
+"""Steps 2–4 of the cycle for a small formation (leader step and followers) in one compiled call.
 
-:func:`followers` runs :func:`companion.law.followers.follower_rows` — the same definitions
-the interpreted float path runs — compiled for plain floats, with the law's compiled namespace
+:func:`cycle_compiled` moves the virtual leader
+(:func:`companion.law.leader.advance_leader_floats`) and runs
+:func:`companion.law.followers.follower_rows` for its followers — the same definitions the
+interpreted float path runs — compiled for plain floats, with the law's compiled namespace
 (:mod:`companion.law.compiled_math`) as ``xp`` and the parameter groups flattened into named
 tuples (:mod:`companion.law.flat`). Its inputs and outputs are flat float64 arrays; the cycle
 builds its output objects from them.
@@ -28,6 +30,7 @@ import numba
 import numpy as np
 from numba import types
 from numba.extending import register_jitable
+from numba.np.unsafe.ndarray import to_fixed_tuple
 from numpy.typing import NDArray
 
 from companion.law import (
@@ -37,17 +40,20 @@ from companion.law import (
     followers,
     formation,
     inversion,
+    leader,
     obstacles,
 )
 from companion.law.flat import (
+    PACKED_GROUPS,
     AvoidanceConstants,
     EnvelopeConstants,
     FormationConstants,
+    LeaderConstants,
     by_identity,
 )
 from companion.law.obstacles import Region
 
-__all__ = ["followers_compiled", "region_array"]
+__all__ = ["cycle_compiled", "region_array"]
 
 # Every function the follower rows call, registered so that compiled code may call it.
 for _function in (
@@ -74,6 +80,12 @@ for _function in (
     inversion._drag,
     inversion.envelope_components,
     inversion.setpoint_components,
+    leader.conic_components,
+    leader.leader_force_floats,
+    leader.double_integrator_floats,
+    leader.fixed_wing_floats,
+    leader.advance_leader_floats,
+    leader.unit_direction_floats,
     followers.follower_rows,
 ):
     register_jitable(_function)
@@ -82,52 +94,106 @@ for _function in (
 def _sources_digest() -> int:
     """A 56-bit digest of the source of every module the entry point compiles."""
     digest = hashlib.sha256()
-    for module in (compiled_math, elementwise, flat, followers, formation, inversion, obstacles):
+    modules = (compiled_math, elementwise, flat, followers, formation, inversion, leader, obstacles)
+    for module in modules:
         digest.update(Path(str(module.__file__)).read_bytes())
     return int.from_bytes(digest.digest()[:7], "little")
 
 
-_FORMATION_TYPE = numba.typeof(FormationConstants(*[0.0] * len(FormationConstants._fields)))
-_AVOIDANCE_TYPE = numba.typeof(
-    AvoidanceConstants(0.0, 0.0, False, 0.0, 0.0, False, 0, 0.0, False, 0.0)
-)
-_ENVELOPE_TYPE = numba.typeof(EnvelopeConstants(*[0.0] * len(EnvelopeConstants._fields)))
+_IN_VECTOR = types.Array(types.float64, 1, "A", readonly=True)
 _IN_ROWS = types.Array(types.float64, 2, "A", readonly=True)
 _SIGNATURE = types.int64(
+    _IN_VECTOR,
+    _IN_VECTOR,
+    _IN_VECTOR,
+    types.UniTuple(types.float64, 3),
+    types.UniTuple(types.float64, 3),
+    types.float64,
+    types.int64,
+    _IN_VECTOR,
     _IN_ROWS,
     _IN_ROWS,
     types.Array(types.int8, 1, "A", readonly=True),
-    types.Array(types.float64, 1, "A", readonly=True),
     _IN_ROWS,
-    _FORMATION_TYPE,
-    _AVOIDANCE_TYPE,
-    _ENVELOPE_TYPE,
+    types.float64[:, :],
     types.float64[:, :],
     types.boolean[:, :],
     types.int8[:],
 )
 
 
+def _group_spans() -> tuple[tuple[int, int], ...]:
+    """(start, stop) of each group of :data:`companion.law.flat.PACKED_GROUPS` in the array."""
+    spans, start = [], 0
+    for group in PACKED_GROUPS:
+        spans.append((start, start + len(group._fields)))
+        start += len(group._fields)
+    return tuple(spans)
+
+
+_GROUP_SPANS = _group_spans()
+
+if numba.config.DISABLE_JIT:
+
+    def _fixed_tuple(values: Any, size: int) -> tuple[float, ...]:
+        """The first ``size`` values as a tuple (what ``to_fixed_tuple`` does compiled)."""
+        return tuple(values[:size].tolist())
+
+else:
+    _fixed_tuple = to_fixed_tuple
+
+
 def _build(source_digest: int) -> Callable[..., int]:
     """The compiled entry point, its cache keyed on ``source_digest``."""
     xp = compiled_math
+    fixed = _fixed_tuple
+    (l0, l1), (f0, f1), (a0, a1), (e0, e1) = _GROUP_SPANS
+    nl, nf, na, ne = l1 - l0, f1 - f0, a1 - a0, e1 - e0
+    advance = leader.advance_leader_floats
+    direction = leader.unit_direction_floats
     rows = followers.follower_rows
 
     def entry(
+        leader_pos: Any,
+        leader_vel: Any,
+        leader_accel: Any,
+        target: Any,
+        target_vel: Any,
+        dt: float,
+        leader_step: int,
+        constants: Any,
         pos: Any,
         vel: Any,
         modes: Any,
-        leader: Any,
         region_rows: Any,
-        fp: Any,
-        ap: Any,
-        env: Any,
+        leader_out: Any,
         values: Any,
         flags: Any,
         new_modes: Any,
     ) -> int:
         if source_digest < 0:  # never: the digest only keys the cache
             return -1
+        lc = LeaderConstants(*fixed(constants[l0:l1], nl))
+        fp = FormationConstants(*fixed(constants[f0:f1], nf))
+        ap = AvoidanceConstants(*fixed(constants[a0:a1], na))
+        env = EnvelopeConstants(*fixed(constants[e0:e1], ne))
+        lp, lv, la = advance(
+            xp,
+            (leader_pos[0], leader_pos[1], leader_pos[2]),
+            (leader_vel[0], leader_vel[1], leader_vel[2]),
+            (leader_accel[0], leader_accel[1], leader_accel[2]),
+            target,
+            target_vel,
+            lc,
+            leader_step,
+            dt,
+        )
+        lead_dir = direction(xp, lv)
+        for k in range(3):
+            leader_out[0, k] = lp[k]
+            leader_out[1, k] = lv[k]
+            leader_out[2, k] = la[k]
+            leader_out[3, k] = lead_dir[k]
         n = pos.shape[0]
         pos_rows = [(pos[i, 0], pos[i, 1], pos[i, 2]) for i in range(n)]
         vel_rows = [(vel[i, 0], vel[i, 1], vel[i, 2]) for i in range(n)]
@@ -139,10 +205,10 @@ def _build(source_digest: int) -> Callable[..., int]:
             pos_rows,
             vel_rows,
             modes,
-            (leader[0], leader[1], leader[2]),
-            (leader[3], leader[4], leader[5]),
-            (leader[6], leader[7], leader[8]),
-            (leader[9], leader[10], leader[11]),
+            lp,
+            lv,
+            la,
+            lead_dir,
             regions,
             fp,
             ap,
@@ -155,13 +221,19 @@ def _build(source_digest: int) -> Callable[..., int]:
     return numba.njit(_SIGNATURE, cache=True)(entry)  # type: ignore[no-any-return]
 
 
-followers_compiled = _build(_sources_digest())
-"""``followers_compiled(pos, vel, modes, leader, region_rows, fp, ap, env, values, flags,
-new_modes) -> int``: :func:`companion.law.followers.follower_rows` on arrays.
+cycle_compiled = _build(_sources_digest())
+"""``cycle_compiled(leader_pos, leader_vel, leader_accel, target, target_vel, dt, leader_step,
+constants, pos, vel, modes, region_rows, leader_out, values, flags, new_modes) -> int``.
 
-``pos``, ``vel`` are [N, 3]; ``modes`` int8 [N]; ``leader`` the 12 floats of the leader's
-position, velocity, acceleration and unit direction; ``region_rows`` [M, 9] (:func:`region_array`);
-``values`` [N, 18], ``flags`` bool [N, 8] and ``new_modes`` int8 [N] are filled.
+The leader moved by :func:`companion.law.leader.advance_leader_floats` (``leader_step`` one of
+its kinds), then :func:`companion.law.followers.follower_rows` for its followers. The leader
+state comes as three [3] arrays, ``target`` and ``target_vel`` as tuples of three floats,
+the parameters as :func:`companion.law.flat.packed_constants`;
+``pos``, ``vel`` are [N, 3], ``modes`` int8 [N] and ``region_rows`` [M, 9]
+(:func:`region_array`). Filled: ``leader_out`` [4, 3] (position, velocity, acceleration and
+unit direction of the leader), ``values`` [N, 18], ``flags`` bool [N, 8], ``new_modes`` int8
+[N]. Returns what :func:`~companion.law.followers.follower_rows` returns (−1: refused; the
+leader is written in any case).
 """
 
 

@@ -6,13 +6,19 @@ and look the operations up on it while they are compiled. The operations are Sca
 functions (registered with ``numba.extending.register_jitable`` so compiled code may call
 them) and the ``math`` functions ScalarMath uses; interpreted, the module behaves exactly like
 ScalarMath.
+
+numba has no ``math.remainder`` (the fixed-wing leader's turn angle): importing this module
+gives compiled code one, the exact ``fmod`` moved into [−y/2, y/2] (the one difference from
+IEEE remainder: a remainder of exactly ±y/2 keeps fmod's sign instead of rounding the
+quotient to even).
 """
 
 from __future__ import annotations
 
 import math
 
-from numba.extending import register_jitable
+import numpy as np
+from numba.extending import overload, register_jitable
 
 from companion.law.elementwise import ScalarMath
 
@@ -31,3 +37,17 @@ where = register_jitable(ScalarMath.where)
 choose = register_jitable(ScalarMath.choose)
 choose_vec = register_jitable(ScalarMath.choose_vec)
 wrap_pi = register_jitable(ScalarMath.wrap_pi)
+
+
+@overload(math.remainder)
+def _remainder(x, y):  # type: ignore[no-untyped-def]  # numba matches the two signatures
+    def remainder(x, y):  # type: ignore[no-untyped-def]
+        r = np.fmod(x, y)
+        half = 0.5 * abs(y)
+        if r > half:
+            return r - abs(y)
+        if r < -half:
+            return r + abs(y)
+        return r
+
+    return remainder

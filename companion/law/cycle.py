@@ -35,9 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from companion.frames import vec_enu_from_ned
 from companion.law.baseline import khatib_repulsion
-from companion.law.compiled import followers_compiled, region_array
+from companion.law.compiled import cycle_compiled, region_array
 from companion.law.elementwise import ArrayMath, ScalarMath
-from companion.law.flat import avoidance_constants, envelope_constants, formation_constants
+from companion.law.flat import envelope_constants, packed_constants
 from companion.law.followers import (
     FLAG_COLUMNS,
     POSITION_ABS_MAX_M,
@@ -59,10 +59,14 @@ from companion.law.inversion import (
     setpoint_components,
 )
 from companion.law.leader import (
+    LEADER_DOUBLE_INTEGRATOR,
+    LEADER_FIXED_WING,
+    LEADER_KEEP,
     LeaderState,
     leader_force_components,
     step_double_integrator,
     step_fixed_wing,
+    unit_direction_floats,
 )
 from companion.law.obstacles import (
     Obstacle,
@@ -74,8 +78,10 @@ from companion.law.obstacles import (
 from companion.law.params import (
     AvoidanceMethod,
     AvoidanceMode,
+    AvoidanceParams,
     LawParams,
     LeaderModel,
+    LeaderParams,
 )
 
 FloatArray = NDArray[np.float64]
@@ -365,8 +371,8 @@ class _FollowerCommands(NamedTuple):
 SCALAR_MAX_FOLLOWERS = 10
 """Up to this many followers the cycle runs on plain floats (docs/benchmarks.md)."""
 COMPILED_FLOAT_PATH = True
-"""The float path runs compiled (:mod:`companion.law.compiled`); off, the same code runs
-interpreted on Python floats."""
+"""The float path runs compiled, leader step included (:mod:`companion.law.compiled`); off,
+the same code runs interpreted on Python floats."""
 
 
 def control_cycle(
@@ -438,12 +444,26 @@ def control_cycle(
             params.leader.target_speed_max_m_s,
         )
 
-    leader, leader_mode = _advance_leader(
-        memory, (tx, ty, tz), target_vel, obstacles, n, params, dt
-    )
+    modes = memory.follower_modes
+    on_floats = 0 < n <= SCALAR_MAX_FOLLOWERS
     cmd = None
-    if 0 < n <= SCALAR_MAX_FOLLOWERS:
-        cmd = _followers_on_floats(pos, vel, memory.follower_modes, leader, obstacles, params)
+    if on_floats and COMPILED_FLOAT_PATH and params.avoidance.method is not _GENERAL_APF:
+        leader_step = _leader_step(params.leader, obstacles, dt)
+        leader, leader_mode = memory.leader, memory.leader_mode
+        if leader_step is None:  # formation-level avoidance: the leader moves here
+            leader, leader_mode = _advance_leader(
+                memory, (tx, ty, tz), target_vel, obstacles, n, params, dt
+            )
+            leader_step = LEADER_KEEP
+        leader, cmd = _followers_compiled(
+            leader, (tx, ty, tz), target_vel, dt, leader_step, pos, vel, modes, obstacles, params
+        )
+    else:
+        leader, leader_mode = _advance_leader(
+            memory, (tx, ty, tz), target_vel, obstacles, n, params, dt
+        )
+        if on_floats:
+            cmd = _followers_on_floats(pos, vel, modes, leader, obstacles, params)
     if cmd is None:
         cmd = _followers_on_arrays(pos, vel, memory.follower_modes, leader, obstacles, params)
 
@@ -490,9 +510,81 @@ def control_cycle(
 
 def _unit_leader_dir(leader: LeaderState) -> tuple[float, float, float]:
     """Unit direction of the leader's velocity (+x at rest): the zero-speed fallback."""
-    x, y, z = leader.vel_m_s.tolist()
-    speed = math.sqrt(x * x + y * y + z * z)
-    return (x / speed, y / speed, z / speed) if speed > 0.0 else (1.0, 0.0, 0.0)
+    return unit_direction_floats(ScalarMath, tuple(leader.vel_m_s.tolist()))
+
+
+_GENERAL_APF = AvoidanceMethod.GENERAL_APF
+
+
+def _leader_step(lp: LeaderParams, obstacles: Sequence[Obstacle], dt: float) -> int | None:
+    """How the compiled cycle moves the leader; None with formation-level avoidance."""
+    if dt == 0.0:
+        return LEADER_KEEP
+    if lp.model is LeaderModel.DOUBLE_INTEGRATOR:
+        return LEADER_DOUBLE_INTEGRATOR
+    if lp.avoid_obstacles and obstacles:
+        return None
+    return LEADER_FIXED_WING
+
+
+def _regions(obstacles: Sequence[Obstacle], ap: AvoidanceParams) -> tuple[Region, ...]:
+    """The rotational field's regions (none without obstacles or with another method)."""
+    if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
+        return influence_field(obstacles, ap).regions
+    return ()
+
+
+def _row_outputs(n: int) -> tuple[FloatArray, BoolArray, IntArray]:
+    """Empty rows for :func:`companion.law.followers.follower_rows` to fill."""
+    return (
+        np.empty((n, VALUE_COLUMNS)),
+        np.empty((n, FLAG_COLUMNS), dtype=bool),
+        np.empty(n, dtype=np.int8),
+    )
+
+
+def _followers_compiled(
+    leader: LeaderState,
+    target: tuple[float, float, float],
+    target_vel: tuple[float, float, float],
+    dt: float,
+    leader_step: int,
+    pos: FloatArray,
+    vel: FloatArray,
+    modes: IntArray,
+    obstacles: Sequence[Obstacle],
+    params: LawParams,
+) -> tuple[LeaderState, _FollowerCommands | None]:
+    """Steps 2–4 for a few followers in one compiled call (:mod:`companion.law.compiled`).
+
+    Returns the leader after its step and the followers' commands, or None for them where
+    the batched path must run instead (an invalid state or a non-finite output).
+    """
+    ap = params.avoidance
+    values, flags, new_modes = _row_outputs(pos.shape[0])
+    leader_out = np.empty((4, 3))
+    n_close = cycle_compiled(
+        leader.pos_m,
+        leader.vel_m_s,
+        leader.accel_m_s2,
+        target,
+        target_vel,
+        dt,
+        leader_step,
+        packed_constants(params),
+        pos,
+        vel,
+        modes,
+        region_array(_regions(obstacles, ap)),
+        leader_out,
+        values,
+        flags,
+        new_modes,
+    )
+    leader = LeaderState(pos_m=leader_out[0], vel_m_s=leader_out[1], accel_m_s2=leader_out[2])
+    if n_close < 0:
+        return leader, None
+    return leader, _commands(values, flags, new_modes, n_close)
 
 
 def _followers_on_floats(
@@ -503,64 +595,48 @@ def _followers_on_floats(
     obstacles: Sequence[Obstacle],
     params: LawParams,
 ) -> _FollowerCommands | None:
-    """Steps 3–4 for a few followers on plain floats, one follower at a time.
+    """Steps 3–4 for a few followers on plain Python floats, one follower at a time.
 
-    :func:`companion.law.followers.follower_rows`: the same component functions as
-    :func:`_followers_on_arrays`, compiled (:mod:`companion.law.compiled`) or, with
-    :data:`COMPILED_FLOAT_PATH` off, interpreted with
-    :class:`~companion.law.elementwise.ScalarMath`. Returns None where the batched path must
-    run instead: a follower with an invalid state, the general APF, or a non-finite output.
+    :func:`companion.law.followers.follower_rows` interpreted with
+    :class:`~companion.law.elementwise.ScalarMath` (what the compiled path runs compiled;
+    :data:`COMPILED_FLOAT_PATH` off). Returns None where the batched path must run instead: a
+    follower with an invalid state, the general APF, or a non-finite output.
     """
-    fp, ap = params.formation, params.avoidance
-    if ap.method is AvoidanceMethod.GENERAL_APF:
+    ap = params.avoidance
+    if ap.method is _GENERAL_APF:
         return None
-    regions: tuple[Region, ...] = ()
-    if ap.method is AvoidanceMethod.ROTATIONAL and obstacles:
-        regions = influence_field(obstacles, ap).regions
-    lead_dir = _unit_leader_dir(leader)
-    env = envelope_constants(params.envelope)
-    n = pos.shape[0]
-    values = np.empty((n, VALUE_COLUMNS))
-    flags = np.empty((n, FLAG_COLUMNS), dtype=bool)
-    new_modes = np.empty(n, dtype=np.int8)
-    if COMPILED_FLOAT_PATH:
-        n_close = followers_compiled(
-            pos,
-            vel,
-            modes,
-            np.concatenate((leader.pos_m, leader.vel_m_s, leader.accel_m_s2, lead_dir)),
-            region_array(regions),
-            formation_constants(fp),
-            avoidance_constants(ap),
-            env,
-            values,
-            flags,
-            new_modes,
-        )
-    else:
-        n_close = follower_rows(
-            ScalarMath,
-            pos.tolist(),
-            vel.tolist(),
-            modes.tolist(),
-            tuple(leader.pos_m.tolist()),
-            tuple(leader.vel_m_s.tolist()),
-            tuple(leader.accel_m_s2.tolist()),
-            lead_dir,
-            regions,
-            fp,
-            ap,
-            env,
-            values,
-            flags,
-            new_modes,
-        )
+    values, flags, new_modes = _row_outputs(pos.shape[0])
+    n_close = follower_rows(
+        ScalarMath,
+        pos.tolist(),
+        vel.tolist(),
+        modes.tolist(),
+        tuple(leader.pos_m.tolist()),
+        tuple(leader.vel_m_s.tolist()),
+        tuple(leader.accel_m_s2.tolist()),
+        _unit_leader_dir(leader),
+        _regions(obstacles, ap),
+        params.formation,
+        ap,
+        envelope_constants(params.envelope),
+        values,
+        flags,
+        new_modes,
+    )
     if n_close < 0:
         return None
+    return _commands(values, flags, new_modes, n_close)
+
+
+def _commands(
+    values: FloatArray, flags: BoolArray, new_modes: IntArray, n_close: int
+) -> _FollowerCommands:
+    """The followers' commands from the rows of :func:`companion.law.followers.follower_rows`."""
     table, flag_table = values.T, flags.T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
-    if flag_table[7].any():
-        notes.append(f"followers {np.flatnonzero(flag_table[7]).tolist()}: inside an obstacle")
+    inside = flag_table[7]
+    if inside.any():
+        notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
     return _FollowerCommands(
         mu=values[:, 0:3],
         achieved=values[:, 3:6],
@@ -571,9 +647,9 @@ def _followers_on_floats(
         bank_rad=table[11],
         setpoints=AttitudeSetpoints(table[12], table[13], table[14]),
         modes=new_modes,
-        invalid=np.zeros(n, dtype=bool),
+        invalid=np.zeros(values.shape[0], dtype=bool),
         in_region=flag_table[6],
-        inside=flag_table[7],
+        inside=inside,
         accel_saturated=flag_table[0],
         limited=(flag_table[1], flag_table[2], flag_table[3], flag_table[4], flag_table[5]),
         n_close=int(n_close),

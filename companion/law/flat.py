@@ -15,22 +15,50 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple, TypeVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from companion.law.params import (
     AvoidanceParams,
     Envelope,
     FormationParams,
+    LawParams,
+    LeaderForce,
+    LeaderParams,
     ModeRule,
 )
 
 __all__ = [
+    "PACKED_GROUPS",
     "AvoidanceConstants",
     "EnvelopeConstants",
     "FormationConstants",
+    "LeaderConstants",
     "avoidance_constants",
     "by_identity",
     "envelope_constants",
     "formation_constants",
+    "leader_constants",
+    "packed_constants",
 ]
+
+
+class LeaderConstants(NamedTuple):
+    """What the leader's force and motion read of :class:`LeaderParams` (same names)."""
+
+    section_vi: bool
+    """``force is LeaderForce.SECTION_VI``."""
+    k_t: float
+    r_t_m: float
+    k_m: float
+    sec6_fx: float
+    sec6_fy_amp: float
+    sec6_wavenumber_per_m: float
+    sec6_fz: float
+    mass_kg: float
+    speed_m_s: float
+    turn_radius_min_m: float
+    gamma_max_rad: float
 
 
 class FormationConstants(NamedTuple):
@@ -89,6 +117,13 @@ class EnvelopeConstants(NamedTuple):
     cd_k: float
     cl0: float
     cl_alpha: float
+
+
+def _leader(lp: LeaderParams) -> LeaderConstants:
+    return LeaderConstants(
+        lp.force is LeaderForce.SECTION_VI,
+        *(float(getattr(lp, name)) for name in LeaderConstants._fields[1:]),
+    )
 
 
 def _formation(fp: FormationParams) -> FormationConstants:
@@ -158,9 +193,34 @@ def by_identity(derive: Callable[[Any], _T]) -> Callable[[Any], _T]:
     return cached
 
 
+leader_constants = by_identity(_leader)
+"""The :class:`LeaderConstants` of a :class:`LeaderParams` (cached by identity)."""
 formation_constants = by_identity(_formation)
 """The :class:`FormationConstants` of a :class:`FormationParams` (cached by identity)."""
 avoidance_constants = by_identity(_avoidance)
 """The :class:`AvoidanceConstants` of an :class:`AvoidanceParams` (cached by identity)."""
 envelope_constants = by_identity(_envelope)
 """The :class:`EnvelopeConstants` of an :class:`Envelope` (cached by identity)."""
+
+
+PACKED_GROUPS = (LeaderConstants, FormationConstants, AvoidanceConstants, EnvelopeConstants)
+"""The groups of :func:`packed_constants`, in order."""
+
+
+def _packed(params: LawParams) -> NDArray[np.float64]:
+    groups = (
+        leader_constants(params.leader),
+        formation_constants(params.formation),
+        avoidance_constants(params.avoidance),
+        envelope_constants(params.envelope),
+    )
+    packed = np.array([float(value) for group in groups for value in group], dtype=np.float64)
+    packed.setflags(write=False)
+    return packed
+
+
+packed_constants = by_identity(_packed)
+"""Every group's constants of a :class:`LawParams` as one read-only float64 array, the groups
+in the order of :data:`PACKED_GROUPS` (flags and the forced mode as 0.0/1.0 and codes); one
+array crosses into compiled code far more cheaply than four named tuples (cached by
+identity)."""

@@ -25,21 +25,30 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.law.elementwise import ArrayMath, ScalarMath
-from companion.law.params import LeaderForce, LeaderParams
+from companion.law.elementwise import ArrayMath, ScalarMath, Vec
+from companion.law.flat import LeaderConstants, leader_constants
+from companion.law.params import LeaderParams
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "LEADER_DOUBLE_INTEGRATOR",
+    "LEADER_FIXED_WING",
+    "LEADER_KEEP",
     "LeaderState",
+    "advance_leader_floats",
     "conic_attraction",
     "conic_components",
     "damping_force",
+    "double_integrator_floats",
+    "fixed_wing_floats",
     "leader_force",
     "leader_force_components",
+    "leader_force_floats",
     "section_vi_attraction",
     "step_double_integrator",
     "step_fixed_wing",
+    "unit_direction_floats",
 ]
 
 
@@ -149,17 +158,33 @@ def leader_force_components(
     state: LeaderState, target_m: ArrayLike, target_vel_m_s: ArrayLike, params: LeaderParams
 ) -> tuple[float, float, float]:
     """:func:`leader_force` as three floats."""
-    if params.force is LeaderForce.SECTION_VI:
-        attraction = section_vi_attraction(state.pos_m, params)
-        fx, fy, fz = (attraction + damping_force(state.vel_m_s, np.zeros(3), params.k_m)).tolist()
-        return fx, fy, fz
-    px, py, pz = state.pos_m.tolist()
-    tx, ty, tz = _floats(target_m)
-    vx, vy, vz = state.vel_m_s.tolist()
-    wx, wy, wz = _floats(target_vel_m_s)
-    ax, ay, az = conic_components(ScalarMath, px - tx, py - ty, pz - tz, params.k_t, params.r_t_m)
-    k_m = params.k_m
-    # + damping_force(v, v_t, k_m) = −k_m (v − v_t), on floats
+    return leader_force_floats(
+        ScalarMath,
+        tuple(state.pos_m.tolist()),
+        tuple(state.vel_m_s.tolist()),
+        _floats(target_m),
+        _floats(target_vel_m_s),
+        leader_constants(params),
+    )
+
+
+def leader_force_floats(
+    xp: Any, pos: Vec, vel: Vec, target: Vec, target_vel: Vec, lc: LeaderConstants
+) -> Vec:
+    """F_l = F_a + F_dam (Eq. 15) on floats: the conic attraction toward the target, or the
+    Sec. VI forcing (where v_t = 0), plus −k_m (v_l − v_t)."""
+    px, py, pz = pos
+    vx, vy, vz = vel
+    k_m = lc.k_m
+    if lc.section_vi:
+        return (
+            lc.sec6_fx - k_m * vx,
+            lc.sec6_fy_amp * xp.cos(lc.sec6_wavenumber_per_m * px) - k_m * vy,
+            lc.sec6_fz - k_m * vz,
+        )
+    tx, ty, tz = target
+    wx, wy, wz = target_vel
+    ax, ay, az = conic_components(xp, px - tx, py - ty, pz - tz, lc.k_t, lc.r_t_m)
     return ax - k_m * (vx - wx), ay - k_m * (vy - wy), az - k_m * (vz - wz)
 
 
@@ -191,6 +216,15 @@ def step_double_integrator(
     return LeaderState(pos_m=state.pos_m + vel * dt_s, vel_m_s=vel, accel_m_s2=accel)
 
 
+def double_integrator_floats(
+    pos: Vec, vel: Vec, force: Vec, mass_kg: float, dt_s: float
+) -> tuple[Vec, Vec, Vec]:
+    """:func:`step_double_integrator` on floats: (position, velocity, acceleration)."""
+    ax, ay, az = force[0] / mass_kg, force[1] / mass_kg, force[2] / mass_kg
+    vx, vy, vz = vel[0] + ax * dt_s, vel[1] + ay * dt_s, vel[2] + az * dt_s
+    return (pos[0] + vx * dt_s, pos[1] + vy * dt_s, pos[2] + vz * dt_s), (vx, vy, vz), (ax, ay, az)
+
+
 def step_fixed_wing(
     state: LeaderState, desired_dir: ArrayLike, params: LeaderParams, dt_s: float
 ) -> LeaderState:
@@ -213,32 +247,85 @@ def step_fixed_wing(
     -------
     LeaderState
     """
-    speed = params.speed_m_s
-    clip = ScalarMath.clip
-    vx, vy, vz = state.vel_m_s.tolist()
-    psi = math.atan2(vy, vx)
-    gamma = math.atan2(vz, math.hypot(vx, vy))
-    dx, dy, dz = _floats(desired_dir)
-    g_max = params.gamma_max_rad
-    if math.hypot(dx, dy) > 0.0:
-        psi_d = math.atan2(dy, dx)
-        gamma_d = clip(math.atan2(dz, math.hypot(dx, dy)), -g_max, g_max)
+    pos, vel, accel = fixed_wing_floats(
+        ScalarMath,
+        tuple(state.pos_m.tolist()),
+        tuple(state.vel_m_s.tolist()),
+        _floats(desired_dir),
+        leader_constants(params),
+        dt_s,
+    )
+    # One array for the three vectors, viewed as its rows.
+    pos_m, vel_m_s, accel_m_s2 = np.array((pos, vel, accel))
+    return LeaderState(pos_m=pos_m, vel_m_s=vel_m_s, accel_m_s2=accel_m_s2)
+
+
+def fixed_wing_floats(
+    xp: Any, pos: Vec, vel: Vec, desired: Vec, lc: LeaderConstants, dt_s: float
+) -> tuple[Vec, Vec, Vec]:
+    """:func:`step_fixed_wing` on floats: (position, velocity, acceleration)."""
+    speed = lc.speed_m_s
+    vx, vy, vz = vel
+    psi = xp.arctan2(vy, vx)
+    gamma = xp.arctan2(vz, xp.hypot(vx, vy))
+    dx, dy, dz = desired
+    g_max = lc.gamma_max_rad
+    if xp.hypot(dx, dy) > 0.0:
+        psi_d = xp.arctan2(dy, dx)
+        gamma_d = xp.clip(xp.arctan2(dz, xp.hypot(dx, dy)), -g_max, g_max)
     else:
-        psi_d, gamma_d = psi, clip(gamma, -g_max, g_max)
-    max_turn = speed / params.turn_radius_min_m * dt_s
+        psi_d, gamma_d = psi, xp.clip(gamma, -g_max, g_max)
+    max_turn = speed / lc.turn_radius_min_m * dt_s
     turn = math.remainder(psi_d - psi, 2.0 * math.pi)
-    psi_new = psi + clip(turn, -max_turn, max_turn)
-    gamma_new = gamma + clip(gamma_d - gamma, -max_turn, max_turn)
-    cg = math.cos(gamma_new)
-    nx = speed * cg * math.cos(psi_new)
-    ny = speed * cg * math.sin(psi_new)
-    nz = speed * math.sin(gamma_new)
+    psi_new = psi + xp.clip(turn, -max_turn, max_turn)
+    gamma_new = gamma + xp.clip(gamma_d - gamma, -max_turn, max_turn)
+    cg = xp.cos(gamma_new)
+    nx = speed * cg * xp.cos(psi_new)
+    ny = speed * cg * xp.sin(psi_new)
+    nz = speed * xp.sin(gamma_new)
     if dt_s > 0.0:
         accel = ((nx - vx) / dt_s, (ny - vy) / dt_s, (nz - vz) / dt_s)
     else:
         accel = (0.0, 0.0, 0.0)
-    px, py, pz = state.pos_m.tolist()
-    pos = (px + 0.5 * (vx + nx) * dt_s, py + 0.5 * (vy + ny) * dt_s, pz + 0.5 * (vz + nz) * dt_s)
-    # One array for the three vectors, viewed as its rows.
-    pos_m, vel_m_s, accel_m_s2 = np.array((pos, (nx, ny, nz), accel))
-    return LeaderState(pos_m=pos_m, vel_m_s=vel_m_s, accel_m_s2=accel_m_s2)
+    px, py, pz = pos
+    new_pos = (
+        px + 0.5 * (vx + nx) * dt_s,
+        py + 0.5 * (vy + ny) * dt_s,
+        pz + 0.5 * (vz + nz) * dt_s,
+    )
+    return new_pos, (nx, ny, nz), accel
+
+
+def unit_direction_floats(xp: Any, vel: Vec) -> Vec:
+    """Unit direction of a velocity, +x at rest (the followers' zero-speed fallback)."""
+    x, y, z = vel
+    speed = xp.sqrt(x * x + y * y + z * z)
+    return (x / speed, y / speed, z / speed) if speed > 0.0 else (1.0, 0.0, 0.0)
+
+
+#: Leader steps of :func:`advance_leader_floats`.
+LEADER_KEEP, LEADER_DOUBLE_INTEGRATOR, LEADER_FIXED_WING = 0, 1, 2
+
+
+def advance_leader_floats(
+    xp: Any,
+    pos: Vec,
+    vel: Vec,
+    accel: Vec,
+    target: Vec,
+    target_vel: Vec,
+    lc: LeaderConstants,
+    kind: int,
+    dt_s: float,
+) -> tuple[Vec, Vec, Vec]:
+    """The leader moved under F_l (Eq. 15) by ``dt_s``: (position, velocity, acceleration).
+
+    ``kind`` is :data:`LEADER_KEEP` (the state as it is), :data:`LEADER_DOUBLE_INTEGRATOR` or
+    :data:`LEADER_FIXED_WING` (flying along F_l, without formation-level avoidance).
+    """
+    if kind == LEADER_KEEP:
+        return pos, vel, accel
+    force = leader_force_floats(xp, pos, vel, target, target_vel, lc)
+    if kind == LEADER_DOUBLE_INTEGRATOR:
+        return double_integrator_floats(pos, vel, force, lc.mass_kg, dt_s)
+    return fixed_wing_floats(xp, pos, vel, force, lc, dt_s)
