@@ -78,6 +78,26 @@ def test_the_entry_point_is_compiled_for_its_signature() -> None:
     assert len(entry.signatures) == 1
 
 
+def test_a_new_process_loads_the_compiled_code_from_the_cache() -> None:
+    """This process compiled (or loaded) the entry point, so a new process finds it in the
+    on-disk cache: the closure's cache key is the same in every process."""
+    child = (
+        "from companion.law import compiled\n"
+        "stats = compiled.cycle_compiled.stats\n"
+        "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", child],
+        cwd=_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["1", "0"]
+
+
 @settings(max_examples=150, deadline=None)
 @given(scene=tower_scene(), target=st.sampled_from([(1600.0, 0.0, 100.0), (0.0, -900.0, 40.0)]))
 def test_compiled_equals_interpreted_among_towers(scene, target) -> None:

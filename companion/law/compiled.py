@@ -144,9 +144,13 @@ else:
 
 
 def _build(source_digest: int) -> Callable[..., int]:
-    """The compiled entry point, its cache keyed on ``source_digest``."""
+    """The compiled entry point, its cache keyed on ``source_digest``.
+
+    The closure's cells are part of numba's cache key, pickled: they hold only plain numbers
+    and functions that pickle by name (``_fixed_tuple``, an intrinsic, is reached as a global:
+    it would pickle differently in every process and defeat the cache).
+    """
     xp = compiled_math
-    fixed = _fixed_tuple
     (l0, l1), (f0, f1), (a0, a1), (e0, e1) = _GROUP_SPANS
     nl, nf, na, ne = l1 - l0, f1 - f0, a1 - a0, e1 - e0
     advance = leader.advance_leader_floats
@@ -173,10 +177,10 @@ def _build(source_digest: int) -> Callable[..., int]:
     ) -> int:
         if source_digest < 0:  # never: the digest only keys the cache
             return -1
-        lc = LeaderConstants(*fixed(constants[l0:l1], nl))
-        fp = FormationConstants(*fixed(constants[f0:f1], nf))
-        ap = AvoidanceConstants(*fixed(constants[a0:a1], na))
-        env = EnvelopeConstants(*fixed(constants[e0:e1], ne))
+        lc = LeaderConstants(*_fixed_tuple(constants[l0:l1], nl))
+        fp = FormationConstants(*_fixed_tuple(constants[f0:f1], nf))
+        ap = AvoidanceConstants(*_fixed_tuple(constants[a0:a1], na))
+        env = EnvelopeConstants(*_fixed_tuple(constants[e0:e1], ne))
         lp, lv, la = advance(
             xp,
             (leader_pos[0], leader_pos[1], leader_pos[2]),

@@ -635,7 +635,7 @@ def _commands(
     table, flag_table = values.T, flags.T
     notes = [f"{n_close} coincident follower pair(s)"] if n_close else []
     inside = flag_table[7]
-    if inside.any():
+    if True in inside.tolist():
         notes.append(f"followers {np.flatnonzero(inside).tolist()}: inside an obstacle")
     return _FollowerCommands(
         mu=values[:, 0:3],

@@ -294,9 +294,12 @@ def influence_field(
         params is last.params
         and inflate_m == last.inflate_m
         and len(obstacles) == len(last.obstacles)
-        and all(a is b for a, b in zip(obstacles, last.obstacles, strict=True))
     ):
-        return last.field  # type: ignore[return-value]
+        for a, b in zip(obstacles, last.obstacles, strict=True):
+            if a is not b:
+                break
+        else:
+            return last.field  # type: ignore[return-value]
     key = tuple((tuple(o.center_m.tolist()), o.radius_m, o.half_height_m) for o in obstacles)
     field = _packed_field(key, params, float(inflate_m))
     last.obstacles, last.params, last.inflate_m, last.field = (
