@@ -16,22 +16,22 @@ counts the time other jobs hold the CPU). A baseline, 100 element-wise NumPy ope
 per-repeat ratios to it, which is what to compare across machines and runs.
 
 ``--baseline REV`` also times the law as it was at git revision REV (``companion/law`` and
-``companion/frames.py`` read with ``git show`` and imported under other names), alternately
-with the current one in every repeat, and prints the before/after speed-ups of that same run.
+``companion/frames.py`` read with ``git show`` and imported under other names from a
+temporary directory), alternately with the current one in every repeat, and prints the
+before/after speed-ups of that same run.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.abc
-import importlib.util
 import math
 import os
 import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import types
 from collections.abc import Callable
@@ -52,47 +52,30 @@ _ROOT = Path(__file__).resolve().parents[1]
 def load_baseline(rev: str) -> types.ModuleType:
     """The law package (``companion/law/*.py`` and ``companion/frames.py``) at git revision REV.
 
-    The files are read with ``git show`` and imported under other names (``_baseline_law``,
-    ``_baseline_frames``), with their imports of each other pointed there, so both versions
-    live in one process and are timed alternately.
+    The files are read with ``git show``, their imports of each other pointed at other names
+    (``_baseline_law``, ``_baseline_frames``), and written as real files under the temporary
+    directory (``bench_law_<rev>``), so both versions live in one process and are timed
+    alternately. Real files, because a compiled law caches its machine code next to its
+    source: the baseline's cache stays there for the next run at that revision.
     """
     short = _git("rev-parse", "--short", rev).strip()
     names = _git("ls-tree", "--name-only", rev, "companion/law/").split()
-    sources = {"_baseline_frames": _git("show", f"{rev}:companion/frames.py")}
+    root = Path(tempfile.gettempdir()) / f"bench_law_{short}"
+    files = {root / "_baseline_frames.py": _git("show", f"{rev}:companion/frames.py")}
     for path in names:
         if path.endswith(".py"):
-            stem = Path(path).stem
-            key = "_baseline_law" if stem == "__init__" else f"_baseline_law.{stem}"
-            sources[key] = _git("show", f"{rev}:{path}")
-    for key, text in sources.items():
+            files[root / "_baseline_law" / Path(path).name] = _git("show", f"{rev}:{path}")
+    for file, text in files.items():
         text = text.replace("companion.law.", "_baseline_law.").replace(
             "companion.law ", "_baseline_law "
         )
-        sources[key] = text.replace("companion.frames", "_baseline_frames")
-    sys.meta_path.insert(0, _SourceFinder(sources, short))
+        text = text.replace("companion.frames", "_baseline_frames")
+        file.parent.mkdir(parents=True, exist_ok=True)
+        # Rewritten only when it differs: an unchanged file keeps its compiled cache valid.
+        if not file.exists() or file.read_text() != text:
+            file.write_text(text)
+    sys.path.insert(0, str(root))
     return importlib.import_module("_baseline_law")
-
-
-class _SourceFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Imports modules from source text held in memory (the baseline revision's files)."""
-
-    def __init__(self, sources: dict[str, str], label: str) -> None:
-        self.sources = sources
-        self.label = label
-
-    def find_spec(self, name: str, path: object, target: object = None) -> object:
-        if name not in self.sources:
-            return None
-        return importlib.util.spec_from_loader(
-            name, self, is_package=name == "_baseline_law", origin=f"<{self.label}:{name}>"
-        )
-
-    def create_module(self, spec: object) -> None:
-        return None
-
-    def exec_module(self, module: types.ModuleType) -> None:
-        code = compile(self.sources[module.__name__], f"<{self.label}:{module.__name__}>", "exec")
-        exec(code, module.__dict__)
 
 
 def _git(*args: str) -> str:
