@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import subprocess
 import sys
@@ -76,6 +77,27 @@ def test_the_entry_point_is_compiled_for_its_signature() -> None:
     entry = compiled_module.cycle_compiled
     assert isinstance(entry, numba.core.registry.CPUDispatcher)
     assert len(entry.signatures) == 1
+
+
+@numba.njit(cache=False)
+def _compiled_remainder(x: float, y: float) -> float:
+    return math.remainder(x, y)
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    x=st.floats(-1e6, 1e6, allow_nan=False) | st.sampled_from([math.pi, -math.pi, 3.0 * math.pi]),
+    y=st.sampled_from([2.0 * math.pi, 1.0, 0.3]),
+)
+def test_compiled_remainder_is_the_ieee_remainder(x: float, y: float) -> None:
+    """The ``math.remainder`` the compiled namespace gives numba (the leader's turn angle)
+    equals Python's: within [−y/2, y/2] and exact, except that an exact half keeps its sign."""
+    got, want = _compiled_remainder(x, y), math.remainder(x, y)
+    assert abs(got) <= 0.5 * y
+    if abs(want) != 0.5 * y:
+        assert got == want
+    else:
+        assert abs(got) == abs(want)
 
 
 def test_a_new_process_loads_the_compiled_code_from_the_cache() -> None:
