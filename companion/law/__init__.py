@@ -11,7 +11,11 @@ hold one group of terms each, named for what they are:
 * :mod:`.inversion` — Eq. 3 within the flight envelope, and the attitude setpoint;
 * :mod:`.cycle` — one control cycle;
 * :mod:`.elementwise` — the float / array math namespaces the per-follower terms are written
-  against (plain floats for a few followers, NumPy columns for many).
+  against (plain floats for a few followers, NumPy columns for many);
+* :mod:`.flat` — the parameter groups as named tuples of numbers (what compiled code reads);
+* :mod:`.followers` — steps 3–4 for a few followers, one at a time on floats;
+* :mod:`.compiled`, :mod:`.compiled_math` — that float path and the leader step compiled with
+  numba into one call per cycle, and the namespace it is compiled against.
 """
 
 from companion.law.cycle import (

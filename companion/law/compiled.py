@@ -42,6 +42,7 @@ from companion.law import (
     inversion,
     leader,
     obstacles,
+    params,
 )
 from companion.law.flat import (
     PACKED_GROUPS,
@@ -94,8 +95,8 @@ for _function in (
 def _sources_digest() -> int:
     """A 56-bit digest of the source of every module the entry point compiles."""
     digest = hashlib.sha256()
-    modules = (compiled_math, elementwise, flat, followers, formation, inversion, leader, obstacles)
-    for module in modules:
+    modules = (elementwise, compiled_math, flat, params, followers, formation, inversion, leader)
+    for module in (*modules, obstacles):
         digest.update(Path(str(module.__file__)).read_bytes())
     return int.from_bytes(digest.digest()[:7], "little")
 

@@ -16,7 +16,10 @@ Per cycle, all in ENU:
 Up to :data:`SCALAR_MAX_FOLLOWERS` followers run on plain floats, one follower at a time, and
 larger formations on NumPy arrays: NumPy's fixed cost per call dominates a handful of followers.
 Both paths call the same per-follower functions, written once on vector components against a
-small math namespace (:mod:`companion.law.elementwise`), so they agree to round-off.
+small math namespace (:mod:`companion.law.elementwise`), so they agree to round-off. The float
+path runs compiled with numba, the leader's step included, in one call per cycle
+(:mod:`companion.law.compiled`); scenes it does not take (an invalid follower state, the
+general APF, a non-finite output) run on arrays.
 
 Nothing here raises on bad *values*: every output is finite and the :class:`Diagnostics`
 record says what was sanitised or clamped. Wrong *shapes* (a programming error) raise

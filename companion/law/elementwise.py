@@ -6,7 +6,8 @@ held separately), against one of these two namespaces: :class:`ArrayMath` runs t
 NumPy columns for a whole formation at once, :class:`ScalarMath` on plain Python floats one
 follower at a time. NumPy's fixed cost per call (about half a microsecond) dominates for a
 handful of followers, so the cycle takes the float path for small formations
-(docs/benchmarks.md "Control law").
+(docs/benchmarks.md "Control law"), compiled with numba against
+:mod:`companion.law.compiled_math`, a module holding ScalarMath's operations.
 
 Both namespaces follow NumPy's semantics for finite inputs; the cycle only gives the float path
 inputs it has already checked to be finite. Code written against them combines booleans with
