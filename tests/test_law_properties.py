@@ -532,6 +532,14 @@ def test_float_path_equals_the_batched_path(swarm, obstacles, target, latched, p
             Obstacle(o.center_m / 10.0, o.radius_m / 5.0, o.half_height_m) for o in obstacles
         ]
     n = pos.shape[0]
+    # A follower in two or more coincident pairs sums repulsions of the floor's magnitude
+    # (~1e9 at the fixed-wing gains) that cancel: what is left carries round-off of that
+    # magnitude, which depends on the summation order (the two paths sum the pairs in
+    # different orders) far beyond 1e-9 of any output's scale. One coincident pair per
+    # follower stays in the domain; test_law_compiled compares such scenes on one order.
+    gaps = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
+    close_per_follower = (gaps < params.formation.separation_floor_m).sum(axis=1) - 1
+    assume(int(close_per_follower.max()) <= 1)
     memory = dataclasses.replace(
         initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), n, 1, params),
         follower_modes=np.array(latched[:n], dtype=np.int8),
