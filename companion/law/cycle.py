@@ -40,7 +40,7 @@ from companion.frames import vec_enu_from_ned
 from companion.law.baseline import khatib_repulsion
 from companion.law.compiled import cycle_compiled, region_array
 from companion.law.elementwise import ArrayMath, ScalarMath
-from companion.law.flat import envelope_constants, packed_constants
+from companion.law.flat import by_identity, envelope_constants, packed_constants
 from companion.law.followers import (
     FLAG_COLUMNS,
     POSITION_ABS_MAX_M,
@@ -304,6 +304,20 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
     return dt, False
 
 
+def _leader_avoidance_params(params: LawParams) -> AvoidanceParams:
+    """The avoidance parameters of the leader: its regions sized by its own speed and turns."""
+    return replace(
+        params.avoidance,
+        reaction_speed_m_s=params.leader.speed_m_s,
+        reaction_turn_radius_m=params.leader.turn_radius_min_m,
+    )
+
+
+_leader_avoidance = by_identity(_leader_avoidance_params)
+"""``_leader_avoidance_params`` cached by the identity of the LawParams (one object per run,
+so the leader's obstacle field is found again by identity every cycle)."""
+
+
 def _advance_leader(
     memory: LawMemory,
     target: tuple[float, float, float],
@@ -325,11 +339,7 @@ def _advance_leader(
     if lp.avoid_obstacles and obstacles:
         r_star = equilibrium_radius_m(params.formation, max(n_followers, 1))
         # The inflated tower is avoided by the leader's own turns: size its region with them.
-        leader_avoidance = replace(
-            params.avoidance,
-            reaction_speed_m_s=lp.speed_m_s,
-            reaction_turn_radius_m=lp.turn_radius_min_m,
-        )
+        leader_avoidance = _leader_avoidance(params)
         field = influence_field(obstacles, leader_avoidance, inflate_m=r_star)
         fx, fy, fz = force
         f_norm = math.sqrt(fx * fx + fy * fy + fz * fz)

@@ -411,6 +411,7 @@ def velocity_tracking(
     return mx, my, mz, (mx != rx) | (my != ry) | (mz != rz)
 
 
+@lru_cache(maxsize=64)
 def equilibrium_radius_m(params: FormationParams, n: int) -> float:
     """Radius R* of the Eq. 6 + Eq. 8 equilibrium: k_s R³ (R² − r_a²) = e_N k_r q² / N.
 
@@ -427,6 +428,8 @@ def equilibrium_radius_m(params: FormationParams, n: int) -> float:
     Returns
     -------
     float
+        Cached per (params, n): the bisection costs tens of microseconds and the formation-level
+        avoidance asks for it every cycle.
     """
     e_n = THOMSON_ENERGY.get(n, 0.5 * n * n - 0.5515 * n**1.5)
     rhs = e_n * params.k_r_q2 / max(n, 1)
