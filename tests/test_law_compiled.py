@@ -37,7 +37,7 @@ from companion.law import cycle as cycle_module
 from tests import test_law_properties as golden
 from tests.law_strategies import follower_swarm, obstacle, vec3
 from tests.test_law_float_obstacles import VARIANTS, tower_scene
-from tests.test_law_properties import _GOLDEN_FLOATS, _field, _packed
+from tests.test_law_properties import assert_cycles_agree
 
 _ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,16 +60,7 @@ def _compiled(*args):
 
 
 def _assert_same(got, want) -> None:
-    for name in _GOLDEN_FLOATS:
-        expected = _field(want, name)
-        scale = max(1.0, float(np.max(np.abs(expected), initial=0.0)))
-        np.testing.assert_allclose(
-            _field(got, name), expected, rtol=1e-12, atol=1e-12 * scale, err_msg=name
-        )
-    a, b = _packed(got), _packed(want)
-    np.testing.assert_array_equal(a["i"], b["i"])
-    np.testing.assert_array_equal(a["b"], b["b"])
-    assert str(a["notes"]) == str(b["notes"])
+    assert_cycles_agree(got, want, rel=1e-12)
 
 
 def test_the_entry_point_is_compiled_for_its_signature() -> None:

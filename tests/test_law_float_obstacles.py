@@ -39,7 +39,12 @@ from companion.law.obstacles import (
 )
 from companion.law.params import AvoidanceParams, ModeRule
 from tests.law_strategies import accelerations, flight_velocity, obstacle
-from tests.test_law_properties import _GOLDEN_FLOATS, _field, _packed
+from tests.test_law_properties import (
+    _GOLDEN_FLOATS,
+    _field,
+    assert_cycles_agree,
+    float_and_batched_cycles,
+)
 
 FW = fixed_wing_scale()
 PAPER = paper_scale()
@@ -149,20 +154,7 @@ def test_cycle_on_floats_equals_the_batched_cycle_among_towers(scene, target) ->
         follower_modes=np.array(modes, dtype=np.int8),
     )
     args = (memory, FollowerStates(pos, vel), np.array(target), towers, params, 0.02)
-    with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
-        fast_out = control_cycle(*args)
-    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
-        batched_out = control_cycle(*args)
-    for name in _GOLDEN_FLOATS:
-        want = _field(batched_out, name)
-        scale = max(1.0, float(np.max(np.abs(want), initial=0.0)))
-        np.testing.assert_allclose(
-            _field(fast_out, name), want, rtol=1e-9, atol=1e-9 * scale, err_msg=name
-        )
-    fast, batched = _packed(fast_out), _packed(batched_out)
-    np.testing.assert_array_equal(fast["i"], batched["i"])
-    np.testing.assert_array_equal(fast["b"], batched["b"])
-    assert str(fast["notes"]) == str(batched["notes"])
+    assert_cycles_agree(*float_and_batched_cycles(*args), rel=1e-9)
 
 
 def _head_on(params: AvoidanceParams, latched: int, vel: np.ndarray) -> int:

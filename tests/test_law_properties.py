@@ -495,6 +495,35 @@ def _packed(out) -> dict[str, np.ndarray]:
     }
 
 
+def assert_cycles_agree(got, want, rel: float) -> None:
+    """Two cycles' outputs agree: every float output within ``rel`` of its largest magnitude,
+    the integer and boolean outputs and the notes exactly.
+
+    Two evaluation orders of the same maths agree to round-off relative to each output's scale:
+    coincident followers at rest make some sums ill-conditioned, so an element-wise tolerance
+    would judge the conditioning of the scene, not the equality of the two paths.
+    """
+    for name in _GOLDEN_FLOATS:
+        expected = _field(want, name)
+        scale = max(1.0, float(np.max(np.abs(expected), initial=0.0)))
+        np.testing.assert_allclose(
+            _field(got, name), expected, rtol=rel, atol=rel * scale, err_msg=name
+        )
+    a, b = _packed(got), _packed(want)
+    np.testing.assert_array_equal(a["i"], b["i"])
+    np.testing.assert_array_equal(a["b"], b["b"])
+    assert str(a["notes"]) == str(b["notes"])
+
+
+def float_and_batched_cycles(*args):
+    """``control_cycle(*args)`` on the float path (the array path forbidden) and batched."""
+    with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
+        fast = control_cycle(*args)
+    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
+        batched = control_cycle(*args)
+    return fast, batched
+
+
 def _write_golden() -> None:
     """Record the current law's outputs on the golden scenes (run only to re-baseline)."""
     arrays = {}
@@ -545,24 +574,7 @@ def test_float_path_equals_the_batched_path(swarm, obstacles, target, latched, p
         follower_modes=np.array(latched[:n], dtype=np.int8),
     )
     args = (memory, FollowerStates(pos, vel), target, obstacles, params, dt)
-    with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
-        fast_out = control_cycle(*args)
-    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
-        batched_out = control_cycle(*args)
-    # Two evaluation orders of the same maths agree to round-off relative to each output's
-    # scale: 1e-9 of its largest magnitude (coincident followers at rest, which the strategy
-    # allows, make some sums ill-conditioned, so an element-wise 1e-9 would judge the
-    # conditioning of the scene, not the equality of the two paths).
-    for name in _GOLDEN_FLOATS:
-        want = _field(batched_out, name)
-        scale = max(1.0, float(np.max(np.abs(want), initial=0.0)))
-        np.testing.assert_allclose(
-            _field(fast_out, name), want, rtol=1e-9, atol=1e-9 * scale, err_msg=name
-        )
-    fast, batched = _packed(fast_out), _packed(batched_out)
-    np.testing.assert_array_equal(fast["i"], batched["i"])
-    np.testing.assert_array_equal(fast["b"], batched["b"])
-    assert str(fast["notes"]) == str(batched["notes"])
+    assert_cycles_agree(*float_and_batched_cycles(*args), rel=1e-9)
 
 
 def test_cycle_matches_the_recorded_outputs_of_the_reference_law() -> None:
