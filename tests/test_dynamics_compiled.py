@@ -38,6 +38,7 @@ from fake_autopilot.dynamics import (
     wrap_angle_rad,
 )
 from fake_autopilot.world import CollisionScreen, Cylinder, Home, World, judge
+from tests.test_dynamics import commands
 
 IDEAL = Airframe.ideal()
 DEFAULT = Airframe.default()
@@ -67,12 +68,6 @@ near_ground = st.builds(
     heading_rad=st.floats(-3.0, 3.0),
     roll_rad=st.floats(-0.5, 0.5),
     pitch_rad=st.floats(-1.0, 0.2),
-)
-commands = st.builds(
-    AttitudeCommand,
-    roll_rad=st.floats(-2.0, 2.0),
-    pitch_rad=st.floats(-2.0, 2.0),
-    thrust_frac=st.floats(-0.5, 1.5),
 )
 
 
