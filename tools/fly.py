@@ -270,6 +270,13 @@ def main(argv: list[str] | None = None) -> int:
         ]
         progress(record)
 
+    if not args.quiet:
+        print(
+            f"fly: {scenario_path.name}: starting the emulator and the companion "
+            "(the first run after an install or a change of the code compiles for about 10 s)",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         result: FlightResult = fly(
             scenario_path,
