@@ -38,7 +38,7 @@ from fake_autopilot.dynamics import (
     wrap_angle_rad,
 )
 from fake_autopilot.world import CollisionScreen, Cylinder, Home, World, judge
-from tests.test_dynamics import commands
+from tests.test_dynamics import commands, plane_states
 
 IDEAL = Airframe.ideal()
 DEFAULT = Airframe.default()
@@ -46,18 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # States in the model's domain, some of them a few metres above the ground and descending, so
 # that ground contact (and the frozen crashed state after it) happens within a few steps.
-flying = st.builds(
-    PlaneState,
-    north_m=st.floats(-1e4, 1e4),
-    east_m=st.floats(-1e4, 1e4),
-    down_m=st.floats(-3000.0, -1.0),
-    airspeed_m_s=st.floats(0.0, 60.0),
-    gamma_rad=st.floats(-1.5, 1.5),
-    heading_rad=st.floats(-4.0, 4.0),
-    roll_rad=st.floats(-1.2, 1.2),
-    pitch_rad=st.floats(-1.5, 1.5),
-    crashed=st.booleans(),
-)
+flying = st.builds(dataclasses.replace, plane_states, crashed=st.booleans())
 near_ground = st.builds(
     PlaneState,
     north_m=st.floats(-100.0, 100.0),
