@@ -42,7 +42,6 @@ from typing import IO, Any
 
 import numpy as np
 
-from companion.codec import Codec, mavlink
 from companion.config import CompanionConfig, ConfigError
 from companion.frames import heading_enu_rad, heading_ned_from_heading_enu, vec_enu_from_ned
 from companion.geo import Home
@@ -88,6 +87,7 @@ from companion.services.params import (
     with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
+from mavwire.codec import Codec, mavlink
 
 __all__ = ["Companion", "ExitCode", "StartupError"]
 

@@ -17,8 +17,8 @@ import logging
 from collections.abc import Callable
 from typing import cast
 
-from companion.codec import Codec, mavlink
 from companion.services.heartbeat import is_autopilot_heartbeat
+from mavwire.codec import Codec, mavlink
 
 __all__ = ["Link", "open_link"]
 

@@ -39,7 +39,6 @@ from typing import Any, TextIO
 
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, RealtimeClock
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.dynamics import (
     AttitudeCommand,
     PlaneState,
@@ -86,6 +85,7 @@ from fake_autopilot.vehicle import (
 )
 from fake_autopilot.vehicle import MissionCurrentChanged as VehicleMissionCurrent
 from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT, Home, judge, lla_to_ned, ned_to_lla
+from mavwire.codec import Codec, mavlink
 
 COMPID = 1
 #: Wall-time period of the housekeeping task (parameter pacing wants ≤ 20 ms).

@@ -9,7 +9,7 @@ because every MAVLink tool answers the source address of what it received.
 
 Datagrams from outside the loopback network are dropped unless the link was bound, explicitly,
 to a non-loopback address. The link counts datagrams in and out, foreign drops, and (through its
-:class:`~fake_autopilot.codec.Codec`) bad frames, and writes every valid frame it sends or
+:class:`~mavwire.codec.Codec`) bad frames, and writes every valid frame it sends or
 receives to the tlog.
 """
 
@@ -21,8 +21,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import cast
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.tlog import TlogWriter
+from mavwire.codec import Codec, mavlink
 
 Address = tuple[str, int]
 MessageHandler = Callable[["Link", list[mavlink.MAVLink_message], Address], None]

@@ -1,5 +1,6 @@
-"""The emulator's codec (batched datagrams, hostile input, counters) and the shell's sans-IO
-services: heartbeat/STATUSTEXT, TIMESYNC/PING, telemetry streams, and the tlog format."""
+"""The shared codec (batched datagrams, hostile input, counters, the hot-message fast path in
+both directions) and the emulator shell's sans-IO services: heartbeat/STATUSTEXT, TIMESYNC/PING,
+telemetry streams, and the tlog format."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink import mavutil
 
-from fake_autopilot.codec import Codec, DecodeCounters, mavlink
 from fake_autopilot.link import MAX_PEERS, Link
 from fake_autopilot.services.heartbeat import HeartbeatFields, HeartbeatService
 from fake_autopilot.services.telemetry import (
@@ -23,6 +23,7 @@ from fake_autopilot.services.telemetry import (
 from fake_autopilot.services.timesync import TimesyncService
 from fake_autopilot.tlog import TlogWriter
 from fake_autopilot.world import Home
+from mavwire.codec import Codec, DecodeCounters, mavlink
 
 LOITER = 0x03040000
 
@@ -86,6 +87,13 @@ def test_mavlink1_and_unknown_ids_are_dropped_and_counted():
     unknown = bytes([0xFD, 1, 0, 0, 0, 1, 1, 0xFF, 0xFF, 0xFF, 0x00, 0x12, 0x34])
     assert rx.decode(unknown) == []
     assert rx.counters.unknown_id == 1
+
+
+def test_invalid_ids_are_refused():
+    with pytest.raises(ValueError, match="src_system"):
+        Codec(0, 191)
+    with pytest.raises(ValueError, match="src_component"):
+        Codec(191, 256)
 
 
 def test_garbage_before_a_frame_is_skipped():
@@ -340,10 +348,11 @@ def test_link_drops_foreign_sources_and_learns_only_valid_mavlink_peers():
     assert bound_anywhere.peers == (("192.0.2.7", 5000),)
 
 
-# -- hot-message fast path (fake_autopilot.fastframes) ------------------------------------------
+# -- hot-message fast path (mavwire.fastframes) -------------------------------------------------
 # The struct codec must be invisible: the same bytes out as pymavlink, and, in, the same messages
-# and the same counts as pymavlink's parser over the whole datagram (the path every datagram took
-# before the fast path existed, still in the codec as ``_decode_slow``).
+# and the same counts as pymavlink's parser over the whole datagram (the codec's ``_decode_slow``,
+# which every frame the fast path declines takes). Both directions are checked for every hot
+# message: the four telemetry messages and SET_ATTITUDE_TARGET.
 
 F32 = st.floats(width=32)
 U8, U16, U32 = st.integers(0, 2**8 - 1), st.integers(0, 2**16 - 1), st.integers(0, 2**32 - 1)
@@ -376,6 +385,7 @@ SETPOINT = st.builds(
     F32Z,
     F32Z,
 )
+HOT = st.one_of(HOT_TELEMETRY, SETPOINT)
 
 
 def _canon(value):
@@ -394,7 +404,7 @@ def _snapshot(msg) -> tuple:
 
 
 def _reference(datagram: bytes) -> tuple[list, DecodeCounters]:
-    """pymavlink's parser over the whole datagram, as the codec decoded before the fast path."""
+    """pymavlink's parser over the whole datagram (the codec's path for every other frame)."""
     ref = _client()
     out: list = []
     ref._decode_slow(datagram, out)
@@ -425,8 +435,8 @@ def _with_crc(header_and_payload: bytes, crc_extra: int) -> bytes:
 
 
 @settings(max_examples=400, deadline=None)
-@given(HOT_TELEMETRY, st.integers(1, 255), U8, U8)
-def test_hot_telemetry_frames_are_byte_identical_to_pymavlink(msg, sysid, compid, seq):
+@given(HOT, st.integers(1, 255), U8, U8)
+def test_hot_frames_are_byte_identical_to_pymavlink(msg, sysid, compid, seq):
     codec = Codec(sysid, compid)
     codec.mav.seq = seq
     fast = codec.encode(msg)
@@ -445,6 +455,10 @@ def test_an_all_zero_payload_keeps_one_byte_as_pymavlink_does():
     [
         (mavlink.MAVLink_attitude_message(0, 1e39, 0.0, 0.0, 0.0, 0.0, 0.0), OverflowError),
         (mavlink.MAVLink_global_position_int_message(0, 2**31, 0, 0, 0, 0, 0, 0, 0), struct.error),
+        (
+            mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 256, [1, 0, 0, 0], 0, 0, 0, 0.5),
+            struct.error,
+        ),
     ],
 )
 def test_values_that_do_not_fit_fail_as_in_pymavlink(msg, error):
@@ -468,15 +482,15 @@ def test_signing_link_falls_back_to_pymavlink():
 
 
 @settings(max_examples=300, deadline=None)
-@given(SETPOINT, st.integers(1, 255), U8, U8)
-def test_setpoint_decodes_exactly_as_pymavlink(msg, sysid, compid, seq):
+@given(HOT, st.integers(1, 255), U8, U8)
+def test_hot_frames_decode_exactly_as_pymavlink(msg, sysid, compid, seq):
     (got,) = _assert_same_as_reference(msg.pack(_sender(sysid, compid, seq)))
-    assert got.get_type() == "SET_ATTITUDE_TARGET" and got.get_seq() == seq
+    assert got.get_type() == msg.get_type() and got.get_seq() == seq
 
 
 @settings(max_examples=200, deadline=None)
-@given(SETPOINT, st.binary(max_size=20), U8)
-def test_setpoint_with_extension_bytes_or_compat_flags_decodes_as_pymavlink(msg, extra, compat):
+@given(HOT, st.binary(max_size=20), U8)
+def test_extension_bytes_or_compat_flags_decode_as_pymavlink(msg, extra, compat):
     frame = bytearray(msg.pack(_sender(7, 1, 3)))
     body = frame[:-2] + extra
     body[1] = len(body) - 10
@@ -485,7 +499,7 @@ def test_setpoint_with_extension_bytes_or_compat_flags_decodes_as_pymavlink(msg,
     assert got.get_header().compat_flags == compat
 
 
-def _signed_setpoint(msg) -> bytes:
+def _signed(msg) -> bytes:
     mav = _sender(9, 1, 4)
     mav.signing.secret_key = bytes(32)
     mav.signing.sign_outgoing = True
@@ -493,9 +507,9 @@ def _signed_setpoint(msg) -> bytes:
 
 
 PARTS = st.one_of(
-    SETPOINT.map(lambda m: ("hot", m.pack(_sender(1, 1, 0)))),
-    SETPOINT.map(lambda m: ("signed", _signed_setpoint(m))),
-    SETPOINT.map(lambda m: ("bad_crc", m.pack(_sender(1, 1, 0))[:-1] + b"\x00")),
+    HOT.map(lambda m: ("hot", m.pack(_sender(1, 1, 0)))),
+    HOT.map(lambda m: ("signed", _signed(m))),
+    HOT.map(lambda m: ("bad_crc", m.pack(_sender(1, 1, 0))[:-1] + b"\x00")),
     st.sampled_from(
         [
             ("other", mavlink.MAVLink_ping_message(5, 6, 0, 0).pack(_sender(2, 1, 1))),
@@ -521,10 +535,10 @@ def test_mixed_batches_decode_exactly_as_pymavlink(parts, cut):
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.lists(SETPOINT, min_size=1, max_size=4), st.booleans(), st.data())
-def test_bit_flips_are_accepted_or_rejected_as_pymavlink_does(setpoints, with_ping, data):
+@given(st.lists(HOT, min_size=1, max_size=4), st.booleans(), st.data())
+def test_bit_flips_are_accepted_or_rejected_as_pymavlink_does(msgs, with_ping, data):
     tx = Codec(191, 191)
-    frames = [tx.encode(m) for m in setpoints]
+    frames = [tx.encode(m) for m in msgs]
     if with_ping:
         frames.insert(1, tx.encode(mavlink.MAVLink_ping_message(1, 2, 0, 0)))
     datagram = bytearray(b"".join(frames))
@@ -534,8 +548,8 @@ def test_bit_flips_are_accepted_or_rejected_as_pymavlink_does(setpoints, with_pi
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.binary(max_size=200), SETPOINT)
-def test_random_bytes_around_a_setpoint_decode_as_pymavlink(blob, msg):
+@given(st.binary(max_size=200), HOT)
+def test_random_bytes_around_a_hot_frame_decode_as_pymavlink(blob, msg):
     frame = msg.pack(_sender(1, 1, 0))
     _assert_same_as_reference(blob)
     _assert_same_as_reference(blob + frame + blob)

@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.services.command import (
     ACCEPTED,
@@ -26,6 +25,7 @@ from fake_autopilot.services.command import (
     SetMode,
 )
 from fake_autopilot.services.heartbeat import HeartbeatService
+from mavwire.codec import Codec, mavlink
 
 NAN = math.nan
 SYSID, COMPID = 3, 1

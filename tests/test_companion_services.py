@@ -21,7 +21,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.generator.mavcrc import x25crc
 
-from companion.codec import Codec, mavlink
 from companion.config import CompanionConfig, ConfigError
 from companion.geo import EARTH_RADIUS_M, Home, enu_to_lla, lla_to_enu
 from companion.loiter import LoiterEnd
@@ -49,6 +48,7 @@ from companion.services.params import (
     with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
+from mavwire.codec import Codec, mavlink
 
 AUTOPILOT = 1
 COMPANION = 191

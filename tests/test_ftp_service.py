@@ -8,7 +8,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.services.ftp import (
     ERR_FILE_NOT_FOUND,
     ERR_UNKNOWN_COMMAND,
@@ -17,6 +16,7 @@ from fake_autopilot.services.ftp import (
     FtpHeader,
     FtpService,
 )
+from mavwire.codec import Codec, mavlink
 
 SYSID = 2
 CLIENT = (255, 230)

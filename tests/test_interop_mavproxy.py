@@ -26,8 +26,8 @@ from typing import Any
 
 import pytest
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.param_table import PARAM_COUNT, spec_for
+from mavwire.codec import Codec, mavlink
 from tests.emulator_harness import running_emulator
 
 pytestmark = [pytest.mark.slow, pytest.mark.interop]

@@ -17,7 +17,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.services.mission import (
     AltitudeReference,
     MissionChanged,
@@ -27,6 +26,7 @@ from fake_autopilot.services.mission import (
     MissionType,
     TransferAborted,
 )
+from mavwire.codec import Codec, mavlink
 
 SYSID = 1
 GCS = (255, 190)

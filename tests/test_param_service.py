@@ -12,7 +12,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fake_autopilot.airframe import Airframe
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.param_table import (
     PARAM_COUNT,
     PARAMETERS,
@@ -30,6 +29,7 @@ from fake_autopilot.services.params import (
     decode_param_value,
     encode_param_value,
 )
+from mavwire.codec import Codec, mavlink
 
 SYSID = 3
 GCS = (255, 190)

@@ -8,7 +8,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.services.heartbeat import HeartbeatService
 from fake_autopilot.services.setpoint import (
     AttitudeSetpoint,
@@ -17,6 +16,7 @@ from fake_autopilot.services.setpoint import (
     SetpointService,
     quaternion_to_roll_pitch,
 )
+from mavwire.codec import Codec, mavlink
 
 SYSID, COMPID = 2, 1
 COMPANION = (191, 191)

@@ -1,13 +1,13 @@
 """Codec micro-benchmark: the hot-message fast path against pymavlink, in the same run.
 
 Run ``python -m tools.bench_codec [--repeats 7] [--number 20000]``. For every hot message of a
-lockstep cycle it times, on both programs' codecs:
+lockstep cycle it times :class:`mavwire.codec.Codec` in the direction each program uses it (the
+emulator encodes telemetry and decodes the setpoint, the companion the reverse):
 
 * **encode**: ``Codec.encode(msg)`` (the ``struct`` fast path) against ``msg.pack(mav)`` plus the
-  sequence bump, which is what ``Codec.encode`` did before;
+  sequence bump, pymavlink's own path for the same frame;
 * **decode**: ``Codec.decode(datagram)`` against the codec's pymavlink path over the same
-  datagram (``_decode_slow``: ``parse_buffer``, classification and parser reset), which is what
-  ``Codec.decode`` did before;
+  datagram (``_decode_slow``: ``parse_buffer``, classification and parser reset);
 
 and the CRC alone: ``fastcrc``'s ``mcrf4xx`` called directly against pymavlink's ``x25crc``
 object, over one frame's header and payload plus the CRC extra.
@@ -32,8 +32,7 @@ from collections.abc import Callable, Sequence
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as mavlink
 
-from companion.codec import Codec as CompanionCodec
-from fake_autopilot.codec import Codec as EmulatorCodec
+from mavwire.codec import Codec
 
 Case = tuple[str, str, Callable[[], object], Callable[[], object]]
 
@@ -60,7 +59,7 @@ def _setpoint() -> mavlink.MAVLink_set_attitude_target_message:
     )
 
 
-def _old_encode(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> Callable[[], object]:
+def _pymav_encode(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> Callable[[], object]:
     def run() -> object:
         frame = msg.pack(mav)
         mav.seq = (mav.seq + 1) % 256
@@ -69,41 +68,41 @@ def _old_encode(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> Callable[
     return run
 
 
-def _old_decode(codec: EmulatorCodec | CompanionCodec, datagram: bytes) -> Callable[[], object]:
+def _pymav_decode(codec: Codec, datagram: bytes) -> Callable[[], object]:
     return lambda: codec._decode_slow(datagram, [])
 
 
 def cases() -> list[Case]:
     """(program, operation, fast callable, baseline callable) for every row."""
     out: list[Case] = []
-    emu = EmulatorCodec(1, 1)
-    comp = CompanionCodec(191, 191)
+    emu = Codec(1, 1)
+    comp = Codec(191, 191)
     peer = mavlink.MAVLink(None, 1, 1)
     for msg in _telemetry():
         name = msg.get_type()
         out.append(
-            ("emulator", f"encode {name}", lambda m=msg: emu.encode(m), _old_encode(emu.mav, msg))
+            ("emulator", f"encode {name}", lambda m=msg: emu.encode(m), _pymav_encode(emu.mav, msg))
         )
     setpoint_frame = _setpoint().pack(mavlink.MAVLink(None, 191, 191))
     out.append(
         ("emulator", "decode SET_ATTITUDE_TARGET", lambda: emu.decode(setpoint_frame),
-         _old_decode(emu, setpoint_frame))
+         _pymav_decode(emu, setpoint_frame))
     )  # fmt: skip
     sp = _setpoint()
     out.append(
         ("companion", "encode SET_ATTITUDE_TARGET", lambda: comp.encode(sp),
-         _old_encode(comp._mav, sp))
+         _pymav_encode(comp.mav, sp))
     )  # fmt: skip
     frames = [m.pack(peer) for m in _telemetry()]
     for msg, frame in zip(_telemetry(), frames, strict=True):
         out.append(
             ("companion", f"decode {msg.get_type()}", lambda f=frame: comp.decode(f),
-             _old_decode(comp, frame))
+             _pymav_decode(comp, frame))
         )  # fmt: skip
     batch = b"".join(frames)
     out.append(
         ("companion", "decode one aircraft's frame (4 messages)", lambda: comp.decode(batch),
-         _old_decode(comp, batch))
+         _pymav_decode(comp, batch))
     )  # fmt: skip
     body = bytes(frames[0][1:-2])
     extra = bytes((mavlink.MAVLink_local_position_ned_message.crc_extra,))

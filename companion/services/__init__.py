@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from companion.codec import mavlink
+from mavwire.codec import mavlink
 
 __all__ = ["Exchange"]
 

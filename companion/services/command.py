@@ -13,7 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from companion.codec import mavlink
+from mavwire.codec import mavlink
 
 __all__ = ["CommandRetry", "CommandSender", "result_name"]
 

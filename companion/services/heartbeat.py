@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from companion.codec import mavlink
+from mavwire.codec import mavlink
 
 __all__ = [
     "HeartbeatState",

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.codec import mavlink
 from companion.geo import Home, lla_to_enu
 from companion.law.obstacles import Obstacle
 from companion.loiter import LoiterEnd, LoiterOrbit
+from mavwire.codec import mavlink
 
 __all__ = [
     "MissionDownload",

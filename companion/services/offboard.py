@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from companion.codec import mavlink
 from companion.services.command import CommandRetry, CommandSender, result_name
 from companion.services.heartbeat import HeartbeatState, Px4Mode
+from mavwire.codec import mavlink
 
 __all__ = [
     "AttitudeSetpoint",

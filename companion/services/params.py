@@ -18,8 +18,8 @@ import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from companion.codec import mavlink
 from companion.law.params import Envelope
+from mavwire.codec import mavlink
 
 __all__ = [
     "ENVELOPE_PARAMS",
@@ -64,7 +64,7 @@ def decode_param_value(msg: mavlink.MAVLink_message) -> float | int:
     Parameters
     ----------
     msg : MAVLink_param_value_message
-        As decoded by :class:`companion.codec.Codec` (a MAVLink 2 frame).
+        As decoded by :class:`mavwire.codec.Codec` (a MAVLink 2 frame).
 
     Returns
     -------

@@ -66,8 +66,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
-from fake_autopilot.codec import mavlink
 from fake_autopilot.persona import PX4, FlightMode, ModeFlag, Persona
+from mavwire.codec import mavlink
 
 Sender = tuple[int, int]
 """(sysid, compid) of the requester, from the frame header."""

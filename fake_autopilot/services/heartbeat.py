@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fake_autopilot.codec import mavlink
+from mavwire.codec import mavlink
 
 STATUSTEXT_LEN = 50
 

@@ -39,7 +39,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
-from fake_autopilot.codec import mavlink
+from mavwire.codec import mavlink
 
 Sender = tuple[int, int]
 """(sysid, compid) of the sender, from the frame header."""

@@ -28,8 +28,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from fake_autopilot.codec import mavlink
 from fake_autopilot.world import Home
+from mavwire.codec import mavlink
 
 M = mavlink
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import struct
 
-from fake_autopilot.codec import mavlink
+from mavwire.codec import mavlink
 
 Sender = tuple[int, int]
 

@@ -1,20 +1,22 @@
-"""MAVLink 2 codec for one emulator link: encode outgoing messages, decode whole datagrams.
+"""MAVLink 2 codec of one link: encode outgoing messages, decode whole datagrams.
 
 The codec wraps the generated pymavlink dialect (``pymavlink.dialects.v20.common``) and nothing
 else: no ``mavutil`` connection object, no sockets, no clock. One :class:`Codec` exists per link
-because MAVLink sequence numbers and parser state are per link.
+because MAVLink sequence numbers and parser state are per link. The companion, the autopilot
+emulator, the ground station and the test client all use this one class.
 
-Decoding is done a whole datagram at a time with ``parse_buffer`` (several frames may be batched
-into one datagram, as MAVProxy and MAVSDK accept). Hostile input never raises: every frame that
-is not a well-formed MAVLink 2 message of the ``common`` dialect is counted in
-:class:`DecodeCounters` and dropped, and whatever is left of a datagram that ends inside a frame
-is counted as truncated and discarded, so one bad datagram cannot poison the next.
+Decoding is done a whole datagram at a time (several frames may be batched into one datagram,
+as MAVProxy and MAVSDK accept). Hostile input never raises: every frame that is not a
+well-formed MAVLink 2 message of the ``common`` dialect is counted in :class:`DecodeCounters`
+and dropped, and whatever is left of a datagram that ends inside a frame is counted as
+truncated and discarded, because UDP never continues a frame in the next datagram; so one bad
+datagram cannot poison the next.
 
-The hot messages of a lockstep cycle (the four telemetry messages of the frame out,
-SET_ATTITUDE_TARGET in) go through :mod:`fake_autopilot.fastframes`, a ``struct`` codec that
-gives the same bytes and the same message objects as pymavlink in a fraction of the time; every
-other message, and every frame that codec does not take (signed, MAVLink 1, bad CRC...), is
-handled by pymavlink exactly as before.
+The hot messages of a lockstep cycle (the four telemetry messages of a frame, and
+SET_ATTITUDE_TARGET) go through :mod:`mavwire.fastframes`, a ``struct`` codec that gives the
+same bytes and the same message objects as pymavlink in a fraction of the time; every other
+message, and every frame that codec does not take (signed, MAVLink 1, bad CRC...), is handled by
+pymavlink's own ``pack`` and ``parse_buffer``.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fake_autopilot import fastframes
+from mavwire import fastframes
 
 MAVLINK_V2_MARKER = 0xFD
 MAVLINK_V1_MARKER = 0xFE
@@ -46,7 +48,7 @@ class DecodeCounters:
     bad_prefix : int
         Runs of bytes that did not start with a MAVLink start-of-frame marker.
     mavlink1 : int
-        Well-formed MAVLink 1 frames; the emulator speaks MAVLink 2 only and drops them.
+        Well-formed MAVLink 1 frames; both programs speak MAVLink 2 only and drop them.
     truncated : int
         Datagrams that ended inside a frame (the partial frame is discarded).
     unknown_id : int
@@ -73,9 +75,9 @@ class Codec:
     Parameters
     ----------
     src_system : int
-        System id stamped on every outgoing frame (the aircraft's sysid, 1..254).
+        System id stamped on every outgoing frame (1..255).
     src_component : int
-        Component id stamped on every outgoing frame (1 = autopilot).
+        Component id stamped on every outgoing frame (0..255; 1 = autopilot).
 
     Notes
     -----
@@ -90,10 +92,10 @@ class Codec:
     mav: mavlink.MAVLink = field(init=False)
 
     def __post_init__(self) -> None:
-        if not (1 <= self.src_system <= 255 and 0 <= self.src_component <= 255):
-            raise ValueError(
-                f"MAVLink ids out of range: sysid {self.src_system}, compid {self.src_component}"
-            )
+        if not 1 <= self.src_system <= 255:
+            raise ValueError(f"src_system must be in 1..255, got {self.src_system!r}")
+        if not 0 <= self.src_component <= 255:
+            raise ValueError(f"src_component must be in 0..255, got {self.src_component!r}")
         self.mav = mavlink.MAVLink(None, srcSystem=self.src_system, srcComponent=self.src_component)
         self.mav.robust_parsing = True
 
@@ -105,7 +107,7 @@ class Codec:
             frame = fastframes.encode(msg, mav.seq, mav.srcSystem, mav.srcComponent)
         if frame is None:
             frame = msg.pack(mav)
-        mav.seq = (mav.seq + 1) % 256
+        mav.seq = (mav.seq + 1) % 256  # pack() stamps the sequence; only send() would bump it
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(frame)
         return frame
@@ -162,8 +164,7 @@ class Codec:
     def _classify(self, msg: mavlink.MAVLink_message, out: list[mavlink.MAVLink_message]) -> None:
         msg_id = msg.get_msgId()
         if msg_id == mavlink.MAVLINK_MSG_ID_BAD_DATA:
-            reason = getattr(msg, "reason", "")
-            if reason == "Bad prefix":
+            if getattr(msg, "reason", "") == "Bad prefix":
                 self.counters.bad_prefix += 1
             else:
                 self.counters.bad_crc += 1

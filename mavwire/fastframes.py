@@ -1,17 +1,18 @@
-"""Hand-written MAVLink 2 framing for the emulator's hot messages of a lockstep cycle.
+"""Hand-written MAVLink 2 framing for the hot messages of a lockstep cycle.
 
-Every control period the emulator packs LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION and
-GLOBAL_POSITION_INT for every aircraft and unpacks one SET_ATTITUDE_TARGET per aircraft.
-pymavlink spends most of its time on generic bookkeeping around those few bytes; here each of
-them is one precompiled ``struct.Struct`` and two ``fastcrc`` calls.
+Every control period the autopilot side packs LOCAL_POSITION_NED, ATTITUDE,
+ATTITUDE_QUATERNION and GLOBAL_POSITION_INT for every aircraft and the companion side decodes
+them; the companion packs one SET_ATTITUDE_TARGET per aircraft and the autopilot side decodes
+it. pymavlink spends most of its time on generic bookkeeping around those few bytes; here each
+of them is one precompiled ``struct.Struct`` and two ``fastcrc`` calls, in both directions.
 
 The frames are byte-identical to pymavlink's MAVLink 2 output (the same wire order of fields,
-trailing zero bytes of the payload cut, CRC-16/MCRF4XX over header and payload with the
-message's CRC extra), and the messages decoded here are real pymavlink message objects equal to
-what ``MAVLink.decode`` builds (same fields, header, raw frame and CRC). Everything else, and
-every frame this module does not decode itself (signed frames, MAVLink 1, bad CRC, unknown ids,
-garbage, a truncated tail), is left to pymavlink: :func:`split` hands those bytes back whole, cut
-only at the frame boundaries pymavlink's own parser would find.
+trailing zero bytes of the payload cut to at least one byte, CRC-16/MCRF4XX over header and
+payload with the message's CRC extra), and the messages decoded here are real pymavlink message
+objects equal to what ``MAVLink.decode`` builds (same fields, header, raw frame and CRC).
+Everything else, and every frame this module does not decode itself (signed frames, MAVLink 1,
+bad CRC, unknown ids, garbage, a truncated tail), is left to pymavlink: :func:`split` hands
+those bytes back whole, cut only at the frame boundaries pymavlink's own parser would find.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ _CRC = struct.Struct("<H")
 _SIGNED = 0x01  # incompat flag: a 13-byte signature follows the checksum
 _SIGNATURE_LEN = 13
 
-# Payloads in wire order (fields sorted by type size, as MAVLink serialises them).
+# Payloads in wire order (fields sorted by type size, as MAVLink serialises them). For the four
+# telemetry messages pymavlink's constructors take the fields in this same order.
 _LOCAL_POSITION_NED = struct.Struct("<Iffffff")  # time_boot_ms, x, y, z, vx, vy, vz
 _ATTITUDE = struct.Struct("<Iffffff")  # time_boot_ms, roll, pitch, yaw, roll/pitch/yaw speed
 _ATTITUDE_QUATERNION = struct.Struct("<Ifffffff4f")  # ..., q1..q4, rates, repr_offset_q
@@ -64,6 +66,14 @@ def _global_position_int(m: Any) -> bytes:
     )
 
 
+def _set_attitude_target(m: Any) -> bytes:
+    q = m.q
+    return _SET_ATTITUDE_TARGET.pack(
+        m.time_boot_ms, q[0], q[1], q[2], q[3], m.body_roll_rate, m.body_pitch_rate,
+        m.body_yaw_rate, m.thrust, m.target_system, m.target_component, m.type_mask,
+    )  # fmt: skip
+
+
 #: message class → (payload packer, message id (all below 2**16), CRC extra as one byte)
 _ENCODERS: dict[type, tuple[Callable[[Any], bytes], int, bytes]] = {
     cls: (pack, cls.id, bytes((cls.crc_extra,)))
@@ -72,6 +82,7 @@ _ENCODERS: dict[type, tuple[Callable[[Any], bytes], int, bytes]] = {
         (mavlink.MAVLink_attitude_message, _attitude),
         (mavlink.MAVLink_attitude_quaternion_message, _attitude_quaternion),
         (mavlink.MAVLink_global_position_int_message, _global_position_int),
+        (mavlink.MAVLink_set_attitude_target_message, _set_attitude_target),
     )
 }
 
@@ -92,7 +103,12 @@ def encode(msg: mavlink.MAVLink_message, seq: int, sysid: int, compid: int) -> b
     return frame + _CRC.pack(mcrf4xx(extra, mcrf4xx(frame[1:])))
 
 
-def _set_attitude_target(values: tuple) -> mavlink.MAVLink_message:
+def _attitude_quaternion_message(values: tuple) -> mavlink.MAVLink_message:
+    *head, r0, r1, r2, r3 = values
+    return mavlink.MAVLink_attitude_quaternion_message(*head, [r0, r1, r2, r3])
+
+
+def _set_attitude_target_message(values: tuple) -> mavlink.MAVLink_message:
     t, q0, q1, q2, q3, rr, pr, yr, thrust, sysid, compid, mask = values
     return mavlink.MAVLink_set_attitude_target_message(
         t, sysid, compid, mask, [q0, q1, q2, q3], rr, pr, yr, thrust
@@ -101,11 +117,34 @@ def _set_attitude_target(values: tuple) -> mavlink.MAVLink_message:
 
 #: message id → (payload layout, message from the unpacked payload, CRC extra as one byte)
 _DECODERS: dict[int, tuple[struct.Struct, Callable[[tuple], mavlink.MAVLink_message], bytes]] = {
-    mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: (
-        _SET_ATTITUDE_TARGET,
-        _set_attitude_target,
-        bytes((mavlink.MAVLink_set_attitude_target_message.crc_extra,)),
-    ),
+    cls.id: (layout, build, bytes((cls.crc_extra,)))
+    for cls, layout, build in (
+        (
+            mavlink.MAVLink_local_position_ned_message,
+            _LOCAL_POSITION_NED,
+            lambda v: mavlink.MAVLink_local_position_ned_message(*v),
+        ),
+        (
+            mavlink.MAVLink_attitude_message,
+            _ATTITUDE,
+            lambda v: mavlink.MAVLink_attitude_message(*v),
+        ),
+        (
+            mavlink.MAVLink_attitude_quaternion_message,
+            _ATTITUDE_QUATERNION,
+            _attitude_quaternion_message,
+        ),
+        (
+            mavlink.MAVLink_global_position_int_message,
+            _GLOBAL_POSITION_INT,
+            lambda v: mavlink.MAVLink_global_position_int_message(*v),
+        ),
+        (
+            mavlink.MAVLink_set_attitude_target_message,
+            _SET_ATTITUDE_TARGET,
+            _set_attitude_target_message,
+        ),
+    )
 }
 
 
