@@ -65,13 +65,7 @@ from companion.services.heartbeat import (
     is_autopilot_heartbeat,
     observe_heartbeat,
 )
-from companion.services.mission import (
-    MissionDownload,
-    MissionItem,
-    TargetPath,
-    fence_obstacles,
-    mission_path,
-)
+from companion.services.mission import TargetPath, fence_obstacles, mission_path
 from companion.services.offboard import (
     AttitudeSetpoint,
     OffboardEntry,
@@ -88,6 +82,8 @@ from companion.services.params import (
 )
 from companion.streamer import KeepAlive, Streamer
 from mavwire.codec import Codec, mavlink
+from mavwire.mission_client import MissionDownload
+from mavwire.mission_items import MissionItem
 
 __all__ = ["Companion", "ExitCode", "StartupError"]
 

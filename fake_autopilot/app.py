@@ -61,7 +61,6 @@ from fake_autopilot.services.mission import (
     MissionChanged,
     MissionCurrentChanged,
     MissionService,
-    MissionType,
 )
 from fake_autopilot.services.params import ParamBank, ParamChanged, ParamService
 from fake_autopilot.services.setpoint import AttitudeSetpoint, RejectReason, SetpointService
@@ -86,6 +85,7 @@ from fake_autopilot.vehicle import (
 from fake_autopilot.vehicle import MissionCurrentChanged as VehicleMissionCurrent
 from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT, Home, judge, lla_to_ned, ned_to_lla
 from mavwire.codec import Codec, mavlink
+from mavwire.mission_items import MissionType
 
 COMPID = 1
 #: Wall-time period of the housekeeping task (parameter pacing wants ≤ 20 ms).

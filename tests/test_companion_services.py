@@ -26,13 +26,7 @@ from companion.geo import EARTH_RADIUS_M, Home, enu_to_lla, lla_to_enu
 from companion.loiter import LoiterEnd
 from companion.services.command import CommandRetry, CommandSender
 from companion.services.heartbeat import Px4Mode, mode_name, observe_heartbeat
-from companion.services.mission import (
-    MissionDownload,
-    MissionItem,
-    MissionRetry,
-    fence_obstacles,
-    mission_path,
-)
+from companion.services.mission import fence_obstacles, mission_path
 from companion.services.offboard import (
     AttitudeSetpoint,
     OffboardEntry,
@@ -49,6 +43,8 @@ from companion.services.params import (
 )
 from companion.streamer import KeepAlive, Streamer
 from mavwire.codec import Codec, mavlink
+from mavwire.mission_client import MissionDownload, MissionRetry
+from mavwire.mission_items import MissionItem
 
 AUTOPILOT = 1
 COMPANION = 191
@@ -459,8 +455,10 @@ def _mission_item(
     seq, command, enu, frame=3, param1=0.0, param2=0.0, z=None, mission_type=0, param3=0.0
 ):
     lat, lon, up = enu_to_lla(np.asarray(enu, dtype=float), HOME)
-    return MissionItem(seq, frame, command, param1, param2, param3, math.nan, lat, lon,
-                       up if z is None else z, mission_type)  # fmt: skip
+    # x/y unrounded (degrees × 1e7 as floats): the checks measure the projection, not the
+    # 1e-7° resolution of MISSION_ITEM_INT.
+    return MissionItem(seq, frame, command, 0, 1, param1, param2, param3, math.nan, lat * 1e7,
+                       lon * 1e7, up if z is None else z, mission_type)  # fmt: skip
 
 
 def _haversine_m(lat1, lon1, lat2, lon2, radius_m=EARTH_RADIUS_M):

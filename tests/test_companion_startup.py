@@ -25,9 +25,9 @@ from companion.__main__ import build_parser, main
 from companion.config import CompanionConfig
 from companion.geo import Home, enu_to_lla
 from companion.law.params import AvoidanceMethod, Envelope, fixed_wing_scale
+from mavwire.mission_items import MissionItem, deg_e7
 from tests.emulator_harness import REPO_ROOT, running_emulator, wait_for
 from tools.gcs import GroundStation
-from tools.mission_io import PlanItem
 
 # The emulator's default scenario: home at PX4's default, aircraft 60 m apart along east at
 # 100 m, heading north at cruise speed.
@@ -42,11 +42,11 @@ TIMEOUT_S = 120.0
 
 def _item(seq: int, command: int, enu: tuple[float, float, float], mission_type: int, p1=0.0):
     lat, lon, up = enu_to_lla(np.asarray(enu, dtype=float), HOME)
-    return PlanItem(seq, 3, command, int(seq == 0), 1, p1, 0.0, 0.0, math.nan, lat, lon, up,
-                    mission_type)  # fmt: skip
+    return MissionItem(seq, 3, command, int(seq == 0), 1, p1, 0.0, 0.0, math.nan, deg_e7(lat),
+                       deg_e7(lon), up, mission_type)  # fmt: skip
 
 
-def _upload_plan(emu, with_mission: bool = True, path: tuple[PlanItem, ...] = ()) -> None:
+def _upload_plan(emu, with_mission: bool = True, path: tuple[MissionItem, ...] = ()) -> None:
     with GroundStation(port=emu.remote_gcs_port()) as gcs:
         gcs.wait_heartbeats(range(1, N_AIRCRAFT + 1), timeout_s=30.0)
         path = path or (_item(0, 16, WAYPOINT_ENU_M, 0), _item(1, 16, GOAL_ENU_M, 0))

@@ -6,11 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from tools.mission_io import (
-    MAV_CMD_FENCE_CIRCLE_EXCLUSION,
-    MissionFileError,
-    load_mission_file,
-)
+from mavwire.codec import mavlink
+from tools.mission_io import MissionFileError, load_mission_file
 
 MISSION_FILES = Path(__file__).resolve().parents[1] / "mission_files"
 
@@ -28,10 +25,10 @@ def test_wpl_rows_become_items(tmp_path):
     plan = load_mission_file(path)
     assert [i.command for i in plan.mission] == [16, 16, 20]
     first = plan.mission[0]
-    assert (first.x, first.y, first.z) == (47.402, 8.55, 80.0)
-    assert first.x_int() == 474020000 and first.y_int() == 85500000
+    assert (first.x, first.y, first.z) == (474020000, 85500000, 80.0)
+    assert (first.lat_deg, first.lon_deg) == pytest.approx((47.402, 8.55), abs=1e-12)
     # RTL is not positional: its x/y travel unscaled.
-    assert plan.mission[2].x_int() == 0
+    assert plan.mission[2].x == 0
     assert plan.fence == () and plan.rally == ()
 
 
@@ -40,7 +37,7 @@ def test_shipped_plan_has_tower_fence():
     assert len(plan.mission) == 1 and plan.mission[0].command == 16
     assert math.isnan(plan.mission[0].param4)  # JSON null is NaN (unset yaw)
     (tower,) = plan.fence
-    assert tower.command == MAV_CMD_FENCE_CIRCLE_EXCLUSION and tower.param1 == 30.0
+    assert tower.command == mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION and tower.param1 == 30.0
     raised = plan.with_fence_heights({0: 200.0})
     assert raised.fence[0].z == 200.0 and plan.fence[0].z == 0.0
 

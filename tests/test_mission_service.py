@@ -1,8 +1,9 @@
 """Mission, geofence and rally protocol of the emulator, driven in-process through the codec.
 
-Clients here are small models of real ones: they retry like MAVSDK (0.5 s per step, 5 retries,
-and during the item phase they wait for the vehicle to re-request rather than resending), and
-the link between them and the vehicle can lose messages with a seeded random generator.
+The clients are the project's own (:mod:`mavwire.mission_client`), which retry like MAVSDK and
+QGroundControl (0.5 s per step, 5 tries, and during the item phase they wait for the vehicle to
+re-request rather than resending); the link between them and the vehicle can lose messages with
+a seeded random generator.
 """
 
 from __future__ import annotations
@@ -18,15 +19,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fake_autopilot.services.mission import (
-    AltitudeReference,
     MissionChanged,
     MissionCurrentChanged,
-    MissionItem,
     MissionService,
-    MissionType,
     TransferAborted,
 )
 from mavwire.codec import Codec, mavlink
+from mavwire.mission_client import MissionDownload, MissionTransfer, MissionUpload
+from mavwire.mission_items import AltitudeReference, MissionItem, MissionType
+from mavwire.mission_messages import opaque_id
 
 SYSID = 1
 GCS = (255, 190)
@@ -78,22 +79,7 @@ def item(
 
 
 def item_int(it: MissionItem, target: tuple[int, int] = (SYSID, 1)) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_mission_item_int_message(
-        *target,
-        it.seq,
-        it.frame,
-        it.command,
-        it.current,
-        it.autocontinue,
-        it.param1,
-        it.param2,
-        it.param3,
-        it.param4,
-        it.x,
-        it.y,
-        it.z,
-        it.mission_type,
-    )
+    return it.to_message(*target)
 
 
 def same_item(a: MissionItem, b: MissionItem) -> bool:
@@ -116,13 +102,6 @@ def as_downloaded(items: list[MissionItem], current_seq: int = 0) -> list[Missio
         )
         for it in items
     ]
-
-
-def opaque_id(msg: mavlink.MAVLink_message, base_len: int) -> int:
-    """The uint32 ``opaque_id`` extension after ``base_len`` payload bytes (zeros trimmed)."""
-    frame = msg.get_msgbuf()
-    payload = bytes(frame[10 : 10 + frame[1]]).ljust(base_len + 4, b"\x00")
-    return struct.unpack_from("<I", payload, base_len)[0]
 
 
 def float32(value: float) -> float:
@@ -195,183 +174,48 @@ class Link:
 
 
 class Client:
-    """Base of the client models: ids, codec, a step timer with MAVSDK's 0.5 s × 5 retries."""
+    """One client of the link: its ids, codec and transfer, and the STATUSTEXTs it heard."""
 
-    step_timeout_s = 0.5
-    retries = 5
-
-    def __init__(self, ids: tuple[int, int]) -> None:
+    def __init__(self, ids: tuple[int, int], transfer: MissionTransfer) -> None:
         self.ids = ids
         self.codec = Codec(*ids)
-        self.deadline_s = math.inf
-        self.retries_left = self.retries
-        self.result: int | None = None
+        self.transfer = transfer
         self.statustexts: list[str] = []
 
-    @property
-    def done(self) -> bool:
-        return self.result is not None
-
-    def arm_timer(self, now_s: float, reset_retries: bool = True) -> None:
-        self.deadline_s = now_s + self.step_timeout_s
-        if reset_retries:
-            self.retries_left = self.retries
-
-    def tick(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        if self.done or now_s < self.deadline_s:
-            return []
-        if self.retries_left == 0:
-            self.result = -1  # client-side timeout
-            return []
-        self.retries_left -= 1
-        self.arm_timer(now_s, reset_retries=False)
-        return self.on_timeout()
+    def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        return self.transfer.start(now_s)
 
     def on_message(
         self, msg: mavlink.MAVLink_message, now_s: float
     ) -> list[mavlink.MAVLink_message]:
         if msg.get_type() == "STATUSTEXT":
             self.statustexts.append(msg.text)
-        return []
+        return self.transfer.handle(msg, now_s)
 
-    def on_timeout(self) -> list[mavlink.MAVLink_message]:
-        return []
-
-
-class Uploader(Client):
-    """Uploads ``items``: resends COUNT until the first request, then answers requests."""
-
-    def __init__(
-        self, ids: tuple[int, int], items: list[MissionItem], mission_type: MissionType
-    ) -> None:
-        super().__init__(ids)
-        self.items = items
-        self.mission_type = mission_type
-        self.ack: mavlink.MAVLink_message | None = None
-        self.got_request = False
-        self.requests_seen: list[tuple[float, int]] = []  # (arrival time, seq)
-
-    def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        self.arm_timer(now_s)
-        return [self._count()]
-
-    def _count(self) -> mavlink.MAVLink_message:
-        return mavlink.MAVLink_mission_count_message(
-            SYSID, 1, len(self.items), int(self.mission_type)
-        )
-
-    def on_message(
-        self, msg: mavlink.MAVLink_message, now_s: float
-    ) -> list[mavlink.MAVLink_message]:
-        super().on_message(msg, now_s)
-        kind = msg.get_type()
-        if self.done:
-            return []
-        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            self.requests_seen.append((now_s, msg.seq))
-            self.got_request = True
-            self.arm_timer(now_s)
-            return [item_int(self.items[msg.seq])]
-        if kind == "MISSION_ACK":
-            self.ack = msg
-            self.result = msg.type
-        return []
-
-    def on_timeout(self) -> list[mavlink.MAVLink_message]:
-        # MAVSDK resends COUNT until the vehicle asks for items, then only waits.
-        return [] if self.got_request else [self._count()]
+    def tick(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        return self.transfer.poll(now_s)
 
 
-class Downloader(Client):
-    """Downloads a plan: REQUEST_LIST, then requests each item, retrying the current step."""
-
-    def __init__(self, ids: tuple[int, int], mission_type: MissionType, send_ack: bool = True):
-        super().__init__(ids)
-        self.mission_type = mission_type
-        self.send_ack = send_ack
-        self.count: int | None = None
-        self.count_msg: mavlink.MAVLink_message | None = None
-        self.items: list[MissionItem] = []
-
-    def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        self.arm_timer(now_s)
-        return [self._list()]
-
-    def _list(self) -> mavlink.MAVLink_message:
-        return mavlink.MAVLink_mission_request_list_message(SYSID, 1, int(self.mission_type))
-
-    def _request(self) -> mavlink.MAVLink_message:
-        return mavlink.MAVLink_mission_request_int_message(
-            SYSID, 1, len(self.items), int(self.mission_type)
-        )
-
-    def _finish(self) -> list[mavlink.MAVLink_message]:
-        self.result = mavlink.MAV_MISSION_ACCEPTED
-        if not self.send_ack:
-            return []
-        return [
-            mavlink.MAVLink_mission_ack_message(
-                SYSID, 1, mavlink.MAV_MISSION_ACCEPTED, int(self.mission_type)
-            )
-        ]
-
-    def on_message(
-        self, msg: mavlink.MAVLink_message, now_s: float
-    ) -> list[mavlink.MAVLink_message]:
-        super().on_message(msg, now_s)
-        kind = msg.get_type()
-        if self.done:
-            return []
-        if kind == "MISSION_COUNT" and self.count is None:
-            self.count, self.count_msg = msg.count, msg
-            if msg.count == 0:
-                return self._finish()
-            self.arm_timer(now_s)
-            return [self._request()]
-        if kind == "MISSION_ITEM_INT" and self.count is not None and msg.seq == len(self.items):
-            self.items.append(
-                MissionItem(
-                    msg.seq,
-                    msg.frame,
-                    msg.command,
-                    msg.current,
-                    msg.autocontinue,
-                    msg.param1,
-                    msg.param2,
-                    msg.param3,
-                    msg.param4,
-                    msg.x,
-                    msg.y,
-                    msg.z,
-                    msg.mission_type,
-                )
-            )
-            if len(self.items) == self.count:
-                return self._finish()
-            self.arm_timer(now_s)
-            return [self._request()]
-        if kind == "MISSION_ACK":
-            self.result = msg.type
-        return []
-
-    def on_timeout(self) -> list[mavlink.MAVLink_message]:
-        return [self._list()] if self.count is None else [self._request()]
-
-
-def upload(link: Link, items: list[MissionItem], mission_type: MissionType, ids=GCS) -> Uploader:
-    client = Uploader(ids, items, mission_type)
+def run(link: Link, ids: tuple[int, int], transfer: MissionTransfer) -> Client:
+    client = Client(ids, transfer)
     link.attach(client)
     link.up(client, client.start(link.now_s))
-    link.run(lambda: client.done)
+    link.run(lambda: transfer.finished)
     return client
 
 
-def download(link: Link, mission_type: MissionType, ids=GCS, send_ack: bool = True) -> Downloader:
-    client = Downloader(ids, mission_type, send_ack)
-    link.attach(client)
-    link.up(client, client.start(link.now_s))
-    link.run(lambda: client.done)
-    return client
+def upload(
+    link: Link, items: list[MissionItem], mission_type: MissionType, ids=GCS
+) -> MissionUpload:
+    transfer = MissionUpload(SYSID, 1, items, mission_type)
+    run(link, ids, transfer)
+    return transfer
+
+
+def download(link: Link, mission_type: MissionType, ids=GCS) -> MissionDownload:
+    transfer = MissionDownload(SYSID, 1, mission_type)
+    run(link, ids, transfer)
+    return transfer
 
 
 # --------------------------------------------------------------------------- plans
@@ -396,11 +240,11 @@ def test_upload_download_round_trip(mission_type: MissionType) -> None:
     link = Link(MissionService(SYSID))
     items = PLANS[mission_type]
     up = upload(link, items, mission_type)
-    assert up.result == mavlink.MAV_MISSION_ACCEPTED
+    assert up.ok and up.ack.type == mavlink.MAV_MISSION_ACCEPTED
     assert up.ack.mission_type == mission_type
     plan_id = getattr(link.svc.plan_ids, mission_type.name.lower())
     assert plan_id != 0
-    assert opaque_id(up.ack, base_len=4) == plan_id
+    assert up.plan_id == opaque_id(up.ack) == plan_id
     stored = {
         MissionType.MISSION: link.svc.mission_items,
         MissionType.FENCE: link.svc.fence_items,
@@ -411,8 +255,8 @@ def test_upload_download_round_trip(mission_type: MissionType) -> None:
     assert changed.mission_type == mission_type and changed.plan_id == plan_id
     assert changed.sender == GCS
     down = download(link, mission_type, ids=COMPANION)
-    assert down.result == mavlink.MAV_MISSION_ACCEPTED
-    assert opaque_id(down.count_msg, base_len=5) == plan_id
+    assert down.ok
+    assert down.plan_id == plan_id
     assert len(down.items) == len(items)
     assert all(map(same_item, down.items, as_downloaded(items)))
     assert not link.svc.uploading
@@ -431,9 +275,9 @@ def test_lossy_link_still_completes_both_ways(seed: int) -> None:
     items = [item(i, WAYPOINT, z=50.0 + i) for i in range(60)]
     link = Link(MissionService(SYSID), loss=0.05, seed=seed)
     up = upload(link, items, MissionType.MISSION)
-    assert up.result == mavlink.MAV_MISSION_ACCEPTED
+    assert up.ok
     down = download(link, MissionType.MISSION)
-    assert down.result == mavlink.MAV_MISSION_ACCEPTED
+    assert down.ok
     assert len(down.items) == len(items)
     assert all(map(same_item, down.items, as_downloaded(items)))
     assert link.dropped > 0  # the loss really happened
@@ -443,12 +287,12 @@ def test_lossy_link_recovery_uses_the_250_ms_re_request() -> None:
     items = [item(i) for i in range(40)]
     link = Link(MissionService(SYSID), loss=0.05, seed=3, lossy=frozenset({"MISSION_ITEM_INT"}))
     up = upload(link, items, MissionType.MISSION)
-    assert up.result == mavlink.MAV_MISSION_ACCEPTED
+    assert up.ok
     assert link.dropped > 0
-    assert len(up.requests_seen) == len(items) + link.dropped  # one re-request per lost item
+    assert len(up.requests) == len(items) + link.dropped  # one re-request per lost item
     repeats = [
         t1 - t0
-        for (t0, seq0), (t1, seq1) in zip(up.requests_seen, up.requests_seen[1:], strict=False)
+        for (t0, seq0), (t1, seq1) in zip(up.requests, up.requests[1:], strict=False)
         if seq0 == seq1
     ]
     assert len(repeats) == link.dropped
@@ -488,9 +332,9 @@ def test_random_missions_round_trip_over_a_lossy_link(specs: list[tuple], seed: 
         for i, (cmd, frame, params, x, y, z) in enumerate(specs)
     ]
     link = Link(MissionService(SYSID), loss=0.05, seed=seed)
-    assert upload(link, items, MissionType.MISSION).result == mavlink.MAV_MISSION_ACCEPTED
+    assert upload(link, items, MissionType.MISSION).ok
     down = download(link, MissionType.MISSION)
-    assert down.result == mavlink.MAV_MISSION_ACCEPTED
+    assert down.ok
     assert len(down.items) == len(items)
     assert all(map(same_item, down.items, as_downloaded(items)))
 
@@ -583,21 +427,22 @@ def test_silent_uploader_is_abandoned_after_5_s() -> None:
 
 def test_second_uploader_is_denied_while_busy() -> None:
     link = Link(MissionService(SYSID))
-    first = Uploader(GCS, MISSION, MissionType.MISSION)
-    second = Uploader(COMPANION, RALLY_POINTS, MissionType.RALLY)
+    first = Client(GCS, MissionUpload(SYSID, 1, MISSION, MissionType.MISSION))
+    second = Client(COMPANION, MissionUpload(SYSID, 1, RALLY_POINTS, MissionType.RALLY))
     link.attach(first)
     link.attach(second)
     link.up(first, first.start(0.0))
     link.step()
     link.up(second, second.start(link.now_s))
-    link.run(lambda: second.done)
-    assert second.result == mavlink.MAV_MISSION_DENIED
-    assert not first.done
-    assert (second.ack.target_system, second.ack.target_component) == COMPANION
-    link.run(lambda: first.done)
-    assert first.result == mavlink.MAV_MISSION_ACCEPTED
+    link.run(lambda: second.transfer.finished)
+    assert second.transfer.refusal == mavlink.MAV_MISSION_DENIED
+    assert not first.transfer.finished
+    ack = second.transfer.ack
+    assert (ack.target_system, ack.target_component) == COMPANION
+    link.run(lambda: first.transfer.finished)
+    assert first.transfer.ok
     assert link.svc.rally_items == ()
-    assert upload(link, RALLY_POINTS, MissionType.RALLY, ids=COMPANION).result == 0
+    assert upload(link, RALLY_POINTS, MissionType.RALLY, ids=COMPANION).ok
 
 
 def test_clear_all_from_another_peer_during_an_upload_is_denied() -> None:
@@ -632,7 +477,7 @@ def test_repeated_last_item_after_completion_is_acked_again() -> None:
     first = one(s.send(item_int(item(0))), "MISSION_ACK")
     again = one(s.send(item_int(item(0))), "MISSION_ACK")
     assert first.type == again.type == mavlink.MAV_MISSION_ACCEPTED
-    assert opaque_id(again, 4) == opaque_id(first, 4) == s.svc.plan_ids.mission
+    assert opaque_id(again) == opaque_id(first) == s.svc.plan_ids.mission
 
 
 def test_count_zero_and_clear_all() -> None:
@@ -794,13 +639,14 @@ def test_legacy_download_answers_mission_request_with_mission_item() -> None:
 def test_two_peers_download_at_once() -> None:
     link = Link(MissionService(SYSID))
     upload(link, MISSION, MissionType.MISSION)
-    a = Downloader(GCS, MissionType.MISSION)
-    b = Downloader(COMPANION, MissionType.MISSION)
-    for client in (a, b):
+    a = MissionDownload(SYSID, 1, MissionType.MISSION)
+    b = MissionDownload(SYSID, 1, MissionType.MISSION)
+    for ids, transfer in ((GCS, a), (COMPANION, b)):
+        client = Client(ids, transfer)
         link.attach(client)
         link.up(client, client.start(link.now_s))
-    link.run(lambda: a.done and b.done)
-    assert a.result == b.result == mavlink.MAV_MISSION_ACCEPTED
+    link.run(lambda: a.finished and b.finished)
+    assert a.ok and b.ok
     assert all(map(same_item, a.items, b.items)) and len(a.items) == len(MISSION)
 
 
@@ -819,10 +665,12 @@ def test_request_outside_a_download_is_ignored() -> None:
 def test_download_without_final_ack_expires_quietly() -> None:
     link = Link(MissionService(SYSID))
     upload(link, MISSION, MissionType.MISSION)
-    down = download(link, MissionType.MISSION, send_ack=False)  # MAVProxy sends no ACK
-    assert len(down.items) == len(MISSION)
-    link.run(lambda: link.now_s > 20.0)
-    assert down.statustexts == []
+    # MAVProxy sends no final ACK: on this link every MISSION_ACK is lost.
+    quiet = Link(link.svc, loss=1.0, lossy=frozenset({"MISSION_ACK"}), now_s=link.now_s)
+    client = run(quiet, GCS, MissionDownload(SYSID, 1, MissionType.MISSION))
+    assert len(client.transfer.items) == len(MISSION)
+    quiet.run(lambda: quiet.now_s > 20.0)
+    assert client.statustexts == []
 
 
 def test_abandoned_download_times_out_with_a_statustext() -> None:

@@ -3,9 +3,10 @@
 It listens where the autopilots' GCS links send (PX4 SITL: 127.0.0.1:14550; here any port the
 caller binds), learns each aircraft's address from its datagrams, keeps the latest message of each
 type per aircraft, and uploads missions, fences and rally points with the MAVLink mission
-protocol (``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` … → ``MISSION_ACK``), re-sending the count
-when the autopilot does not start requesting. It uses pymavlink's generated MAVLink 2 codec on a
-plain socket, not ``mavutil`` connection objects. Ids: 255/190, as QGroundControl.
+protocol (:class:`mavwire.mission_client.MissionUpload`: ``MISSION_COUNT`` →
+``MISSION_REQUEST_INT`` … → ``MISSION_ACK``, the count re-sent while the autopilot does not start
+requesting). It uses :class:`mavwire.codec.Codec` on a plain socket. Ids: 255/190, as
+QGroundControl.
 """
 
 from __future__ import annotations
@@ -15,13 +16,15 @@ import socket
 import time
 from collections.abc import Iterable
 
-from pymavlink.dialects.v20 import common as mavlink2
-
-from tools.mission_io import PlanItem
+from mavwire.codec import Codec, mavlink
+from mavwire.mission_client import MissionRetry, MissionUpload, run_transfer
+from mavwire.mission_items import MissionItem
 
 GCS_SYSID = 255
 GCS_COMPID = 190
 AUTOPILOT_COMPID = 1
+#: The count is resent every second until the autopilot requests, for up to 10 s.
+UPLOAD_RETRY = MissionRetry(timeout_s=1.0, max_tries=10)
 
 
 class GroundStationError(RuntimeError):
@@ -34,10 +37,9 @@ class GroundStation:
     def __init__(self, bind_address: str = "127.0.0.1", port: int = 0) -> None:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((bind_address, port))
-        self._mav = mavlink2.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
-        self._mav.robust_parsing = True
+        self._codec = Codec(GCS_SYSID, GCS_COMPID)
         self.peers: dict[int, tuple[str, int]] = {}
-        self.latest: dict[int, dict[str, mavlink2.MAVLink_message]] = {}
+        self.latest: dict[int, dict[str, mavlink.MAVLink_message]] = {}
         self.statustexts: list[tuple[int, int, str]] = []
 
     @property
@@ -54,9 +56,9 @@ class GroundStation:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def pump(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+    def pump(self, timeout_s: float) -> list[mavlink.MAVLink_message]:
         """Receive and decode everything that arrives within ``timeout_s`` (at least one wait)."""
-        out: list[mavlink2.MAVLink_message] = []
+        out: list[mavlink.MAVLink_message] = []
         deadline = time.monotonic() + timeout_s
         while True:
             remaining = max(0.0, deadline - time.monotonic())
@@ -64,9 +66,7 @@ class GroundStation:
             if not ready:
                 return out
             data, addr = self._sock.recvfrom(65535)
-            for msg in self._mav.parse_buffer(data) or ():
-                if msg.get_type() == "BAD_DATA":
-                    continue
+            for msg in self._codec.decode(data):
                 sysid = msg.get_srcSystem()
                 if msg.get_srcComponent() == AUTOPILOT_COMPID:
                     self.peers[sysid] = addr
@@ -87,66 +87,24 @@ class GroundStation:
                 raise GroundStationError(f"no HEARTBEAT from system(s) {missing}")
             self.pump(0.1)
 
-    def send(self, sysid: int, msg: mavlink2.MAVLink_message) -> None:
+    def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
         """Encode ``msg`` and send it to the address aircraft ``sysid`` talks from."""
         if sysid not in self.peers:
             raise GroundStationError(f"system {sysid} has not been heard yet")
-        self._sock.sendto(msg.pack(self._mav), self.peers[sysid])
+        self._sock.sendto(self._codec.encode(msg), self.peers[sysid])
 
     def upload(
         self,
         sysid: int,
-        items: tuple[PlanItem, ...],
+        items: tuple[MissionItem, ...],
         mission_type: int,
         *,
-        timeout_s: float = 10.0,
-        count_retry_s: float = 1.0,
+        retry: MissionRetry = UPLOAD_RETRY,
     ) -> None:
         """Upload ``items`` of one mission type to aircraft ``sysid``; raise unless ACCEPTED."""
-        count = mavlink2.MAVLink_mission_count_message(
-            sysid, AUTOPILOT_COMPID, len(items), mission_type
-        )
-        self.send(sysid, count)
-        deadline = time.monotonic() + timeout_s
-        last_progress = time.monotonic()
-        while time.monotonic() < deadline:
-            for msg in self.pump(0.05):
-                if msg.get_srcSystem() != sysid or getattr(msg, "mission_type", 0) != mission_type:
-                    continue
-                kind = msg.get_type()
-                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                    if not 0 <= msg.seq < len(items):
-                        raise GroundStationError(f"system {sysid} requested bad seq {msg.seq}")
-                    self.send(sysid, _item_message(sysid, items[msg.seq]))
-                    last_progress = time.monotonic()
-                elif kind == "MISSION_ACK":
-                    if msg.type != mavlink2.MAV_MISSION_ACCEPTED:
-                        raise GroundStationError(
-                            f"system {sysid} refused mission type {mission_type}: "
-                            f"MAV_MISSION_RESULT {msg.type}"
-                        )
-                    return
-            if time.monotonic() - last_progress > count_retry_s:
-                self.send(sysid, count)
-                last_progress = time.monotonic()
-        raise GroundStationError(f"upload of mission type {mission_type} to {sysid} timed out")
-
-
-def _item_message(sysid: int, item: PlanItem) -> mavlink2.MAVLink_mission_item_int_message:
-    return mavlink2.MAVLink_mission_item_int_message(
-        sysid,
-        AUTOPILOT_COMPID,
-        item.seq,
-        item.frame,
-        item.command,
-        item.current,
-        item.autocontinue,
-        item.param1,
-        item.param2,
-        item.param3,
-        item.param4,
-        item.x_int(),
-        item.y_int(),
-        item.z,
-        item.mission_type,
-    )
+        upload = MissionUpload(sysid, AUTOPILOT_COMPID, items, mission_type, retry)
+        run_transfer(upload, lambda msg: self.send(sysid, msg), self.pump, time.monotonic)
+        if not upload.ok:
+            raise GroundStationError(
+                f"upload of mission type {mission_type} to system {sysid} failed: {upload.error}"
+            )

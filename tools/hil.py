@@ -40,12 +40,9 @@ from typing import Any
 
 from fake_autopilot.scenario import Scenario, load_scenario
 from fake_autopilot.world import lla_to_ned
+from mavwire.codec import mavlink
 from tools.gcs import GroundStation
-from tools.mission_io import (
-    MAV_CMD_FENCE_CIRCLE_EXCLUSION,
-    MissionPlan,
-    load_mission_file,
-)
+from tools.mission_io import MissionPlan, load_mission_file
 
 HOST = "127.0.0.1"
 FENCE_MATCH_M = 5.0
@@ -148,10 +145,10 @@ def mission_plan_for(scenario_path: Path) -> MissionPlan:
     scenario = load_scenario(scenario_path)
     heights: dict[int, float] = {}
     for item in plan.fence:
-        if item.command != MAV_CMD_FENCE_CIRCLE_EXCLUSION:
+        if item.command != mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION:
             continue
         home = scenario.home
-        north, east, _ = lla_to_ned(item.x, item.y, home.alt_amsl_m, home)
+        north, east, _ = lla_to_ned(item.lat_deg, item.lon_deg, home.alt_amsl_m, home)
         for obstacle in scenario.world.obstacles:
             if abs(obstacle.north_m - north) < FENCE_MATCH_M and (
                 abs(obstacle.east_m - east) < FENCE_MATCH_M

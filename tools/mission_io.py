@@ -1,7 +1,8 @@
 """Read mission files as ground stations write them: QGroundControl ``.plan`` and ``QGC WPL 110``.
 
-Both are turned into :class:`PlanItem` rows — the fields of a MAVLink ``MISSION_ITEM_INT`` —
-grouped by mission type (mission, fence, rally), ready for the mission upload protocol.
+Both are turned into :class:`mavwire.mission_items.MissionItem` rows (the fields of a MAVLink
+``MISSION_ITEM_INT``, latitude/longitude as degrees × 1e7) grouped by mission type (mission,
+fence, rally), ready for the mission upload protocol.
 
 - ``.plan`` (JSON): ``mission.items[]`` SimpleItems (``command``, ``frame``, seven ``params`` with
   ``null`` for NaN), ``geoFence.circles[]`` / ``geoFence.polygons[]`` (``inclusion`` false →
@@ -21,20 +22,10 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-MISSION_TYPE_MISSION = 0
-MISSION_TYPE_FENCE = 1
-MISSION_TYPE_RALLY = 2
+from mavwire.codec import mavlink
+from mavwire.mission_items import POSITIONAL_COMMANDS, MissionItem, MissionType, deg_e7
 
-MAV_FRAME_MISSION = 2
-MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-MAV_CMD_FENCE_POLYGON_INCLUSION = 5001
-MAV_CMD_FENCE_POLYGON_EXCLUSION = 5002
-MAV_CMD_FENCE_CIRCLE_INCLUSION = 5003
-MAV_CMD_FENCE_CIRCLE_EXCLUSION = 5004
-MAV_CMD_RALLY_POINT = 5100
-
-# Commands whose x/y are latitude/longitude and therefore travel as degrees × 1e7.
-_POSITIONAL_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 5001, 5002, 5003, 5004, 5100})
+_FRAME_RELATIVE = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT  # QGroundControl's default frame
 
 
 class MissionFileError(ValueError):
@@ -42,51 +33,15 @@ class MissionFileError(ValueError):
 
 
 @dataclass(frozen=True, slots=True)
-class PlanItem:
-    """One mission item, with the meaning of MAVLink ``MISSION_ITEM_INT``.
-
-    ``x``/``y`` are latitude/longitude in degrees for positional commands (the uploader scales
-    them by 1e7); ``z`` is metres in ``frame``. NaN marks an unset parameter.
-    """
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: float
-    y: float
-    z: float
-    mission_type: int
-
-    @property
-    def is_positional(self) -> bool:
-        """True when x/y hold latitude/longitude."""
-        return self.command in _POSITIONAL_COMMANDS
-
-    def x_int(self) -> int:
-        """x as sent in MISSION_ITEM_INT (degrees × 1e7 for positional commands)."""
-        return _scaled(self.x) if self.is_positional else int(self.x)
-
-    def y_int(self) -> int:
-        """y as sent in MISSION_ITEM_INT (degrees × 1e7 for positional commands)."""
-        return _scaled(self.y) if self.is_positional else int(self.y)
-
-
-@dataclass(frozen=True, slots=True)
 class MissionPlan:
     """Items of a file by mission type, plus the planned home when the file gives one."""
 
-    mission: tuple[PlanItem, ...]
-    fence: tuple[PlanItem, ...]
-    rally: tuple[PlanItem, ...]
+    mission: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...]
+    rally: tuple[MissionItem, ...]
     planned_home: tuple[float, float, float] | None = None
 
-    def by_type(self, mission_type: int) -> tuple[PlanItem, ...]:
+    def by_type(self, mission_type: int) -> tuple[MissionItem, ...]:
         """Items of one MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally)."""
         return {0: self.mission, 1: self.fence, 2: self.rally}[mission_type]
 
@@ -102,10 +57,6 @@ class MissionPlan:
             for item in self.fence
         )
         return replace(self, fence=fence)
-
-
-def _scaled(deg: float) -> int:
-    return round(deg * 1e7)
 
 
 def load_mission_file(path: str | Path) -> MissionPlan:
@@ -137,6 +88,11 @@ def _check_lat_lon(path: Path, where: str, lat: float, lon: float) -> None:
         raise MissionFileError(f"{path}: {where}: latitude/longitude out of range ({lat}, {lon})")
 
 
+def _param_int(value: float) -> int:
+    """Param 5 or 6 of a non-positional command as MISSION_ITEM_INT carries it (NaN: 0)."""
+    return int(value) if math.isfinite(value) else 0
+
+
 def _mission_item(
     path: Path,
     where: str,
@@ -146,16 +102,18 @@ def _mission_item(
     current: int,
     autocontinue: int,
     p: list[float],
-) -> PlanItem:
+) -> MissionItem:
     """A mission item from the seven QGC parameters (p1..p4, lat/x, lon/y, alt/z), checked."""
-    item = PlanItem(
+    if command in POSITIONAL_COMMANDS:
+        _check_lat_lon(path, where, p[4], p[5])
+        x, y = deg_e7(p[4]), deg_e7(p[5])
+    else:
+        x, y = _param_int(p[4]), _param_int(p[5])
+    return MissionItem(
         seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
-        param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=p[4], y=p[5], z=p[6],
-        mission_type=MISSION_TYPE_MISSION,
+        param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=p[6],
+        mission_type=MissionType.MISSION,
     )  # fmt: skip
-    if item.is_positional:
-        _check_lat_lon(path, where, item.x, item.y)
-    return item
 
 
 def _parse_plan(path: Path, text: str) -> MissionPlan:
@@ -177,7 +135,7 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
         _check_lat_lon(path, "mission.plannedHomePosition", lat, lon)
         planned_home = (lat, lon, alt)
 
-    items: list[PlanItem] = []
+    items: list[MissionItem] = []
     for k, raw in enumerate(mission.get("items", [])):
         where = f"mission.items[{k}]"
         if not isinstance(raw, dict):
@@ -192,7 +150,7 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
             raise MissionFileError(f"{path}: {where}.params: expected 7 values")
         p = [_number(path, f"{where}.params[{j}]", v) for j, v in enumerate(params)]
         command = raw.get("command")
-        frame = raw.get("frame", MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        frame = raw.get("frame", _FRAME_RELATIVE)
         if not isinstance(command, int) or not isinstance(frame, int):
             raise MissionFileError(f"{path}: {where}: command and frame must be integers")
         item = _mission_item(
@@ -206,10 +164,10 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
     return MissionPlan(tuple(items), fence, rally, planned_home)
 
 
-def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> PlanItem:
-    return PlanItem(
+def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> MissionItem:
+    return MissionItem(
         seq=seq,
-        frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        frame=_FRAME_RELATIVE,
         command=command,
         current=0,
         autocontinue=1,
@@ -217,17 +175,17 @@ def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> Pl
         param2=0.0,
         param3=0.0,
         param4=0.0,
-        x=lat,
-        y=lon,
+        x=deg_e7(lat),
+        y=deg_e7(lon),
         z=0.0,
-        mission_type=MISSION_TYPE_FENCE,
+        mission_type=MissionType.FENCE,
     )
 
 
-def _plan_fence(path: Path, fence: object) -> tuple[PlanItem, ...]:
+def _plan_fence(path: Path, fence: object) -> tuple[MissionItem, ...]:
     if not isinstance(fence, dict):
         raise MissionFileError(f"{path}: geoFence: expected an object")
-    out: list[PlanItem] = []
+    out: list[MissionItem] = []
     for k, raw in enumerate(fence.get("circles", [])):
         where = f"geoFence.circles[{k}]"
         try:
@@ -240,7 +198,11 @@ def _plan_fence(path: Path, fence: object) -> tuple[PlanItem, ...]:
         _check_lat_lon(path, f"{where}.circle.center", lat, lon)
         if not radius > 0:
             raise MissionFileError(f"{path}: {where}.circle.radius: must be > 0, got {radius}")
-        command = MAV_CMD_FENCE_CIRCLE_INCLUSION if inclusion else MAV_CMD_FENCE_CIRCLE_EXCLUSION
+        command = (
+            mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+            if inclusion
+            else mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        )
         out.append(_fence_item(len(out), command, radius, lat, lon))
     for k, raw in enumerate(fence.get("polygons", [])):
         where = f"geoFence.polygons[{k}]"
@@ -248,7 +210,11 @@ def _plan_fence(path: Path, fence: object) -> tuple[PlanItem, ...]:
         if not (isinstance(vertices, list) and len(vertices) >= 3):
             raise MissionFileError(f"{path}: {where}.polygon: expected at least 3 vertices")
         inclusion = bool(raw.get("inclusion", True))
-        command = MAV_CMD_FENCE_POLYGON_INCLUSION if inclusion else MAV_CMD_FENCE_POLYGON_EXCLUSION
+        command = (
+            mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+            if inclusion
+            else mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+        )
         for j, vertex in enumerate(vertices):
             lat, lon = (_number(path, f"{where}.polygon[{j}]", v) for v in vertex)
             _check_lat_lon(path, f"{where}.polygon[{j}]", lat, lon)
@@ -256,10 +222,10 @@ def _plan_fence(path: Path, fence: object) -> tuple[PlanItem, ...]:
     return tuple(out)
 
 
-def _plan_rally(path: Path, rally: object) -> tuple[PlanItem, ...]:
+def _plan_rally(path: Path, rally: object) -> tuple[MissionItem, ...]:
     if not isinstance(rally, dict):
         raise MissionFileError(f"{path}: rallyPoints: expected an object")
-    out: list[PlanItem] = []
+    out: list[MissionItem] = []
     for k, point in enumerate(rally.get("points", [])):
         where = f"rallyPoints.points[{k}]"
         if not (isinstance(point, list) and len(point) == 3):
@@ -267,27 +233,27 @@ def _plan_rally(path: Path, rally: object) -> tuple[PlanItem, ...]:
         lat, lon, alt = (_number(path, where, v) for v in point)
         _check_lat_lon(path, where, lat, lon)
         out.append(
-            PlanItem(
+            MissionItem(
                 seq=k,
-                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                command=MAV_CMD_RALLY_POINT,
+                frame=_FRAME_RELATIVE,
+                command=mavlink.MAV_CMD_NAV_RALLY_POINT,
                 current=0,
                 autocontinue=1,
                 param1=0.0,
                 param2=0.0,
                 param3=0.0,
                 param4=0.0,
-                x=lat,
-                y=lon,
+                x=deg_e7(lat),
+                y=deg_e7(lon),
                 z=alt,
-                mission_type=MISSION_TYPE_RALLY,
+                mission_type=MissionType.RALLY,
             )
         )
     return tuple(out)
 
 
 def _parse_wpl(path: Path, text: str) -> MissionPlan:
-    items: list[PlanItem] = []
+    items: list[MissionItem] = []
     for lineno, line in enumerate(text.splitlines()[1:], start=2):
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):

@@ -1,20 +1,11 @@
-"""Mission microservice: download a plan (mission or geofence) and turn it into the law's world.
+"""The downloaded plan (mission and geofence) as the law's world.
 
-:class:`MissionDownload` runs the MAVLink mission download for one ``mission_type``::
-
-    → MISSION_REQUEST_LIST(type)      ← MISSION_COUNT(count)
-    → MISSION_REQUEST_INT(seq) …      ← MISSION_ITEM_INT(seq) …
-    → MISSION_ACK(ACCEPTED)
-
-The last request is resent after ``timeout_s`` of silence (a lost request or a lost answer look
-the same), up to ``max_tries`` sends per step. Items that are not the one asked for (duplicates,
-stray late answers) are ignored. A MISSION_ACK with an error from the autopilot aborts. Pure: time
-comes in as ``now_s``.
-
-:func:`mission_path` and :func:`fence_obstacles` convert the downloaded items to ENU about the
-autopilot's home (:mod:`companion.geo`): NAV_WAYPOINT items are the path, the first NAV_LOITER_*
-item ends it (it is the goal, and the circle the formation then orbits, :mod:`companion.loiter`);
-exclusion circles become vertical cylinders standing on the ground.
+The transfer itself is :class:`mavwire.mission_client.MissionDownload`, one exchange among the
+companion's others; the items are :class:`mavwire.mission_items.MissionItem`.
+:func:`mission_path` and :func:`fence_obstacles` convert them to ENU about the autopilot's home
+(:mod:`companion.geo`): NAV_WAYPOINT items are the path, the first NAV_LOITER_* item ends it (it
+is the goal, and the circle the formation then orbits, :mod:`companion.loiter`); exclusion
+circles become vertical cylinders standing on the ground.
 """
 
 from __future__ import annotations
@@ -29,11 +20,9 @@ from companion.geo import Home, lla_to_enu
 from companion.law.obstacles import Obstacle
 from companion.loiter import LoiterEnd, LoiterOrbit
 from mavwire.codec import mavlink
+from mavwire.mission_items import MissionItem
 
 __all__ = [
-    "MissionDownload",
-    "MissionItem",
-    "MissionRetry",
     "TargetPath",
     "fence_obstacles",
     "mission_path",
@@ -46,220 +35,6 @@ _LOITER_COMMANDS = {
     mavlink.MAV_CMD_NAV_LOITER_TIME: (LoiterEnd.TIME, "param3"),
     mavlink.MAV_CMD_NAV_LOITER_TO_ALT: (LoiterEnd.UNLIMITED, "param2"),
 }
-_AMSL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
-_RELATIVE_FRAMES = frozenset(
-    {
-        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-        # Terrain frames: the world is flat at home altitude, so terrain height = height above home.
-        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
-    }
-)
-
-
-@dataclass(frozen=True, slots=True)
-class MissionItem:
-    """One downloaded MISSION_ITEM_INT (x/y already in degrees).
-
-    Attributes
-    ----------
-    seq, frame, command : int
-        Position in the plan, MAV_FRAME, MAV_CMD.
-    param1, param2, param3, param4 : float
-        Command parameters (for a fence circle ``param1`` is the radius in metres).
-    lat_deg, lon_deg : float
-        Position (``x``/``y`` × 1e-7).
-    z : float
-        Altitude in the item's frame, metres.
-    mission_type : int
-        MAV_MISSION_TYPE.
-    """
-
-    seq: int
-    frame: int
-    command: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    lat_deg: float
-    lon_deg: float
-    z: float
-    mission_type: int
-
-    @classmethod
-    def from_message(cls, msg: mavlink.MAVLink_message) -> MissionItem:
-        """Build from a MISSION_ITEM_INT."""
-        return cls(
-            seq=int(msg.seq),
-            frame=int(msg.frame),
-            command=int(msg.command),
-            param1=float(msg.param1),
-            param2=float(msg.param2),
-            param3=float(msg.param3),
-            param4=float(msg.param4),
-            lat_deg=msg.x * 1e-7,
-            lon_deg=msg.y * 1e-7,
-            z=float(msg.z),
-            mission_type=int(msg.mission_type),
-        )
-
-    def height_above_home_m(self, home: Home) -> float:
-        """Altitude relative to home, resolving the item's altitude frame."""
-        if self.frame in _AMSL_FRAMES:
-            return self.z - home.alt_amsl_m
-        if self.frame in _RELATIVE_FRAMES:
-            return self.z
-        raise ValueError(f"item {self.seq} (command {self.command}) has no usable altitude frame")
-
-
-@dataclass(frozen=True, slots=True)
-class MissionRetry:
-    """Retry policy of a download (the mission protocol suggests 1.5 s × 5; PX4 answers in ms).
-
-    Attributes
-    ----------
-    timeout_s : float
-        Wall-clock seconds of silence before the last request is resent.
-    max_tries : int
-        Sends per step before the download fails.
-    """
-
-    timeout_s: float = 0.5
-    max_tries: int = 5
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.max_tries < 1:
-            raise ValueError(f"max_tries must be ≥ 1, got {self.max_tries!r}")
-
-
-class MissionDownload:
-    """Download every item of one mission type from one autopilot.
-
-    Parameters
-    ----------
-    target_system, target_component : int
-        The autopilot.
-    mission_type : int
-        ``MAV_MISSION_TYPE_MISSION`` or ``MAV_MISSION_TYPE_FENCE`` (or RALLY).
-    retry : MissionRetry
-        Timeout and tries per step.
-
-    Attributes
-    ----------
-    items : list of MissionItem
-        The plan, in order, once :attr:`ok`.
-    error : str or None
-        Why the download failed.
-    refusal : int or None
-        The MAV_MISSION_RESULT of the autopilot's MISSION_ACK when it aborted the download
-        (e.g. ``MAV_MISSION_UNSUPPORTED`` from an autopilot without geofence support).
-    """
-
-    def __init__(
-        self,
-        target_system: int,
-        target_component: int,
-        mission_type: int,
-        retry: MissionRetry = MissionRetry(),
-    ) -> None:
-        self.target_system = int(target_system)
-        self.target_component = int(target_component)
-        self.mission_type = int(mission_type)
-        self.retry = retry
-        self.items: list[MissionItem] = []
-        self.error: str | None = None
-        self.refusal: int | None = None
-        self._count: int | None = None
-        self._done = False
-        self._tries = 0
-        self._deadline_s = math.inf
-        self._last_request: mavlink.MAVLink_message | None = None
-
-    @property
-    def finished(self) -> bool:
-        """True once every item arrived or the download failed."""
-        return self._done or self.error is not None
-
-    @property
-    def ok(self) -> bool:
-        """True when the whole plan was downloaded."""
-        return self._done and self.error is None
-
-    def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        """Ask for the item count."""
-        request = mavlink.MAVLink_mission_request_list_message(
-            self.target_system, self.target_component, self.mission_type
-        )
-        return [self._send(request, now_s)]
-
-    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
-        """Consume MISSION_COUNT / MISSION_ITEM_INT / MISSION_ACK from the autopilot."""
-        if self.finished or msg.get_srcSystem() != self.target_system:
-            return []
-        kind = msg.get_type()
-        if kind not in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK"):
-            return []
-        if msg.mission_type != self.mission_type:
-            return []
-        if kind == "MISSION_ACK":
-            if msg.type != mavlink.MAV_MISSION_ACCEPTED:
-                self.refusal = int(msg.type)
-                self.error = f"autopilot aborted the download: {_mission_result_name(msg.type)}"
-            return []
-        if kind == "MISSION_COUNT":
-            if self._count is not None:
-                return []  # a duplicate answer to a resent request
-            self._count = int(msg.count)
-            return self._next(now_s)
-        if self._count is None or msg.seq != len(self.items):
-            return []  # not the item asked for
-        self.items.append(MissionItem.from_message(msg))
-        return self._next(now_s)
-
-    def poll(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        """Resend the last request after a silence; fail when out of tries."""
-        if self.finished or now_s < self._deadline_s or self._last_request is None:
-            return []
-        if self._tries >= self.retry.max_tries:
-            step = "count" if self._count is None else f"item {len(self.items)}"
-            self.error = f"no answer for the {step} after {self._tries} requests"
-            return []
-        self._tries += 1
-        self._deadline_s = now_s + self.retry.timeout_s
-        return [self._last_request]
-
-    def _next(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        assert self._count is not None
-        self._tries = 0
-        if len(self.items) >= self._count:
-            self._done = True
-            self._deadline_s = math.inf
-            ack = mavlink.MAVLink_mission_ack_message(
-                self.target_system,
-                self.target_component,
-                mavlink.MAV_MISSION_ACCEPTED,
-                self.mission_type,
-            )
-            return [ack]
-        request = mavlink.MAVLink_mission_request_int_message(
-            self.target_system, self.target_component, len(self.items), self.mission_type
-        )
-        return [self._send(request, now_s)]
-
-    def _send(self, request: mavlink.MAVLink_message, now_s: float) -> mavlink.MAVLink_message:
-        self._tries += 1
-        self._deadline_s = now_s + self.retry.timeout_s
-        self._last_request = request
-        return request
-
-
-def _mission_result_name(result: int) -> str:
-    entry = mavlink.enums["MAV_MISSION_RESULT"].get(int(result))
-    return entry.name if entry is not None else f"result {result}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -309,7 +84,8 @@ def mission_path(
         loiter_kind = _LOITER_COMMANDS.get(item.command)
         if item.command != mavlink.MAV_CMD_NAV_WAYPOINT and loiter_kind is None:
             continue
-        point = lla_to_enu(item.lat_deg, item.lon_deg, item.height_above_home_m(home), home)
+        up_m = item.altitude_rel_home_m(home.alt_amsl_m)
+        point = lla_to_enu(item.lat_deg, item.lon_deg, up_m, home)
         points.append(point)
         given = item.param2 if item.command == mavlink.MAV_CMD_NAV_WAYPOINT else math.nan
         radii.append(given if math.isfinite(given) and given > 0 else math.nan)
@@ -374,7 +150,7 @@ def fence_obstacles(
         if not (math.isfinite(radius_m) and radius_m > 0):
             raise ValueError(f"fence circle {item.seq} has radius {radius_m!r} m")
         try:
-            top_m = item.height_above_home_m(home)
+            top_m = item.altitude_rel_home_m(home.alt_amsl_m)
         except ValueError:
             top_m = 0.0
         height_m = top_m if top_m > 0 else default_height_m

@@ -60,9 +60,8 @@ INVALID_PARAM5_X; longitude outside ±180° → INVALID_PARAM6_Y; non-finite alt
 item → INVALID_PARAM7; seq ≥ count → INVALID_SEQUENCE; a fence polygon vertex count below 3 or a
 circle radius ≤ 0 → INVALID_PARAM1.
 
-Frames: 0≡5 (AMSL), 3≡6 (relative to home), 10≡11 (terrain), 2 (MISSION) for non-positional
-commands; :meth:`MissionItem.altitude_rel_home_m` resolves them (terrain is taken as flat at the
-home elevation, since the emulated world has no terrain model).
+Items are :class:`mavwire.mission_items.MissionItem` (frames and altitudes are resolved there);
+the opaque plan ids travel in :mod:`mavwire.mission_messages`' MISSION_COUNT and MISSION_ACK.
 """
 
 from __future__ import annotations
@@ -71,34 +70,22 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass
-from enum import Enum, IntEnum
 
-from pymavlink.dialects.v20 import common as mavlink
+from mavwire.codec import mavlink
+from mavwire.mission_items import FRAME_REFERENCE, MissionItem, MissionType
+from mavwire.mission_messages import MissionAck, MissionCount
 
 __all__ = [
     "DEFAULT_CAPACITY",
-    "AltitudeReference",
     "MissionChanged",
     "MissionCurrentChanged",
     "MissionEvent",
-    "MissionItem",
     "MissionService",
-    "MissionType",
     "PlanIds",
     "TransferAborted",
 ]
 
 Sender = tuple[int, int]
-
-
-class MissionType(IntEnum):
-    """MAV_MISSION_TYPE."""
-
-    MISSION = 0
-    FENCE = 1
-    RALLY = 2
-    ALL = 255
-
 
 _PLAN_TYPES = (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY)
 
@@ -109,25 +96,7 @@ DEFAULT_CAPACITY: dict[MissionType, int] = {
     MissionType.RALLY: 16,
 }
 
-
-class AltitudeReference(Enum):
-    """What an item's ``z`` is measured from."""
-
-    AMSL = "amsl"
-    RELATIVE = "relative"
-    TERRAIN = "terrain"
-    NONE = "none"
-
-
-_FRAME_REFERENCE = {
-    mavlink.MAV_FRAME_GLOBAL: AltitudeReference.AMSL,
-    mavlink.MAV_FRAME_GLOBAL_INT: AltitudeReference.AMSL,
-    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT: AltitudeReference.RELATIVE,
-    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: AltitudeReference.RELATIVE,
-    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT: AltitudeReference.TERRAIN,
-    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: AltitudeReference.TERRAIN,
-}
-_GLOBAL_FRAMES = frozenset(_FRAME_REFERENCE)
+_GLOBAL_FRAMES = frozenset(FRAME_REFERENCE)
 _NON_POSITIONAL_FRAMES = _GLOBAL_FRAMES | {mavlink.MAV_FRAME_MISSION}
 
 # Commands whose x/y/z are a position, per plan type, with the 1-based params (1..4) each one
@@ -171,7 +140,6 @@ _POLYGON_VERTEX = frozenset(
 _CIRCLE = frozenset(
     {mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
 )
-_ALL_POSITIONAL = frozenset(cmd for table in _POSITIONAL.values() for cmd in table)
 _INVALID_PARAM = (
     mavlink.MAV_MISSION_INVALID_PARAM1,
     mavlink.MAV_MISSION_INVALID_PARAM2,
@@ -183,85 +151,6 @@ _LON_LIMIT_E7 = 1_800_000_000
 _INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
 _SEVERITY_CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 _ACCEPTED_TARGET_COMPONENTS = (0, mavlink.MAV_COMP_ID_MISSIONPLANNER)
-
-
-@dataclass(frozen=True, slots=True)
-class MissionItem:
-    """One stored plan item, as MISSION_ITEM_INT carries it.
-
-    Attributes
-    ----------
-    seq : int
-        Position in its plan (0-based).
-    frame : int
-        MAV_FRAME as uploaded (0/5 AMSL, 3/6 relative to home, 10/11 terrain, 2 mission).
-    command : int
-        MAV_CMD.
-    current, autocontinue : int
-        Flags as uploaded (0 or 1).
-    param1, param2, param3, param4 : float
-        Command parameters (NaN = default where the command allows it).
-    x, y : int
-        Latitude and longitude in degrees × 1e7 for positional commands, else params 5 and 6.
-    z : float
-        Altitude in metres in ``frame`` for positional commands, else param 7.
-    mission_type : int
-        MAV_MISSION_TYPE of the plan the item belongs to.
-    """
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int = MissionType.MISSION
-
-    @property
-    def is_positional(self) -> bool:
-        """True if x/y/z are a position (waypoints, loiters, fence and rally points…)."""
-        return self.command in _ALL_POSITIONAL
-
-    @property
-    def lat_deg(self) -> float:
-        """Latitude in degrees (meaningful for positional items)."""
-        return self.x * 1e-7
-
-    @property
-    def lon_deg(self) -> float:
-        """Longitude in degrees (meaningful for positional items)."""
-        return self.y * 1e-7
-
-    @property
-    def altitude_reference(self) -> AltitudeReference:
-        """What ``z`` is measured from; NONE for non-positional items."""
-        if not self.is_positional:
-            return AltitudeReference.NONE
-        return _FRAME_REFERENCE.get(self.frame, AltitudeReference.NONE)
-
-    def altitude_rel_home_m(self, home_alt_amsl_m: float) -> float:
-        """Altitude above home in metres.
-
-        AMSL frames subtract ``home_alt_amsl_m``; relative frames are already above home;
-        terrain frames are above a flat terrain at home elevation, hence also above home.
-
-        Raises
-        ------
-        ValueError
-            For an item without a position.
-        """
-        reference = self.altitude_reference
-        if reference is AltitudeReference.NONE:
-            raise ValueError(f"item {self.seq} (command {self.command}) has no altitude")
-        if reference is AltitudeReference.AMSL:
-            return self.z - home_alt_amsl_m
-        return self.z
 
 
 @dataclass(frozen=True, slots=True)
@@ -319,58 +208,6 @@ class TransferAborted:
 
 
 MissionEvent = MissionChanged | MissionCurrentChanged | TransferAborted
-
-
-class MissionAck(mavlink.MAVLink_mission_ack_message):
-    """MISSION_ACK with the MAVLink 2 ``opaque_id`` extension (absent from pymavlink's dialect).
-
-    Extension fields follow the base fields on the wire and do not enter the CRC extra, so
-    decoders without them simply ignore the four extra bytes.
-    """
-
-    _layout = struct.Struct("<BBBBI")
-
-    def __init__(
-        self,
-        target_system: int,
-        target_component: int,
-        type: int,
-        mission_type: int,
-        opaque_id: int,
-    ) -> None:
-        super().__init__(target_system, target_component, type, mission_type)
-        self.opaque_id = opaque_id
-
-    def pack(self, mav: mavlink.MAVLink, force_mavlink1: bool = False) -> bytes:
-        """Pack the base fields, ``mission_type`` and ``opaque_id``."""
-        payload = self._layout.pack(
-            self.target_system, self.target_component, self.type, self.mission_type, self.opaque_id
-        )
-        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
-
-
-class MissionCount(mavlink.MAVLink_mission_count_message):
-    """MISSION_COUNT with the MAVLink 2 ``opaque_id`` extension (see :class:`MissionAck`)."""
-
-    _layout = struct.Struct("<HBBBI")
-
-    def __init__(
-        self,
-        target_system: int,
-        target_component: int,
-        count: int,
-        mission_type: int,
-        opaque_id: int,
-    ) -> None:
-        super().__init__(target_system, target_component, count, mission_type)
-        self.opaque_id = opaque_id
-
-    def pack(self, mav: mavlink.MAVLink, force_mavlink1: bool = False) -> bytes:
-        """Pack the base fields, ``mission_type`` and ``opaque_id``."""
-        payload = self._layout.pack(
-            self.count, self.target_system, self.target_component, self.mission_type, self.opaque_id
-        )
-        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
 @dataclass(slots=True)
@@ -679,8 +516,8 @@ class MissionService:
             download.mission_type is MissionType.MISSION and item.seq == self._current_seq
         )
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT:
-            return [_item_int_message(item, sender, current)]
-        return [_item_float_message(item, sender, current)]
+            return [item.to_message(*sender, current)]
+        return [item.to_float_message(*sender, current)]
 
     def _on_ack(
         self, msg: mavlink.MAVLink_message, sender: Sender, now_s: float
@@ -840,49 +677,6 @@ def _coordinates(x: float, y: float, positional: bool, int_mode: bool) -> tuple[
     if not _INT32_MIN <= y <= _INT32_MAX:
         return 0, 0, mavlink.MAV_MISSION_INVALID_PARAM6_Y
     return int(x), int(y), mavlink.MAV_MISSION_ACCEPTED
-
-
-def _item_int_message(
-    item: MissionItem, partner: Sender, current: int
-) -> mavlink.MAVLink_mission_item_int_message:
-    return mavlink.MAVLink_mission_item_int_message(
-        *partner,
-        item.seq,
-        item.frame,
-        item.command,
-        current,
-        item.autocontinue,
-        item.param1,
-        item.param2,
-        item.param3,
-        item.param4,
-        item.x,
-        item.y,
-        item.z,
-        item.mission_type,
-    )
-
-
-def _item_float_message(
-    item: MissionItem, partner: Sender, current: int
-) -> mavlink.MAVLink_mission_item_message:
-    scale = 1e-7 if item.is_positional else 1.0
-    return mavlink.MAVLink_mission_item_message(
-        *partner,
-        item.seq,
-        item.frame,
-        item.command,
-        current,
-        item.autocontinue,
-        item.param1,
-        item.param2,
-        item.param3,
-        item.param4,
-        item.x * scale,
-        item.y * scale,
-        item.z,
-        item.mission_type,
-    )
 
 
 def _ack(partner: Sender, result: int, mission_type: int, opaque_id: int = 0) -> MissionAck:
