@@ -25,7 +25,8 @@ from fake_autopilot.services.command import (
     SetMode,
 )
 from fake_autopilot.services.heartbeat import HeartbeatService
-from mavwire.codec import Codec, mavlink
+from mavwire.codec import mavlink
+from mavwire.testing import Wire
 
 NAN = math.nan
 SYSID, COMPID = 3, 1
@@ -351,11 +352,11 @@ def test_ack_survives_the_wire_with_target_extension():
     """NaN params cross the wire; the ACK's target fields are packed as MAVLink 2 extensions."""
     shell = FakeShell()
     service = CommandService(SYSID, COMPID, shell.apply, HeartbeatService().statustext)
-    client, vehicle = Codec(245, 190), Codec(SYSID, COMPID)
-    (received,) = vehicle.decode(client.encode(long(400, 1.0)))
+    wire = Wire((245, 190), (SYSID, COMPID))
+    received = wire.up(long(400, 1.0))
     assert math.isnan(received.param2)
     sender = (received.get_srcSystem(), received.get_srcComponent())
-    (ack,) = client.decode(vehicle.encode(ack_of(service.handle(received, sender, 0.0))))
+    (ack,) = wire.down([ack_of(service.handle(received, sender, 0.0))])
     assert (ack.command, ack.result, ack.target_system, ack.target_component) == (400, 0, 245, 190)
 
 

@@ -16,7 +16,8 @@ from fake_autopilot.services.ftp import (
     FtpHeader,
     FtpService,
 )
-from mavwire.codec import Codec, mavlink
+from mavwire.codec import mavlink
+from mavwire.testing import Wire
 
 SYSID = 2
 CLIENT = (255, 230)
@@ -34,10 +35,8 @@ def request(
 
 
 def through_wire(svc: FtpService, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-    client, vehicle = Codec(*CLIENT), Codec(SYSID, 1)
-    (decoded,) = vehicle.decode(client.encode(msg))
-    replies = svc.handle(decoded, CLIENT, now_s=0.0)
-    return [m for r in replies for m in client.decode(vehicle.encode(r))]
+    wire = Wire(CLIENT, (SYSID, 1))
+    return wire.down(svc.handle(wire.up(msg), CLIENT, now_s=0.0))
 
 
 @given(

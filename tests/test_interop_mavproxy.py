@@ -15,7 +15,6 @@ QGC WPL 110 file loaded with ``wp load`` comes back item for item with ``wp list
 from __future__ import annotations
 
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -27,7 +26,7 @@ from typing import Any
 import pytest
 
 from fake_autopilot.param_table import PARAM_COUNT, spec_for
-from mavwire.codec import Codec, mavlink
+from mavwire.testing import MavClient
 from tests.emulator_harness import running_emulator
 
 pytestmark = [pytest.mark.slow, pytest.mark.interop]
@@ -121,26 +120,6 @@ class Console:
         self._reader.join(timeout=15)
 
 
-def read_param(port: int, name: str, timeout_s: float = 10.0) -> float:
-    """PARAM_REQUEST_READ by name on the emulator's bound GCS port; the value it reports."""
-    codec = Codec(250, 1)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        sock.settimeout(0.5)
-        request = mavlink.MAVLink_param_request_read_message(SYSID, 1, name.encode(), -1)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            sock.sendto(codec.encode(request), ("127.0.0.1", port))
-            try:
-                data, _ = sock.recvfrom(65535)
-            except TimeoutError:
-                continue  # the request is re-sent: a reply may have been lost
-            for msg in codec.decode(data):
-                if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
-                    return msg.param_value
-    raise TimeoutError(f"no PARAM_VALUE for {name}")
-
-
 @pytest.fixture
 def session(tmp_path: Path) -> Iterator[tuple[Any, Console]]:
     with running_emulator(n_aircraft=1, clock="realtime") as emu:
@@ -161,11 +140,12 @@ def test_mavproxy_params_and_waypoints(session, tmp_path):
     shown = console.expect(r"FW_AIRSPD_TRIM\s+(\S+)", console.send("param show FW_AIRSPD_TRIM"))
     assert float(shown.group(1)) == pytest.approx(trim)
 
-    assert read_param(emu.gcs_port(0), "NAV_LOITER_RAD") != pytest.approx(120.0)
-    console.send("param set NAV_LOITER_RAD 120")  # MAVProxy prints nothing on success
-    deadline = time.monotonic() + TIMEOUT_S
-    while read_param(emu.gcs_port(0), "NAV_LOITER_RAD") != pytest.approx(120.0):
-        assert time.monotonic() < deadline, "NAV_LOITER_RAD never became 120 on the emulator"
+    with MavClient(emu.gcs_port(0), sysid=250, compid=1, target_system=SYSID) as emulator:
+        assert emulator.wait_param("NAV_LOITER_RAD").param_value != pytest.approx(120.0)
+        console.send("param set NAV_LOITER_RAD 120")  # MAVProxy prints nothing on success
+        emulator.wait_param(
+            "NAV_LOITER_RAD", lambda m: m.param_value == pytest.approx(120.0), TIMEOUT_S
+        )
 
     # MAVProxy 1.8.75's own "mode RTL" fails client-side against any PX4 ("required argument is
     # not a float": it passes pymavlink's px4_map tuple as param1), so send the DO_SET_MODE

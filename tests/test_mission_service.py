@@ -3,7 +3,8 @@
 The clients are the project's own (:mod:`mavwire.mission_client`), which retry like MAVSDK and
 QGroundControl (0.5 s per step, 5 tries, and during the item phase they wait for the vehicle to
 re-request rather than resending); the link between them and the vehicle can lose messages with
-a seeded random generator.
+a seeded random generator. The last test runs the same clients over UDP against the emulator
+process, through :class:`mavwire.testing.MavClient`.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from mavwire.codec import Codec, mavlink
 from mavwire.mission_client import MissionDownload, MissionTransfer, MissionUpload
 from mavwire.mission_items import AltitudeReference, MissionItem, MissionType
 from mavwire.mission_messages import opaque_id
+from mavwire.testing import MavClient, Wire
+from tests.emulator_harness import running_emulator
 
 SYSID = 1
 GCS = (255, 190)
@@ -351,21 +354,16 @@ class Scripted:
 
     def __init__(self, svc: MissionService | None = None) -> None:
         self.svc = svc or MissionService(SYSID)
-        self.clients = {GCS: Codec(*GCS), COMPANION: Codec(*COMPANION)}
-        self.vehicle = Codec(SYSID, 1)
+        self.wires = {peer: Wire(peer, (SYSID, 1)) for peer in (GCS, COMPANION)}
 
     def send(
         self, msg: mavlink.MAVLink_message, now_s: float = 0.0, sender=GCS
     ) -> list[mavlink.MAVLink_message]:
-        (decoded,) = self.vehicle.decode(self.clients[sender].encode(msg))
-        return self.deliver(self.svc.handle(decoded, sender, now_s))
+        wire = self.wires[sender]
+        return wire.down(self.svc.handle(wire.up(msg), sender, now_s))
 
     def poll(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        return self.deliver(self.svc.poll(now_s))
-
-    def deliver(self, msgs: list[mavlink.MAVLink_message]) -> list[mavlink.MAVLink_message]:
-        client = Codec(*GCS)
-        return [m for msg in msgs for m in client.decode(self.vehicle.encode(msg))]
+        return self.wires[GCS].down(self.svc.poll(now_s))
 
 
 def count(n: int, mission_type: int = 0) -> mavlink.MAVLink_message:
@@ -791,15 +789,13 @@ HOSTILE = st.one_of(
 @given(script=st.lists(st.tuples(HOSTILE, ANY_PEER, st.floats(0.0, 3.0)), min_size=1, max_size=40))
 def test_arbitrary_message_sequences_never_break_the_service(script: list[tuple]) -> None:
     svc = MissionService(SYSID, capacity={t: 5 for t in list(MissionType)[:3]})
-    client = Codec(*GCS)
-    vehicle = Codec(SYSID, 1)
+    wire = Wire(GCS, (SYSID, 1))
     now_s = 0.0
     for msg, peer, dt_s in script:
         now_s += dt_s
-        (decoded,) = vehicle.decode(client.encode(msg))
-        out = svc.handle(decoded, peer, now_s) + svc.poll(now_s)
+        out = svc.handle(wire.up(msg), peer, now_s) + svc.poll(now_s)
         for reply in out:
-            vehicle.encode(reply)  # every reply is a well-formed message
+            wire.vehicle.encode(reply)  # every reply is a well-formed message
             target = getattr(reply, "target_system", None), getattr(reply, "target_component", None)
             assert target in ((None, None), peer) or reply.get_type() in (
                 "MISSION_REQUEST_INT",
@@ -813,3 +809,27 @@ def test_arbitrary_message_sequences_never_break_the_service(script: list[tuple]
                 assert not math.isinf(it.z) and -(2**31) <= it.x < 2**31
         assert 0 <= svc.current_seq < max(1, len(svc.mission_items))
         svc.take_events()
+
+
+# --------------------------------------------------------------------------- over UDP
+
+
+@pytest.mark.slow
+def test_plans_round_trip_over_udp_and_the_mission_can_be_flown() -> None:
+    """The test client listens where the emulator's GCS link sends (as QGroundControl does on
+    14550), uploads and downloads each plan type, and switches to AUTO.MISSION."""
+    auto_mission = 0x04040000  # PX4 main mode 4 (AUTO), sub mode 4 (MISSION)
+    with (
+        running_emulator(n_aircraft=1) as emu,
+        MavClient(emu.remote_gcs_port(), listen=True) as gcs,
+    ):
+        gcs.wait_heartbeat()
+        for mission_type, items in PLANS.items():
+            upload = gcs.upload_mission(items, mission_type)
+            assert upload.plan_id not in (None, 0)
+            down = gcs.download_mission(mission_type)
+            assert len(down) == len(items)
+            assert all(map(same_item, down, as_downloaded(items)))
+        ack = gcs.send_command_long(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 4)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        gcs.wait_mode(auto_mission)

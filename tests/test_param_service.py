@@ -29,7 +29,8 @@ from fake_autopilot.services.params import (
     decode_param_value,
     encode_param_value,
 )
-from mavwire.codec import Codec, mavlink
+from mavwire.codec import mavlink
+from mavwire.testing import Wire
 
 SYSID = 3
 GCS = (255, 190)
@@ -37,24 +38,9 @@ INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
 
-class Wire:
-    """Client and vehicle codecs: every message crosses a real MAVLink 2 encode/decode."""
-
-    def __init__(self) -> None:
-        self.client = Codec(*GCS)
-        self.vehicle = Codec(SYSID, 1)
-
-    def up(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
-        (decoded,) = self.vehicle.decode(self.client.encode(msg))
-        return decoded
-
-    def down(self, msgs: list[mavlink.MAVLink_message]) -> list[mavlink.MAVLink_message]:
-        return [m for msg in msgs for m in self.client.decode(self.vehicle.encode(msg))]
-
-
 @pytest.fixture
 def wire() -> Wire:
-    return Wire()
+    return Wire(GCS, (SYSID, 1))
 
 
 def make_service(**kwargs: object) -> ParamService:
@@ -386,7 +372,7 @@ def test_change_on_one_link_is_announced_on_the_other(wire: Wire) -> None:
     )
 )
 def test_arbitrary_sets_and_reads_never_break_the_service(ops: list[tuple]) -> None:
-    wire = Wire()
+    wire = Wire(GCS, (SYSID, 1))
     svc = make_service()
     for name, bits, param_type, index in ops:
         encoded = name.encode("ascii", "replace")[:16]
