@@ -249,14 +249,10 @@ class MissionUpload(_Transfer):
 
     Parameters
     ----------
-    target_system, target_component : int
-        The autopilot.
+    target_system, target_component, mission_type, retry
+        As for :class:`MissionDownload`.
     items : sequence of MissionItem
         The plan, ``seq`` 0..n-1 in order (an empty plan clears that type on the autopilot).
-    mission_type : int
-        MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally).
-    retry : MissionRetry
-        Timeout and tries per step.
 
     Attributes
     ----------

@@ -149,21 +149,7 @@ class MissionItem:
         ``current`` overrides the stored flag (a download flags the autopilot's current item).
         """
         return mavlink.MAVLink_mission_item_int_message(
-            target_system,
-            target_component,
-            self.seq,
-            self.frame,
-            self.command,
-            self.current if current is None else current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
-            self.x,
-            self.y,
-            self.z,
-            self.mission_type,
+            *self._fields(target_system, target_component, current, self.x, self.y)
         )
 
     def to_float_message(
@@ -172,22 +158,19 @@ class MissionItem:
         """This item as the legacy MISSION_ITEM (latitude/longitude as float degrees)."""
         scale = 1e-7 if self.is_positional else 1.0
         return mavlink.MAVLink_mission_item_message(
-            target_system,
-            target_component,
-            self.seq,
-            self.frame,
-            self.command,
-            self.current if current is None else current,
-            self.autocontinue,
-            self.param1,
-            self.param2,
-            self.param3,
-            self.param4,
-            self.x * scale,
-            self.y * scale,
-            self.z,
-            self.mission_type,
+            *self._fields(target_system, target_component, current, self.x * scale, self.y * scale)
         )
+
+    def _fields(
+        self, target_system: int, target_component: int, current: int | None, x: float, y: float
+    ) -> tuple:
+        """The fields of MISSION_ITEM(_INT) in pymavlink's constructor order."""
+        flag = self.current if current is None else current
+        return (
+            target_system, target_component, self.seq, self.frame, self.command, flag,
+            self.autocontinue, self.param1, self.param2, self.param3, self.param4, x, y, self.z,
+            self.mission_type,
+        )  # fmt: skip
 
     @property
     def is_positional(self) -> bool:
