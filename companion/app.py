@@ -42,7 +42,6 @@ from typing import IO, Any
 
 import numpy as np
 
-from companion.codec import Codec, mavlink
 from companion.config import CompanionConfig, ConfigError
 from companion.frames import heading_enu_rad, heading_ned_from_heading_enu, vec_enu_from_ned
 from companion.geo import Home
@@ -66,13 +65,7 @@ from companion.services.heartbeat import (
     is_autopilot_heartbeat,
     observe_heartbeat,
 )
-from companion.services.mission import (
-    MissionDownload,
-    MissionItem,
-    TargetPath,
-    fence_obstacles,
-    mission_path,
-)
+from companion.services.mission import TargetPath, fence_obstacles, mission_path
 from companion.services.offboard import (
     AttitudeSetpoint,
     OffboardEntry,
@@ -88,6 +81,9 @@ from companion.services.params import (
     with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
+from mavwire.codec import Codec, mavlink
+from mavwire.mission_client import MissionDownload
+from mavwire.mission_items import MissionItem
 
 __all__ = ["Companion", "ExitCode", "StartupError"]
 
