@@ -1,27 +1,28 @@
-"""The improved-APF formation law of the seed paper, pure NumPy in the paper's ENU frame.
+"""The improved-APF formation law of the seed paper, in the paper's ENU frame.
 
 The one entry point is :func:`control_cycle` (with :func:`initial_memory`); the modules below
 hold one group of terms each, named for what they are:
 
 * :mod:`.params` — frozen parameter groups and the paper-scale / fixed-wing presets;
+* :mod:`.kernel` — every term on one aircraft, and the compiled cycle over all followers
+  (numba; the one definition of the maths);
+* :mod:`.layout` — the parameter groups as records, derived from their fields;
 * :mod:`.leader` — virtual leader (Eq. 12–15);
 * :mod:`.formation` — sphere attraction and like-charge repulsion (Eq. 6–11, 16);
 * :mod:`.obstacles` — influence ellipsoids and rotational fields (Eq. 21–39, corrected);
 * :mod:`.baseline` — the general APF (radial repulsion) the paper compares against;
 * :mod:`.inversion` — Eq. 3 within the flight envelope, and the attitude setpoint;
-* :mod:`.cycle` — one control cycle;
-* :mod:`.elementwise` — the float / array math namespaces the per-follower terms are written
-  against (plain floats for a few followers, NumPy columns for many);
-* :mod:`.flat` — the parameter groups as named tuples of numbers (what compiled code reads);
-* :mod:`.followers` — steps 3–4 for a few followers, one at a time on floats;
-* :mod:`.compiled`, :mod:`.compiled_math` — that float path and the leader step compiled with
-  numba into one call per cycle, and the namespace it is compiled against.
+* :mod:`.cycle` — one control cycle, and the per-flight :class:`LawContext`.
+
+The NumPy-facing functions of ``leader``, ``formation``, ``obstacles``, ``baseline`` and
+``inversion`` run the kernel's terms over [N, 3] rows.
 """
 
 from companion.law.cycle import (
     CycleOutput,
     Diagnostics,
     FollowerStates,
+    LawContext,
     LawMemory,
     control_cycle,
     initial_memory,
@@ -53,6 +54,7 @@ __all__ = [
     "Envelope",
     "FollowerStates",
     "FormationParams",
+    "LawContext",
     "LawMemory",
     "LawParams",
     "LeaderForce",

@@ -29,18 +29,20 @@ the fact, so that whatever is clipped is reported as lost acceleration (anti-win
 
 The commanded (T, L, φ) becomes a ``SET_ATTITUDE_TARGET`` through the lift curve: C_L = L/(q̄ S),
 α = (C_L − C_L0)/C_Lα, pitch = γ + α, roll_ned = −φ, thrust = T/T_max (docs/architecture.md).
+
+The maths is defined once, per aircraft, in :mod:`companion.law.kernel` (``basis``,
+``projections``, ``envelope``, ``setpoint``); the functions here run it over [N, 3] rows.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.law.elementwise import ArrayMath
-from companion.law.flat import EnvelopeConstants, envelope_constants
+from companion.law import kernel
+from companion.law.layout import record
 from companion.law.params import Envelope
 
 FloatArray = NDArray[np.float64]
@@ -51,16 +53,11 @@ __all__ = [
     "EnvelopeResult",
     "FlightPathBasis",
     "attitude_setpoints",
-    "basis_components",
     "drag_n",
-    "envelope_components",
     "eq3_controls",
     "flight_path_basis",
     "invert_within_envelope",
-    "setpoint_components",
 ]
-
-_SPEED_EPS_M_S = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,12 +66,10 @@ class FlightPathBasis:
 
     Attributes
     ----------
-    speed_m_s : ndarray, [N]
-    gamma_rad : ndarray, [N]
-        Flight-path angle (the paper's α_n).
+    speed_m_s, gamma_rad : ndarray, [N]
+        Speed and flight-path angle (the paper's α_n).
     frame : ndarray, [N, 3, 3]
-        Rows ê_V, ê_γ, ê_ψ of each aircraft; ``frame @ a`` gives the three projections of
-        Eq. 3 in one product.
+        Rows ê_V, ê_γ, ê_ψ of each aircraft (``frame @ a``: the three projections of Eq. 3).
     degenerate : ndarray of bool, [N]
         Speed below 1e-6 m/s: the basis was taken from the fallback direction.
     """
@@ -100,85 +95,38 @@ class FlightPathBasis:
         return self.frame[:, 2]
 
 
+def _fallback_rows(fallback_dir: FloatArray | None, n: int) -> FloatArray:
+    """Unit fallback directions [N, 3] (+x when omitted)."""
+    fb = np.array([1.0, 0.0, 0.0]) if fallback_dir is None else np.asarray(fallback_dir, float)
+    fb = fb / np.linalg.norm(fb, axis=-1, keepdims=True)
+    return np.ascontiguousarray(np.broadcast_to(fb, (n, 3)))
+
+
+def _basis(parts: FloatArray, speed_eps: float = 1e-6) -> FlightPathBasis:
+    """The :class:`FlightPathBasis` of [N, 6] rows (V, γ, cos γ, sin γ, cos ψ, sin ψ)."""
+    speed, gamma, cg, sg, cp, sp = parts.T
+    frame = np.empty((speed.shape[0], 3, 3))
+    frame[:, 0] = np.stack((cg * cp, cg * sp, sg), axis=1)
+    frame[:, 1] = np.stack((-sg * cp, -sg * sp, cg), axis=1)
+    frame[:, 2] = np.stack((-sp, cp, np.zeros_like(sp)), axis=1)
+    return FlightPathBasis(speed, gamma, frame, speed < speed_eps)
+
+
 def flight_path_basis(
     vel_m_s: FloatArray, fallback_dir: FloatArray | None = None
 ) -> FlightPathBasis:
-    """Flight-path basis of ENU velocities.
+    """Flight-path basis of ENU velocities [N, 3] (air-relative; the law assumes no wind).
 
     cos γ = v_h/V, sin γ = v_z/V, cos ψ = v_x/v_h, sin ψ = v_y/v_h (v_h the horizontal speed);
-    a vertical velocity takes ψ = 0.
-
-    Parameters
-    ----------
-    vel_m_s : ndarray, [N, 3]
-        Velocities, ENU (air-relative; the law assumes no wind).
-    fallback_dir : ndarray, [N, 3] or [3], optional
-        Direction used where the speed is (almost) zero; +x when omitted.
-
-    Returns
-    -------
-    FlightPathBasis
+    a vertical velocity takes ψ = 0, and ``fallback_dir`` ([N, 3] or [3], +x when omitted)
+    is used where the speed is (almost) zero.
     """
     vel = np.asarray(vel_m_s, dtype=np.float64)
-    fb = _unit_fallback(fallback_dir)
-    parts = basis_components(ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], *fb)
-    return _basis(parts)
-
-
-def _unit_fallback(fallback_dir: FloatArray | None) -> tuple[Any, Any, Any]:
-    """Components of the unit fallback direction (floats for one [3] vector, else columns)."""
-    if fallback_dir is None:
-        return 1.0, 0.0, 0.0
-    fb = np.asarray(fallback_dir, dtype=np.float64)
-    fb = fb / np.linalg.norm(fb, axis=-1, keepdims=True)
-    if fb.ndim == 1:
-        return float(fb[0]), float(fb[1]), float(fb[2])
-    return fb[..., 0], fb[..., 1], fb[..., 2]
-
-
-BasisParts = tuple[Any, Any, Any, Any, Any, Any, Any]
-"""(V, γ, cos γ, sin γ, cos ψ, sin ψ, degenerate) of :func:`basis_components`."""
-
-
-def basis_components(
-    xp: Any, vx: Any, vy: Any, vz: Any, fbx: Any, fby: Any, fbz: Any
-) -> BasisParts:
-    """Speed, flight-path angle and the angles' cosines and sines of velocity components.
-
-    ``xp`` is :class:`~companion.law.elementwise.ScalarMath` (floats) or
-    :class:`~companion.law.elementwise.ArrayMath` ([N] columns); (fbx, fby, fbz) is the unit
-    direction used where the speed is below 1e-6 m/s (see :func:`flight_path_basis`).
-    """
-    speed = xp.sqrt(vx * vx + vy * vy + vz * vz)
-    degenerate = speed < _SPEED_EPS_M_S
-    dx, dy, dz, norm = vx, vy, vz, speed
-    if xp.any(degenerate):
-        dx = xp.where(degenerate, fbx, vx)
-        dy = xp.where(degenerate, fby, vy)
-        dz = xp.where(degenerate, fbz, vz)
-        norm = xp.where(degenerate, 1.0, speed)
-    horiz = xp.hypot(dx, dy)
-    flat = horiz > 0.0
-    safe_h = xp.where(flat, horiz, 1.0)
-    cp = xp.where(flat, dx / safe_h, 1.0)
-    sp = xp.where(flat, dy / safe_h, 0.0)
-    return speed, xp.arctan2(dz, horiz), horiz / norm, dz / norm, cp, sp, degenerate
-
-
-def _basis(parts: BasisParts) -> FlightPathBasis:
-    """The :class:`FlightPathBasis` of :func:`basis_components` on [N] columns."""
-    speed, gamma, cg, sg, cp, sp, degenerate = parts
-    frame = np.empty((speed.shape[0], 3, 3))
-    frame[:, 0, 0] = cg * cp
-    frame[:, 0, 1] = cg * sp
-    frame[:, 0, 2] = sg
-    frame[:, 1, 0] = -sg * cp
-    frame[:, 1, 1] = -sg * sp
-    frame[:, 1, 2] = cg
-    frame[:, 2, 0] = -sp
-    frame[:, 2, 1] = cp
-    frame[:, 2, 2] = 0.0
-    return FlightPathBasis(speed, gamma, frame, np.asarray(degenerate))
+    fb = _fallback_rows(fallback_dir, vel.shape[0])
+    parts = [
+        kernel.basis(tuple(v), tuple(f)) for v, f in zip(vel.tolist(), fb.tolist(), strict=True)
+    ]
+    return _basis(np.array(parts, dtype=np.float64).reshape(-1, 6))
 
 
 def eq3_controls(
@@ -207,45 +155,21 @@ def eq3_controls(
         T, L ≥ 0 and φ ∈ (−π, π].
     """
     mu = np.asarray(accel_m_s2, dtype=np.float64)
-    vel = np.asarray(vel_m_s, dtype=np.float64)
-    _, _, cg, sg, cp, sp, _ = basis_components(
-        ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], 1.0, 0.0, 0.0
-    )
-    along, den, num = _projections(mu[:, 0], mu[:, 1], mu[:, 2], cg, sg, cp, sp, g_m_s2)
-    thrust = mass_kg * along + drag_force_n
-    return thrust, mass_kg * np.hypot(num, den), np.arctan2(num, den)
-
-
-def _projections(
-    mux: Any, muy: Any, muz: Any, cg: Any, sg: Any, cp: Any, sp: Any, g_m_s2: float
-) -> tuple[Any, Any, Any]:
-    """(a·ê_V, a·ê_γ, a·ê_ψ) with a = μ + g ẑ: the three lines of Eq. 3 before m and D."""
-    az = muz + g_m_s2
-    horiz = mux * cp + muy * sp
-    return horiz * cg + az * sg, az * cg - horiz * sg, muy * cp - mux * sp
+    out = np.empty((mu.shape[0], 5))
+    kernel.projection_rows(mu, np.asarray(vel_m_s, dtype=np.float64), g_m_s2, out)
+    along, den, num = out[:, 0], out[:, 1], out[:, 2]
+    return mass_kg * along + drag_force_n, mass_kg * np.hypot(num, den), np.arctan2(num, den)
 
 
 def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArray:
-    """Drag of the parabolic polar D = q̄ S (C_D0 + k C_L²), C_L = L/(q̄ S).
-
-    Parameters
-    ----------
-    speed_m_s, lift_n : ndarray, [N]
-    env : Envelope
-
-    Returns
-    -------
-    ndarray, [N]
-        Drag in newtons (finite also at zero speed, where it is 0).
-    """
-    speed = np.asarray(speed_m_s)
+    """Drag of the parabolic polar D = q̄ S (C_D0 + k C_L²), C_L = L/(q̄ S) (0 at zero speed)."""
+    speed, lift = np.broadcast_arrays(np.asarray(speed_m_s, float), np.asarray(lift_n, float))
     qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
-    return _drag(ArrayMath, qs, np.asarray(lift_n), env.cd0, env.cd_k)
-
-
-def _drag(xp: Any, qs: Any, lift: Any, cd0: float, cd_k: float) -> Any:
-    """D = q̄S C_D0 + k L²/(q̄S) of the dynamic pressure times wing area q̄S."""
-    return qs * cd0 + cd_k * (lift * lift) / xp.maximum(qs, 1e-12)
+    rows = [
+        kernel.drag(q, lf, env.cd0, env.cd_k)
+        for q, lf in zip(qs.ravel(), lift.ravel(), strict=True)
+    ]
+    return np.array(rows, dtype=np.float64).reshape(speed.shape)
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,125 +210,22 @@ def invert_within_envelope(
     env: Envelope,
     fallback_dir: FloatArray | None = None,
 ) -> EnvelopeResult:
-    """Eq. 3 with the flight-envelope limits (see the module docstring).
-
-    Parameters
-    ----------
-    accel_m_s2 : ndarray, [N, 3]
-        Requested virtual acceleration μ, ENU, finite.
-    vel_m_s : ndarray, [N, 3]
-        Current velocities, ENU, finite.
-    env : Envelope
-    fallback_dir : ndarray, [N, 3] or [3], optional
-        Direction for the flight-path basis where the speed is zero.
-
-    Returns
-    -------
-    EnvelopeResult
-    """
+    """Eq. 3 with the flight-envelope limits (module docstring) for finite μ and velocities
+    [N, 3], ENU; ``fallback_dir`` ([N, 3] or [3]) orients the basis where the speed is zero."""
     mu = np.asarray(accel_m_s2, dtype=np.float64)
+    n = mu.shape[0]
+    values, flags = np.empty((n, 12)), np.empty((n, 5), dtype=bool)
     vel = np.asarray(vel_m_s, dtype=np.float64)
-    parts = basis_components(
-        ArrayMath, vel[:, 0], vel[:, 1], vel[:, 2], *_unit_fallback(fallback_dir)
-    )
-    thrust, lift, bank, ax, ay, az, *limited = envelope_components(
-        ArrayMath, mu[:, 0], mu[:, 1], mu[:, 2], parts, envelope_constants(env)
-    )
-    achieved = np.stack((ax, ay, az), axis=1)
-    return EnvelopeResult(thrust, lift, bank, achieved, mu - achieved, *limited, _basis(parts))
-
-
-def envelope_components(
-    xp: Any, mux: Any, muy: Any, muz: Any, basis: BasisParts, consts: EnvelopeConstants
-) -> tuple[Any, ...]:
-    """Eq. 3 within the envelope on components (floats or [N] columns; module docstring).
-
-    Parameters
-    ----------
-    xp : ScalarMath or ArrayMath
-    mux, muy, muz : float or ndarray, [N]
-        Requested μ.
-    basis : tuple
-        From :func:`basis_components` of the current velocity.
-    consts : EnvelopeConstants
-        ``envelope_constants(env)`` (:mod:`companion.law.flat`).
-
-    Returns
-    -------
-    tuple
-        (T, L, φ, achieved μ_x, μ_y, μ_z, speed_limited, gamma_limited, lift_limited,
-        bank_limited, thrust_limited).
-    """
-    speed, gamma, cg, sg, cp, sp, _ = basis
-    (
-        g,
-        m,
-        kg,
-        gamma_max,
-        half_rho_area,
-        load_max_g,
-        cl_max,
-        load_min_g,
-        tan_bank_max,
-        kv,
-        speed_floor,
-        speed_max,
-        thrust_max,
-        cd0,
-        cd_k,
-        _,
-        _,
-    ) = consts
-
-    # (T − D)/m, L cos φ / m, L sin φ / m as requested.
-    along_req, den_req, num_req = _projections(mux, muy, muz, cg, sg, cp, sp, g)
-
-    # Flight-path barrier on V γ̇ = den − g cos γ.
-    den_lo = g * cg - kg * (gamma_max + gamma) * speed
-    den_hi = g * cg + kg * (gamma_max - gamma) * speed
-    den = xp.clip(den_req, den_lo, den_hi)
-    gamma_limited = den != den_req
-
-    # Lift: n_min g ≤ den ≤ ℓ_max, then |num| within the bank cone and the lift disc.
-    qs = half_rho_area * (speed * speed)
-    lift_max_per_kg = xp.minimum(load_max_g, qs * cl_max / m)
-    den_clamped = xp.clip(den, load_min_g, lift_max_per_kg)
-    lift_limited = den_clamped != den
-    den = den_clamped
-    num_cap_bank = den * tan_bank_max
-    num_cap_lift = xp.sqrt(xp.maximum(lift_max_per_kg * lift_max_per_kg - den * den, 0.0))
-    num = xp.clip(num_req, -num_cap_bank, num_cap_bank)
-    bank_limited = num != num_req
-    num_lift = xp.clip(num, -num_cap_lift, num_cap_lift)
-    lift_limited = lift_limited | (num_lift != num)
-    num = num_lift
-
-    lift = m * xp.hypot(num, den)
-    drag = _drag(xp, qs, lift, cd0, cd_k)
-
-    # Speed barrier on V̇ = along − g sin γ, then the thrust range (physical, so it wins).
-    vdot_req = along_req - g * sg
-    vdot = xp.clip(vdot_req, -kv * (speed - speed_floor), kv * (speed_max - speed))
-    speed_limited = vdot != vdot_req
-    thrust_req = m * (vdot + g * sg) + drag
-    thrust = xp.clip(thrust_req, 0.0, thrust_max)
-    thrust_limited = thrust != thrust_req
-    along = (thrust - drag) / m
-
-    # achieved = along ê_V + den ê_γ + num ê_ψ − g ẑ
-    horiz = along * cg - den * sg
-    return (
-        thrust,
-        lift,
-        xp.arctan2(num, den),
-        horiz * cp - num * sp,
-        horiz * sp + num * cp,
-        along * sg + den * cg - g,
-        speed_limited,
-        gamma_limited,
-        lift_limited,
-        bank_limited,
-        thrust_limited,
+    kernel.envelope_rows(mu, vel, _fallback_rows(fallback_dir, n), record(env), values, flags)
+    achieved = values[:, 3:6]
+    return EnvelopeResult(
+        values[:, 0],
+        values[:, 1],
+        values[:, 2],
+        achieved,
+        mu - achieved,
+        *flags.T,
+        _basis(values[:, 6:12]),
     )
 
 
@@ -435,51 +256,14 @@ def attitude_setpoints(
     gamma_rad: FloatArray,
     env: Envelope,
 ) -> AttitudeSetpoints:
-    """Map (T, L, φ) to the attitude setpoint through the lift curve.
+    """Map (T, L, φ) [N] to the attitude setpoint through the lift curve.
 
     C_L = L/(q̄ S) (capped at C_Lmax), α = (C_L − C_L0)/C_Lα, pitch = γ + α; with an ideal
     inner loop the emulator then produces exactly lift L (docs/architecture.md).
-
-    Parameters
-    ----------
-    thrust_n, lift_n, bank_rad : ndarray, [N]
-        Outputs of :func:`invert_within_envelope`.
-    speed_m_s, gamma_rad : ndarray, [N]
-        Current airspeed and flight-path angle.
-    env : Envelope
-
-    Returns
-    -------
-    AttitudeSetpoints
     """
-    roll, pitch, frac = setpoint_components(
-        ArrayMath,
-        np.asarray(thrust_n),
-        np.asarray(lift_n),
-        np.asarray(bank_rad),
-        np.asarray(speed_m_s),
-        np.asarray(gamma_rad),
-        envelope_constants(env),
-    )
-    return AttitudeSetpoints(roll_ned_rad=roll, pitch_rad=pitch, thrust_frac=frac)
-
-
-def setpoint_components(
-    xp: Any,
-    thrust: Any,
-    lift: Any,
-    bank: Any,
-    speed: Any,
-    gamma: Any,
-    consts: EnvelopeConstants,
-) -> tuple[Any, Any, Any]:
-    """(roll_ned, pitch, thrust_frac) of :func:`attitude_setpoints` on floats or [N] columns.
-
-    ``consts`` is ``envelope_constants(env)``; the roll is −φ
-    (:func:`companion.frames.roll_ned_from_bank_enu`, written out for compiled code).
-    """
-    qs = consts.half_rho_area * speed**2
-    cl = xp.minimum(lift / xp.maximum(qs, 1e-12), consts.cl_max)
-    alpha = (cl - consts.cl0) / consts.cl_alpha
-    thrust_frac = xp.clip(thrust / consts.thrust_max, 0.0, 1.0)
-    return -bank, gamma + alpha, thrust_frac
+    tlb = np.stack(np.broadcast_arrays(thrust_n, lift_n, bank_rad), axis=1).astype(np.float64)
+    out = np.empty((tlb.shape[0], 3))
+    speed = np.broadcast_to(np.asarray(speed_m_s, float), tlb.shape[:1]).copy()
+    gamma = np.broadcast_to(np.asarray(gamma_rad, float), tlb.shape[:1]).copy()
+    kernel.setpoint_rows(tlb, speed, gamma, record(env), out)
+    return AttitudeSetpoints(roll_ned_rad=out[:, 0], pitch_rad=out[:, 1], thrust_frac=out[:, 2])
