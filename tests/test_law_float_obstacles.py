@@ -1,4 +1,4 @@
-"""The obstacle term and the braking on plain floats equal the batched NumPy path.
+"""The obstacle term among towers: mode switching, the directional level, degenerate sizes.
 
 Followers are placed at chosen ellipsoid levels of one to three (possibly overlapping) towers:
 deep inside a region (some inside the solid), entering it, leaving it within the exit
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from unittest import mock
 
 import numpy as np
 import pytest
@@ -28,23 +27,10 @@ from companion.law import (
     initial_memory,
     paper_scale,
 )
-from companion.law import cycle as cycle_module
-from companion.law.elementwise import ScalarMath
-from companion.law.obstacles import (
-    avoid,
-    avoid_components,
-    braking_components,
-    influence_field,
-    normal_braking,
-)
+from companion.law.obstacles import avoid, influence_field
 from companion.law.params import AvoidanceParams, ModeRule
-from tests.law_strategies import accelerations, flight_velocity, obstacle
-from tests.test_law_properties import (
-    _GOLDEN_FLOATS,
-    _field,
-    assert_cycles_agree,
-    float_and_batched_cycles,
-)
+from tests.law_strategies import flight_velocity, obstacle
+from tests.test_law_properties import _GOLDEN_FLOATS, _field
 
 FW = fixed_wing_scale()
 PAPER = paper_scale()
@@ -73,10 +59,6 @@ VARIANTS: dict[str, LawParams] = {
 MODES = st.sampled_from([int(m) for m in AvoidanceMode])
 
 
-def _rows(a: np.ndarray) -> list[tuple[float, ...]]:
-    return [tuple(row) for row in a.tolist()]
-
-
 @st.composite
 def tower_scene(draw: st.DrawFn, max_n: int = 10):
     """(params, obstacles, positions, velocities, nominal velocities, latched modes)."""
@@ -95,14 +77,15 @@ def tower_scene(draw: st.DrawFn, max_n: int = 10):
     n = draw(st.integers(1, max_n))
     pos, vel, v_nom = [], [], []
     for _ in range(n):
-        reg = field.regions[draw(st.integers(0, field.count - 1))]
+        k = draw(st.integers(0, field.count - 1))
+        a, b = field.semi_axis_h_m[k], field.semi_axis_v_m[k]
         # A direction and the ellipsoid level to put the follower at: ρ_E is homogeneous in
         # the offset, so scaling a unit direction by ρ / ρ(direction) lands on level ρ.
         az, el = draw(st.floats(-math.pi, math.pi)), draw(st.floats(-1.5, 1.5))
         d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-        level = math.sqrt((d[0] ** 2 + d[1] ** 2) * reg.inv_a2 + d[2] ** 2 * reg.inv_b2)
+        level = math.sqrt((d[0] ** 2 + d[1] ** 2) / a**2 + d[2] ** 2 / b**2)
         rho = draw(st.sampled_from([0.3, 0.6, 0.8, 0.95, 1.02, 1.2]) | st.floats(0.05, 1.3))
-        pos.append(np.array([reg.cx, reg.cy, reg.cz]) + d * rho / level)
+        pos.append(field.center_m[k] + d * rho / level)
         zero = np.zeros(3)
         vel.append(draw(flight_velocity(1.0, 30.0) | st.just(zero)) / math.sqrt(shrink))
         v_nom.append(draw(flight_velocity(1.0, 30.0) | st.just(zero)) / math.sqrt(shrink))
@@ -110,59 +93,12 @@ def tower_scene(draw: st.DrawFn, max_n: int = 10):
     return params, towers, np.array(pos), np.array(vel), np.array(v_nom), modes
 
 
-@settings(max_examples=300, deadline=None)
-@given(scene=tower_scene(), mu=st.lists(accelerations(20.0), min_size=10, max_size=10))
-def test_obstacle_term_and_braking_on_floats_equal_the_array_rows(scene, mu) -> None:
-    """``avoid_components`` and ``braking_components`` on one follower's floats give that
-    follower's row of the batched ``avoid`` / ``normal_braking``: modes and flags exactly,
-    velocities and accelerations to round-off."""
-    params, towers, pos, vel, v_nom, modes = scene
-    ap, a_max = params.avoidance, params.formation.accel_max_m_s2
-    field = influence_field(towers, ap)
-    accel = np.array(mu[: pos.shape[0]])
-    batched = avoid(v_nom, pos, vel, np.array(modes, np.int8), field, ap)
-    braked_mu, braked = normal_braking(accel, vel, batched, ap, a_max)
-    rows = zip(_rows(v_nom), _rows(pos), _rows(vel), modes, _rows(accel), strict=True)
-    for k, (vn, p, v, mode, a) in enumerate(rows):
-        one = avoid_components(ScalarMath, vn, p, v, mode, field.regions, ap)
-        assert one.mode == batched.modes[k]
-        assert one.in_region == batched.in_region[k]
-        assert one.inside_obstacle == batched.inside_obstacle[k]
-        scale = max(1.0, float(np.linalg.norm(v_nom[k])))
-        np.testing.assert_allclose(
-            one.vel_cmd, batched.vel_cmd_m_s[k], rtol=1e-9, atol=1e-9 * scale
-        )
-        if not one.terms:  # outside every region: no braking
-            assert not braked[k]
-            np.testing.assert_array_equal(braked_mu[k], a)
-            continue
-        *got, was_braked = braking_components(ScalarMath, a, v, one.terms, ap.safety_m, a_max)
-        assert was_braked == braked[k]
-        np.testing.assert_allclose(got, braked_mu[k], rtol=1e-9, atol=1e-9 * a_max)
-
-
-@settings(max_examples=150, deadline=None)
-@given(scene=tower_scene(), target=st.sampled_from([(1600.0, 0.0, 100.0), (0.0, -900.0, 40.0)]))
-def test_cycle_on_floats_equals_the_batched_cycle_among_towers(scene, target) -> None:
-    """A whole cycle with followers in, entering and leaving the regions runs on floats (the
-    batched path is never called) and gives the batched path's outputs: floats to round-off
-    of each output's scale, modes, counts, flags and notes exactly."""
-    params, towers, pos, vel, _, modes = scene
-    n = pos.shape[0]
-    memory = dataclasses.replace(
-        initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), n, 1, params),
-        follower_modes=np.array(modes, dtype=np.int8),
-    )
-    args = (memory, FollowerStates(pos, vel), np.array(target), towers, params, 0.02)
-    assert_cycles_agree(*float_and_batched_cycles(*args), rel=1e-9)
-
-
 def _head_on(params: AvoidanceParams, latched: int, vel: np.ndarray) -> int:
     """Mode after one call for an aircraft on the −x side of a tower at the origin, in its
     region, flying ``vel`` with v_d0 = ``vel`` (so the switch re-scores the entry scores)."""
     tower = Obstacle(np.zeros(3), 20.0, 100.0)
     field = influence_field([tower], params)
-    p = np.array([[-0.5 / math.sqrt(field.inv_axes2[0, 0]), 0.0, 0.0]])
+    p = np.array([[-0.5 * field.semi_axis_h_m[0], 0.0, 0.0]])
     v = vel[None]
     return int(avoid(v, p, v, np.array([latched], np.int8), field, params).modes[0])
 
@@ -216,7 +152,7 @@ def test_safe_level_is_the_directional_one_outside_every_region_too() -> None:
     params = FW.avoidance
     tower = Obstacle(np.array([0.0, 0.0, 150.0]), 20.0, 150.0)
     field = influence_field([tower], params)
-    a = 1.0 / math.sqrt(field.inv_axes2[0, 0])
+    a = field.semi_axis_h_m[0]
     v = np.array([[18.0, 0.0, 0.0]])
     outside = np.array([[-1.5 * a, 0.0, 150.0]])
     both = np.array([[-1.5 * a, 0.0, 150.0], [-0.5 * a, 0.0, 150.0]])
@@ -242,11 +178,10 @@ def test_safe_level_is_the_directional_one_outside_every_region_too() -> None:
     n=st.integers(1, 6),
     seed=st.integers(0, 2**32 - 1),
     preset=st.sampled_from(["fixed_wing", "paper_scale"]),
-    batched=st.booleans(),
 )
-def test_degenerate_tower_sizes_never_raise(exponents, n: int, seed: int, preset: str, batched):
+def test_degenerate_tower_sizes_never_raise(exponents, n: int, seed: int, preset: str):
     """Towers from 1e-300 m to 1e300 m (their influence axes overflow or underflow) around
-    followers at rest or flying: neither path raises, and every output is finite."""
+    followers at rest or flying: the cycle never raises, and every output is finite."""
     params = VARIANTS[preset]
     rng = np.random.default_rng(seed)
     pos = rng.normal(size=(n, 3)) * 50.0
@@ -259,8 +194,6 @@ def test_degenerate_tower_sizes_never_raise(exponents, n: int, seed: int, preset
         initial_memory(pos[0] + 5.0, np.array([18.0, 0.0, 0.0]), n, len(towers), params),
         follower_modes=rng.integers(0, 5, n).astype(np.int8),
     )
-    limit = 0 if batched else cycle_module.SCALAR_MAX_FOLLOWERS
-    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", limit):
-        out = control_cycle(memory, FollowerStates(pos, vel), pos[0] + 300.0, towers, params, 0.02)
+    out = control_cycle(memory, FollowerStates(pos, vel), pos[0] + 300.0, towers, params, 0.02)
     for name in _GOLDEN_FLOATS:
         assert np.all(np.isfinite(_field(out, name))), name

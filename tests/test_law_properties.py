@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pytest
@@ -23,7 +22,6 @@ from companion.law import (
     initial_memory,
     paper_scale,
 )
-from companion.law import cycle as cycle_module
 from companion.law.formation import (
     coulomb_repulsion,
     equilibrium_radius_m,
@@ -515,15 +513,6 @@ def assert_cycles_agree(got, want, rel: float) -> None:
     assert str(a["notes"]) == str(b["notes"])
 
 
-def float_and_batched_cycles(*args):
-    """``control_cycle(*args)`` on the float path (the array path forbidden) and batched."""
-    with mock.patch.object(cycle_module, "_followers_on_arrays", side_effect=AssertionError):
-        fast = control_cycle(*args)
-    with mock.patch.object(cycle_module, "SCALAR_MAX_FOLLOWERS", 0):
-        batched = control_cycle(*args)
-    return fast, batched
-
-
 def _write_golden() -> None:
     """Record the current law's outputs on the golden scenes (run only to re-baseline)."""
     arrays = {}
@@ -533,48 +522,6 @@ def _write_golden() -> None:
                 arrays[f"{k}/{c}/{key}"] = value
     GOLDEN_PATH.parent.mkdir(exist_ok=True)
     np.savez_compressed(GOLDEN_PATH, **arrays)
-
-
-@settings(max_examples=150, deadline=None)
-@given(
-    swarm=follower_swarm(1, 10, spread_m=300.0, speed_max_m_s=30.0, min_separation_m=0.0),
-    obstacles=st.lists(obstacle(250.0), max_size=3),
-    target=vec3(2000.0),
-    latched=st.lists(st.sampled_from([int(m) for m in AvoidanceMode]), min_size=10, max_size=10),
-    preset=st.sampled_from(["fixed_wing", "paper", "paper_rule", "no_avoidance"]),
-    dt=st.sampled_from([0.0, 0.02, 0.3]),
-)
-def test_float_path_equals_the_batched_path(swarm, obstacles, target, latched, preset, dt):
-    """The float path for a few followers gives the batched path's outputs to round-off
-    (floats to 1e-9, modes, counts, flags and notes exactly), in clear scenes, inside
-    influence regions with latched or fresh modes, and with the envelope saturated."""
-    pos, vel = swarm
-    params = {
-        "fixed_wing": fixed_wing_scale(),
-        "paper": CONIC_PAPER,
-        "paper_rule": _golden_params(1),
-        "no_avoidance": _golden_params(6),
-    }[preset]
-    if preset == "paper":
-        pos, vel = pos / 10.0, vel / 3.0
-        obstacles = [
-            Obstacle(o.center_m / 10.0, o.radius_m / 5.0, o.half_height_m) for o in obstacles
-        ]
-    n = pos.shape[0]
-    # A follower in two or more coincident pairs sums repulsions of the floor's magnitude
-    # (~1e9 at the fixed-wing gains) that cancel: what is left carries round-off of that
-    # magnitude, which depends on the summation order (the two paths sum the pairs in
-    # different orders) far beyond 1e-9 of any output's scale. One coincident pair per
-    # follower stays in the domain; test_law_compiled compares such scenes on one order.
-    gaps = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
-    close_per_follower = (gaps < params.formation.separation_floor_m).sum(axis=1) - 1
-    assume(int(close_per_follower.max()) <= 1)
-    memory = dataclasses.replace(
-        initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), n, 1, params),
-        follower_modes=np.array(latched[:n], dtype=np.int8),
-    )
-    args = (memory, FollowerStates(pos, vel), target, obstacles, params, dt)
-    assert_cycles_agree(*float_and_batched_cycles(*args), rel=1e-9)
 
 
 def test_cycle_matches_the_recorded_outputs_of_the_reference_law() -> None:

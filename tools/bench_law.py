@@ -111,6 +111,7 @@ def _cycle_runner(law: Any, n: int, avoiding: bool) -> Callable[[], object]:
     out = law.control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
     if avoiding and not out.diagnostics.in_region.all():
         raise RuntimeError("the avoiding scene must put every follower in the region")
+    memory = out.memory  # as in a flight: the memory of the previous cycle
     return lambda: law.control_cycle(memory, followers, TARGET, obstacles, params, 0.02)
 
 

@@ -65,7 +65,7 @@ def sphere_attraction(rel_m: FloatArray, k_s: float, r_a_m: float, max_norm: flo
 
 def neighbour_cutoff_m(params: FormationParams, n: int) -> float:
     """Repulsion cutoff: ``cutoff_spacings`` mean spacings r_a √(4π/N) of N points on the sphere."""
-    return float(kernel.neighbour_cutoff_m(record(params), n))
+    return float(kernel.neighbour_cutoff_m(record(params)[0], n))
 
 
 def coulomb_repulsion(
@@ -94,7 +94,7 @@ def formation_force(
     force = np.empty_like(pos)
     valid = np.ones(pos.shape[0], dtype=bool)
     lead = np.asarray(leader_pos_m, dtype=np.float64)
-    n_close = kernel.formation_forces(pos, valid, lead, record(params), force)
+    n_close = kernel.formation_forces(pos, valid, lead, record(params)[0], force)
     return force, int(n_close)
 
 
@@ -108,7 +108,7 @@ def nominal_velocity(
     """
     force = np.asarray(force, dtype=np.float64)
     out = np.empty_like(force)
-    kernel.nominal_rows(np.asarray(leader_vel_m_s, dtype=np.float64), force, record(params), out)
+    kernel.nominal_rows(np.asarray(leader_vel_m_s, dtype=np.float64), force, record(params)[0], out)
     return out
 
 

@@ -216,7 +216,7 @@ def invert_within_envelope(
     n = mu.shape[0]
     values, flags = np.empty((n, 12)), np.empty((n, 5), dtype=bool)
     vel = np.asarray(vel_m_s, dtype=np.float64)
-    kernel.envelope_rows(mu, vel, _fallback_rows(fallback_dir, n), record(env), values, flags)
+    kernel.envelope_rows(mu, vel, _fallback_rows(fallback_dir, n), record(env)[0], values, flags)
     achieved = values[:, 3:6]
     return EnvelopeResult(
         values[:, 0],
@@ -265,5 +265,5 @@ def attitude_setpoints(
     out = np.empty((tlb.shape[0], 3))
     speed = np.broadcast_to(np.asarray(speed_m_s, float), tlb.shape[:1]).copy()
     gamma = np.broadcast_to(np.asarray(gamma_rad, float), tlb.shape[:1]).copy()
-    kernel.setpoint_rows(tlb, speed, gamma, record(env), out)
+    kernel.setpoint_rows(tlb, speed, gamma, record(env)[0], out)
     return AttitudeSetpoints(roll_ned_rad=out[:, 0], pitch_rad=out[:, 1], thrust_frac=out[:, 2])

@@ -737,10 +737,10 @@ def cycle(
     target: Any,
     target_prev: Any,
     dt: float,
-    lp: Any,
-    fp: Any,
-    ap: Any,
-    env: Any,
+    lrec: Any,
+    frec: Any,
+    arec: Any,
+    erec: Any,
     regions: Any,
     leader_regions: Any,
     pos: Any,
@@ -760,6 +760,7 @@ def cycle(
     [N, 18], ``flags`` [N, 10] (:data:`FLAG_COLUMNS`) and ``new_modes`` [N]; returns
     (coincident pairs, leader mode).
     """
+    lp, fp, ap, env = lrec[0], frec[0], arec[0], erec[0]
     tv = (0.0, 0.0, 0.0)
     if dt != 0.0 and not math.isnan(target_prev[0]):
         tv = saturate(

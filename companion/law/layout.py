@@ -42,7 +42,7 @@ def _dtype_of(value: Any) -> type:
 
 
 def record(obj: Any) -> Any:
-    """A frozen parameter object as one read-only record (a 1-element structured array's item).
+    """A frozen parameter object as a read-only 1-element structured array (its one record).
 
     Parameters
     ----------
@@ -50,8 +50,8 @@ def record(obj: Any) -> Any:
 
     Returns
     -------
-    numpy.void
-        Fields named as in :func:`record_dtype`.
+    ndarray, [1]
+        Fields named after the object's fields and numeric properties (module docstring).
     """
     entries = _entries(obj)
     arr = np.array(
@@ -59,4 +59,4 @@ def record(obj: Any) -> Any:
         dtype=np.dtype([(n, _dtype_of(v)) for n, v in entries]),
     )
     arr.setflags(write=False)
-    return arr[0]
+    return arr

@@ -84,7 +84,7 @@ def leader_force(
         _vec(state.vel_m_s),
         _vec(target_m),
         _vec(target_vel_m_s),
-        record(params),
+        record(params)[0],
     )
     return np.array(force, dtype=np.float64)
 
@@ -114,6 +114,6 @@ def step_fixed_wing(
     """
     return _state(
         kernel.fixed_wing(
-            _vec(state.pos_m), _vec(state.vel_m_s), _vec(desired_dir), record(params), dt_s
+            _vec(state.pos_m), _vec(state.vel_m_s), _vec(desired_dir), record(params)[0], dt_s
         )
     )

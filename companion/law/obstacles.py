@@ -326,7 +326,7 @@ def avoid(
         np.asarray(vel_m_s, dtype=np.float64),
         np.asarray(modes, dtype=np.int8),
         field.regions,
-        record(params),
+        record(params)[0],
         vel_cmd,
         new_modes,
         rho_min,
