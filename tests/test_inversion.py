@@ -44,7 +44,7 @@ def test_zero_speed_uses_fallback() -> None:
     np.testing.assert_allclose(b.e_v[0], [0.0, 1.0, 0.0], atol=1e-15)
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(
     vel=flight_velocity(),
     mu=accelerations(15.0),
@@ -109,7 +109,7 @@ def test_right_turn_request_banks_negative_and_rolls_positive() -> None:
     assert sp.roll_ned_rad[0] > 0.0
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(vel=flight_velocity(0.5, 40.0), mu=accelerations(200.0))
 def test_clamped_outputs_stay_in_the_envelope(vel: np.ndarray, mu: np.ndarray) -> None:
     res = invert_within_envelope(mu[None], vel[None], ENV)

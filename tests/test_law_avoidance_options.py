@@ -293,9 +293,12 @@ def test_margin_never_switches_under_the_paper_rule_or_a_forced_mode(
 
 
 def _assert_same(a, b, path: str = "out") -> None:
-    """Every field of two (nested) law outputs is exactly equal."""
+    """Every field of two (nested) law outputs is exactly equal (the memory's context holds
+    the parameters themselves, which differ by construction)."""
     if dataclasses.is_dataclass(a):
         for f in dataclasses.fields(a):
+            if f.name == "context":
+                continue
             _assert_same(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
     elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         np.testing.assert_array_equal(a, b, err_msg=path)

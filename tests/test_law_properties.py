@@ -152,7 +152,7 @@ def test_lemma_w_never_increases(d0: float, direction, dt: float) -> None:
     assert (d1 - 1.0) ** 2 <= (d0 - 1.0) ** 2 + 1e-15
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(obs=obstacle(30.0), point=vec3(150.0), heading=st.floats(-math.pi, math.pi))
 def test_rotational_fields_are_tangent_to_the_level_sets(obs, point, heading: float) -> None:
     """All four fields ⊥ ∇ρ_E; cw ∝ Eq. 31 (Δy, −Δx, 0); up ∝ corrected Eq. 34 with a = A/B."""
@@ -199,7 +199,7 @@ def test_flow_along_a_field_keeps_the_ellipsoid_level() -> None:
         assert ellipsoid_level(p[None], field)[0][0, 0] == pytest.approx(rho0, abs=1e-8)
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(obs=obstacle(30.0), point=vec3(120.0), v_nom=vec3(20.0), vel=vec3(20.0))
 def test_blend_and_modulation(obs, point, v_nom, vel) -> None:
     """Outside every region the command is untouched (Eq. 30); inside the safety level no

@@ -251,7 +251,10 @@ class LawContext:
             return False
         if len(obstacles) != len(self.obstacles):
             return False
-        return all(a is b for a, b in zip(obstacles, self.obstacles, strict=True))
+        for a, b in zip(obstacles, self.obstacles, strict=True):
+            if a is not b:
+                return False
+        return True
 
 
 def _vec3(value: ArrayLike, name: str) -> FloatArray:
@@ -400,8 +403,10 @@ def control_cycle(
     values = np.empty((n, kernel.VALUE_COLUMNS))
     flags = np.empty((n, len(kernel.FLAG_COLUMNS)), dtype=np.bool_)
     modes = np.empty(n, dtype=np.int8)
-    n_close, leader_mode = kernel.cycle(
-        np.array((leader.pos_m, leader.vel_m_s, leader.accel_m_s2)),
+    n_close, leader_mode, any_inside, any_invalid, any_nonfinite = kernel.cycle(
+        leader.pos_m,
+        leader.vel_m_s,
+        leader.accel_m_s2,
         memory.leader_mode,
         target,
         _NO_TARGET if memory.target_m is None else memory.target_m,
@@ -420,7 +425,6 @@ def control_cycle(
     leader = LeaderState(pos_m=leader_out[0], vel_m_s=leader_out[1], accel_m_s2=leader_out[2])
     table, flag_table = values.T, flags.T
     inside, invalid, nonfinite = flag_table[_FLAGS["inside"] :]
-    any_inside, any_invalid, any_nonfinite = flags[:, _FLAGS["inside"] :].any(axis=0).tolist()
     if any_invalid:
         notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
     if n_close:

@@ -700,7 +700,9 @@ def unit_direction(v: Any) -> Any:
 
 @_jit
 def advance_leader(
-    state: Any,
+    p: Any,
+    v: Any,
+    a: Any,
     target: Any,
     target_vel: Any,
     mode: int,
@@ -712,10 +714,8 @@ def advance_leader(
     """The leader moved under F_l by ``dt`` (double integrator or fixed wing), the fixed wing
     avoiding the ``regions`` of the inflated obstacles (formation-level avoidance): ((p, v, a),
     leader mode)."""
-    p = (state[0, 0], state[0, 1], state[0, 2])
-    v = (state[1, 0], state[1, 1], state[1, 2])
     if dt == 0.0:
-        return (p, v, (state[2, 0], state[2, 1], state[2, 2])), mode
+        return (p, v, a), mode
     force = leader_force(p, v, target, target_vel, lp)
     if lp["model_double_integrator"]:
         return double_integrator(p, v, force, lp["mass_kg"], dt), mode
@@ -732,7 +732,9 @@ def advance_leader(
 # ------------------------------------------------------------------------------- the cycle
 @_jit
 def cycle(
-    leader_state: Any,
+    leader_pos: Any,
+    leader_vel: Any,
+    leader_accel: Any,
     leader_mode: int,
     target: Any,
     target_prev: Any,
@@ -753,12 +755,13 @@ def cycle(
 ) -> Any:
     """Steps 2–4 of one control cycle (``cycle`` docstring) for N followers.
 
-    ``leader_state`` [3, 3] holds the leader's position, velocity and last acceleration;
+    The leader comes as its position, velocity and last acceleration ([3] each);
     ``target_prev`` is NaN before the first target. ``regions`` [M, 10] are the followers'
     obstacle rows (:data:`REGION_COLUMNS`), ``leader_regions`` those of the inflated obstacles
     (empty without formation-level avoidance). Fills ``leader_out`` [3, 3], ``values``
     [N, 18], ``flags`` [N, 10] (:data:`FLAG_COLUMNS`) and ``new_modes`` [N]; returns
-    (coincident pairs, leader mode).
+    (coincident pairs, leader mode, anyone inside an obstacle, any invalid state, any
+    non-finite output).
     """
     lp, fp, ap, env = lrec[0], frec[0], arec[0], erec[0]
     tv = (0.0, 0.0, 0.0)
@@ -770,7 +773,16 @@ def cycle(
             lp["target_speed_max_m_s"],
         )
     (lpos, lv, la), leader_mode = advance_leader(
-        leader_state, (target[0], target[1], target[2]), tv, leader_mode, dt, lp, ap, leader_regions
+        (leader_pos[0], leader_pos[1], leader_pos[2]),
+        (leader_vel[0], leader_vel[1], leader_vel[2]),
+        (leader_accel[0], leader_accel[1], leader_accel[2]),
+        (target[0], target[1], target[2]),
+        tv,
+        leader_mode,
+        dt,
+        lp,
+        ap,
+        leader_regions,
     )
     for k in range(3):
         leader_out[0, k], leader_out[1, k], leader_out[2, k] = lpos[k], lv[k], la[k]
@@ -855,7 +867,14 @@ def cycle(
         for k in range(len(FLAG_COLUMNS)):
             flags[i, k] = flag_row[k]
         new_modes[i] = mode
-    return n_close, leader_mode
+    any_inside, any_invalid, any_bad = False, False, False
+    for i in range(n):
+        any_inside, any_invalid, any_bad = (
+            any_inside or flags[i, 7],
+            any_invalid or flags[i, 8],
+            any_bad or flags[i, 9],
+        )
+    return n_close, leader_mode, any_inside, any_invalid, any_bad
 
 
 # ---------------------------------------------------------------- single terms over [N, 3] rows
