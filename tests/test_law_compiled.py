@@ -20,7 +20,6 @@ from hypothesis import strategies as st
 
 from companion.law import (
     FollowerStates,
-    Obstacle,
     control_cycle,
     fixed_wing_scale,
     initial_memory,
@@ -55,8 +54,8 @@ def test_a_new_process_loads_the_compiled_cycle_from_the_cache() -> None:
     control_cycle(memory, states, [900.0, 0.0, 100.0], [], params, 0.02)
     child = (
         "import numpy as np\n"
-        "from companion.law import FollowerStates, control_cycle, fixed_wing_scale, initial_memory\n"
-        "from companion.law import kernel\n"
+        "from companion.law import FollowerStates, control_cycle, fixed_wing_scale\n"
+        "from companion.law import initial_memory, kernel\n"
         "params = fixed_wing_scale()\n"
         "memory = initial_memory(np.zeros(3), np.array([18.0, 0.0, 0.0]), 2, 0, params)\n"
         "states = FollowerStates(np.array([[30.0, 0, 100], [-30.0, 0, 100]]), np.ones((2, 3)))\n"

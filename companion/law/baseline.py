@@ -8,7 +8,7 @@ influence ellipsoid, so both methods react from the same distance):
 
 Added to a goal attraction, it has an equilibrium wherever the two balance on the line through
 the obstacle centre (the Fig. 8 "local minimum", a saddle in 3-D), and true minima in front of
-a close pair of obstacles (tests P3/P3b). The term is defined in :func:`companion.law.kernel.khatib`.
+a close pair of obstacles (tests P3/P3b). The term is :func:`companion.law.kernel.khatib`.
 """
 
 from __future__ import annotations

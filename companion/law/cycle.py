@@ -26,6 +26,7 @@ record says what was sanitised or clamped. Wrong *shapes* (a programming error) 
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -41,7 +42,13 @@ from companion.law.kernel import POSITION_ABS_MAX_M, VELOCITY_ABS_MAX_M_S
 from companion.law.layout import record
 from companion.law.leader import LeaderState
 from companion.law.obstacles import Obstacle, influence_field
-from companion.law.params import AvoidanceMethod, AvoidanceMode, LawParams, LeaderModel
+from companion.law.params import (
+    AvoidanceMethod,
+    AvoidanceMode,
+    LawParams,
+    LeaderModel,
+    paper_scale,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -230,6 +237,7 @@ class LawContext:
         """The context of a flight with these parameters, obstacles and number of followers."""
         lp, ap = params.leader, params.avoidance
         none = np.empty((0, len(kernel.REGION_COLUMNS)))
+        none.setflags(write=False)  # read-only like every field: one compiled cycle serves all
         regions = none
         if ap.method is not AvoidanceMethod.NONE and obstacles:
             regions = influence_field(obstacles, ap).regions
@@ -249,16 +257,13 @@ class LawContext:
         """Built for these very (identical) parameters and obstacles and this many followers."""
         if params is not self.params or n_followers != self.n_followers:
             return False
-        if len(obstacles) != len(self.obstacles):
-            return False
-        for a, b in zip(obstacles, self.obstacles, strict=True):
-            if a is not b:
-                return False
-        return True
+        return len(obstacles) == len(self.obstacles) and all(
+            map(operator.is_, obstacles, self.obstacles)
+        )
 
 
 def _vec3(value: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    arr = np.array(value, dtype=np.float64).reshape(-1)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have 3 components, got shape {np.shape(value)}")
     return arr
@@ -322,18 +327,6 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
     return dt, False
 
 
-def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
-    try:
-        dt = float(dt_s)
-    except (TypeError, ValueError):
-        return 0.0, True
-    if not math.isfinite(dt) or dt < 0.0:
-        return 0.0, True
-    if dt > dt_max_s:
-        return dt_max_s, True
-    return dt, False
-
-
 _NO_TARGET = np.full(3, math.nan)
 _FLAGS = {name: k for k, name in enumerate(kernel.FLAG_COLUMNS)}
 
@@ -375,8 +368,9 @@ def control_cycle(
         Only for wrong shapes: follower arrays not [N, 3] with N = len(memory.follower_modes),
         or a target that does not have three components.
     """
-    pos = np.asarray(followers.pos_m, dtype=np.float64)
-    vel = np.asarray(followers.vel_m_s, dtype=np.float64)
+    # Contiguous and writable, as the cycle was compiled for (see _load_compiled_cycle).
+    pos = np.require(followers.pos_m, np.float64, ("C", "W"))
+    vel = np.require(followers.vel_m_s, np.float64, ("C", "W"))
     n = memory.follower_modes.shape[0]
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
@@ -474,3 +468,16 @@ def control_cycle(
         leader_vel_m_s=leader.vel_m_s,
         diagnostics=diagnostics,
     )
+
+
+def _load_compiled_cycle() -> None:
+    """Load the compiled cycle (numba's disk cache, else a compilation) at import, for the
+    argument types :func:`control_cycle` passes: the first cycle of a flight then runs at
+    flight speed (a lockstep autopilot repeats its first frame every 0.1 s until answered)."""
+    params = paper_scale()
+    memory = initial_memory(np.zeros(3), np.zeros(3), 1, 0, params)
+    states = FollowerStates(np.zeros((1, 3)), np.zeros((1, 3)))
+    control_cycle(memory, states, np.zeros(3), (), params, 0.0)
+
+
+_load_compiled_cycle()
