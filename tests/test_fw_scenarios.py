@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from companion import frames
-from companion.law.inversion import attitude_setpoints, invert_within_envelope
 from companion.law.params import Envelope
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
@@ -25,6 +24,7 @@ from fake_autopilot.dynamics import (
     load_factor,
     step,
 )
+from tests.law_terms import attitude_setpoints, invert_within_envelope
 from tools import fw_scenarios as fw
 from tools import metrics
 from tools.sim import envelope_from_airframe, fly_loiter, fly_scenario, trimmed_states

@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.law.inversion import (
+from companion.law.params import Envelope
+from tests.law_strategies import accelerations, corrected_eq1_accel, flight_velocity
+from tests.law_terms import (
     attitude_setpoints,
     drag_n,
     eq3_controls,
     flight_path_basis,
     invert_within_envelope,
 )
-from companion.law.params import Envelope
-from tests.law_strategies import accelerations, corrected_eq1_accel, flight_velocity
 
 ENV = Envelope()
 G = ENV.g_m_s2

@@ -20,17 +20,16 @@ from companion.law import (
     initial_memory,
     paper_scale,
 )
-from companion.law.obstacles import (
-    avoid,
+from companion.law.obstacles import avoid, influence_field
+from companion.law.params import AvoidanceParams, ModeRule
+from tests.law_strategies import accelerations, flight_velocity, obstacle
+from tests.law_terms import (
     cylinder_clearance_m,
     ellipsoid_level,
-    influence_field,
     normal_braking,
     rotational_tangents,
     safety_level,
 )
-from companion.law.params import AvoidanceParams, ModeRule
-from tests.law_strategies import accelerations, flight_velocity, obstacle
 
 FW_AVOID = fixed_wing_scale().avoidance
 LATCHED = st.sampled_from(

@@ -22,23 +22,20 @@ from companion.law import (
     initial_memory,
     paper_scale,
 )
-from companion.law.formation import (
+from companion.law.formation import equilibrium_radius_m
+from companion.law.obstacles import avoid, influence_field
+from companion.law.params import AvoidanceParams, FormationParams, ModeRule
+from tests.law_strategies import follower_swarm, obstacle, vec3
+from tests.law_terms import (
     coulomb_repulsion,
-    equilibrium_radius_m,
+    cylinder_clearance_m,
+    ellipsoid_level,
     formation_force,
     neighbour_cutoff_m,
     nominal_velocity,
+    rotational_tangents,
     sphere_attraction,
 )
-from companion.law.obstacles import (
-    avoid,
-    cylinder_clearance_m,
-    ellipsoid_level,
-    influence_field,
-    rotational_tangents,
-)
-from companion.law.params import AvoidanceParams, FormationParams, ModeRule
-from tests.law_strategies import follower_swarm, obstacle, vec3
 
 CONIC_PAPER = dataclasses.replace(
     paper_scale(),

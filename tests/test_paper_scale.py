@@ -40,23 +40,20 @@ from companion.law import (
     paper_scale,
 )
 from companion.law.baseline import khatib_repulsion
-from companion.law.formation import (
-    equilibrium_radius_m,
-    formation_force,
-    nominal_velocity,
-    saturate_norm,
-    sphere_attraction,
-)
-from companion.law.inversion import eq3_controls
-from companion.law.leader import (
-    LeaderState,
-    conic_attraction,
-    leader_force,
-    step_double_integrator,
-)
-from companion.law.obstacles import avoid, cylinder_clearance_m, influence_field
+from companion.law.formation import equilibrium_radius_m, saturate_norm
+from companion.law.leader import LeaderState, conic_attraction
+from companion.law.obstacles import avoid, influence_field
 from companion.law.params import FormationParams, LeaderParams
 from tests.law_strategies import corrected_eq1_accel
+from tests.law_terms import (
+    cylinder_clearance_m,
+    eq3_controls,
+    formation_force,
+    leader_force,
+    nominal_velocity,
+    sphere_attraction,
+    step_double_integrator,
+)
 
 R_CYL, H_CYL = 3.0, 4.0
 K_T, R_T = 1.0, 5.0

@@ -16,8 +16,8 @@ Exact pairwise repulsion is used below ``FormationParams.neighbour_min_n`` follo
 only neighbours within a cutoff d_c count (found by a sweep over the followers sorted along x),
 with the shifted force k_r q² (1/d² − 1/d_c²), zero continuously at the cutoff.
 
-The terms are defined once, per follower, in :mod:`companion.law.kernel`; the functions here
-run them over [N, 3] rows.
+The terms are defined once, per follower, in :mod:`companion.law.kernel`; this module holds
+the equilibrium radius and the saturation over NumPy rows.
 """
 
 from __future__ import annotations
@@ -28,21 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.law import kernel
-from companion.law.layout import record
 from companion.law.params import FormationParams
 
 FloatArray = NDArray[np.float64]
 
-__all__ = [
-    "THOMSON_ENERGY",
-    "coulomb_repulsion",
-    "equilibrium_radius_m",
-    "formation_force",
-    "neighbour_cutoff_m",
-    "nominal_velocity",
-    "saturate_norm",
-    "sphere_attraction",
-]
+__all__ = ["THOMSON_ENERGY", "equilibrium_radius_m", "saturate_norm"]
 
 THOMSON_ENERGY = {1: 0.0, 2: 0.5, 3: math.sqrt(3.0), 4: 3.674234614, 5: 6.474691495, 6: 9.985281374}
 """Thomson energy e_N (Σ 1/d over pairs) of N unit charges on the unit sphere."""
@@ -54,62 +44,6 @@ def saturate_norm(vec: FloatArray, max_norm: float) -> FloatArray:
     vec = np.asarray(vec, dtype=np.float64)
     rows = [kernel.saturate(x, y, z, max_norm) for x, y, z in vec.reshape(-1, 3).tolist()]
     return np.array(rows, dtype=np.float64).reshape(vec.shape)
-
-
-def sphere_attraction(rel_m: FloatArray, k_s: float, r_a_m: float, max_norm: float) -> FloatArray:
-    """Attraction to the sphere of radius r_a about the leader (Eq. 6), saturated to ``max_norm``:
-    −k_s Δ (|Δ|² − r_a²) of Δ = p_n − p_l [N, 3], attracting from outside, repelling inside."""
-    rows = [kernel.attraction(x, y, z, k_s, r_a_m, max_norm) for x, y, z in rel_m.tolist()]
-    return np.array(rows, dtype=np.float64).reshape(-1, 3)
-
-
-def neighbour_cutoff_m(params: FormationParams, n: int) -> float:
-    """Repulsion cutoff: ``cutoff_spacings`` mean spacings r_a √(4π/N) of N points on the sphere."""
-    return float(kernel.neighbour_cutoff_m(record(params)[0], n))
-
-
-def coulomb_repulsion(
-    pos_m: FloatArray, k_r_q2: float, floor_m: float, cutoff_m: float | None = None
-) -> tuple[FloatArray, int]:
-    """Like-charge repulsion between followers (vector Eq. 7–10) and the coincident pairs.
-
-    Pairs closer than ``floor_m`` take the force's magnitude at ``floor_m`` (identical
-    positions: +x on the lower-index follower); with ``cutoff_m`` only pairs within it count,
-    with the shifted force k_r q² (1/d² − 1/d_c²).
-    """
-    pos = np.ascontiguousarray(pos_m, dtype=np.float64)
-    force = np.zeros_like(pos)
-    cutoff = math.inf if cutoff_m is None else cutoff_m
-    valid = np.ones(pos.shape[0], dtype=bool)
-    n_close = kernel.repulsion(pos, valid, k_r_q2, floor_m, cutoff, force)
-    return force, int(n_close)
-
-
-def formation_force(
-    pos_m: FloatArray, leader_pos_m: FloatArray, params: FormationParams
-) -> tuple[FloatArray, int]:
-    """F_n = F_na + F_rep,n (+ F_plane,n) of every follower [N, 3] (Eq. 4–11), and the number
-    of coincident pairs."""
-    pos = np.ascontiguousarray(pos_m, dtype=np.float64)
-    force = np.empty_like(pos)
-    valid = np.ones(pos.shape[0], dtype=bool)
-    lead = np.asarray(leader_pos_m, dtype=np.float64)
-    n_close = kernel.formation_forces(pos, valid, lead, record(params)[0], force)
-    return force, int(n_close)
-
-
-def nominal_velocity(
-    leader_vel_m_s: FloatArray, force: FloatArray, params: FormationParams
-) -> FloatArray:
-    """v_d0 = v_l + sat(K_f F_n), |v_d0| clipped to [speed_min, speed_max] (leader's frame).
-
-    This is the Lemma's first-order flow (Eq. 16, l_r ≡ K_f k_s) written in the leader's
-    translating frame, so the Lyapunov argument of Eq. 18–20 holds for the relative motion.
-    """
-    force = np.asarray(force, dtype=np.float64)
-    out = np.empty_like(force)
-    kernel.nominal_rows(np.asarray(leader_vel_m_s, dtype=np.float64), force, record(params)[0], out)
-    return out
 
 
 def equilibrium_radius_m(params: FormationParams, n: int) -> float:

@@ -909,65 +909,7 @@ def avoid_rows(
 
 
 @_jit
-def braking_rows(
-    mu: Any, vel: Any, terms: Any, safety_m: float, accel_max: float, mu_out: Any, braked: Any
-) -> None:
-    """:func:`braking` for N aircraft (terms [N, M, 6])."""
-    for i in range(mu.shape[0]):
-        m, braked[i] = braking(
-            (mu[i, 0], mu[i, 1], mu[i, 2]),
-            (vel[i, 0], vel[i, 1], vel[i, 2]),
-            terms[i],
-            safety_m,
-            accel_max,
-        )
-        mu_out[i, 0], mu_out[i, 1], mu_out[i, 2] = m
-
-
-@_jit
 def khatib_rows(pos: Any, regions: Any, eta: float, out: Any) -> None:
     """:func:`khatib` for N points."""
     for i in range(pos.shape[0]):
         out[i, 0], out[i, 1], out[i, 2] = khatib((pos[i, 0], pos[i, 1], pos[i, 2]), regions, eta)
-
-
-@_jit
-def nominal_rows(lv: Any, force: Any, fp: Any, out: Any) -> None:
-    """:func:`nominal` for N forces."""
-    fb = unit_direction((lv[0], lv[1], lv[2]))
-    for i in range(force.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = nominal(
-            (lv[0], lv[1], lv[2]), (force[i, 0], force[i, 1], force[i, 2]), fp, fb
-        )
-
-
-@_jit
-def envelope_rows(mu: Any, vel: Any, fb: Any, env: Any, values: Any, flags: Any) -> None:
-    """:func:`envelope` for N aircraft: values [N, 12] (T, L, φ, achieved μ, V, γ, cos γ,
-    sin γ, cos ψ, sin ψ), flags [N, 5] (speed, gamma, lift, bank, thrust limited)."""
-    for i in range(mu.shape[0]):
-        b = basis((vel[i, 0], vel[i, 1], vel[i, 2]), (fb[i, 0], fb[i, 1], fb[i, 2]))
-        thrust, lift, bank, ach, limited = envelope((mu[i, 0], mu[i, 1], mu[i, 2]), b, env)
-        row = (thrust, lift, bank, ach[0], ach[1], ach[2], b[0], b[1], b[2], b[3], b[4], b[5])
-        for k in range(12):
-            values[i, k] = row[k]
-        for k in range(5):
-            flags[i, k] = limited[k]
-
-
-@_jit
-def projection_rows(mu: Any, vel: Any, g: float, out: Any) -> None:
-    """:func:`projections` for N aircraft, and (V, γ): out [N, 5]."""
-    for i in range(mu.shape[0]):
-        b = basis((vel[i, 0], vel[i, 1], vel[i, 2]), _X)
-        along, den, num = projections((mu[i, 0], mu[i, 1], mu[i, 2]), b, g)
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = along, den, num, b[0], b[1]
-
-
-@_jit
-def setpoint_rows(tlb: Any, speed: Any, gamma: Any, env: Any, out: Any) -> None:
-    """:func:`setpoint` for N aircraft (tlb [N, 3]: T, L, φ)."""
-    for i in range(tlb.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = setpoint(
-            tlb[i, 0], tlb[i, 1], tlb[i, 2], speed[i], gamma[i], env
-        )

@@ -37,7 +37,7 @@ Then, per obstacle, the normal modulation removes the inward component, in full 
 aircraft is inside the level of the safety rim: λ = clip((1 − ρ)/(1 − ρ_safe), 0, 1),
 v ← v − λ min(v·n̂, 0) n̂.
 
-Second-order aircraft track the commanded velocity with a lag, so :func:`normal_braking` also
+Second-order aircraft track the commanded velocity with a lag, so :func:`kernel.braking` also
 bounds the inward acceleration so that an inward motion stops on the safety shell (an addition
 to the paper, whose Fig. 8 UAV is first-order).
 
@@ -45,7 +45,7 @@ Beside a tall cylinder the rim level ρ_safe lies far off the wall (for the fixe
 76 m from the axis at mid-height against a 40 m safety radius), so a full modulation from
 ρ_safe keeps an aircraft out of a slot that passes close to, but outside, the safety shell.
 With ``directional_safety`` the full level is instead the level of the safety cylinder on the
-ray through the aircraft (:func:`safety_level`), which is ρ_safe only towards the rim.
+ray through the aircraft (:func:`kernel.safety_level`), which is ρ_safe only towards the rim.
 
 Mode choice at entry, latched until the aircraft is outside every region by
 ``exit_hysteresis``: least steering (max v̂·t̂_k, minus a penalty on the vertical modes), ties
@@ -86,14 +86,9 @@ __all__ = [
     "Obstacle",
     "ObstacleField",
     "avoid",
-    "cylinder_clearance_m",
-    "ellipsoid_level",
     "influence_field",
     "influence_semi_axes",
-    "normal_braking",
     "reaction_distance_m",
-    "rotational_tangents",
-    "safety_level",
 ]
 
 
@@ -214,55 +209,6 @@ def influence_field(
     return ObstacleField(centers, radius, half, a, b, rho_safe, regions)
 
 
-def ellipsoid_level(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray, FloatArray]:
-    """ρ_E [N, M] (1 on the influence boundary) and ∇ρ_E [N, M, 3] of N points (Eq. 27)."""
-    n = pos_m.shape[0]
-    rho, grad = np.empty((n, field.count)), np.empty((n, field.count, 3))
-    for i, p in enumerate(np.asarray(pos_m, dtype=np.float64).tolist()):
-        for j, reg in enumerate(field.regions):
-            rho[i, j], grad[i, j], _ = kernel.level_gradient(tuple(p), reg)
-    return rho, grad
-
-
-def _horizontal_vertical(pos_m: FloatArray, field: ObstacleField) -> tuple[FloatArray, FloatArray]:
-    delta = np.asarray(pos_m, dtype=np.float64)[:, None, :] - field.center_m[None, :, :]
-    return np.hypot(delta[..., 0], delta[..., 1]), np.abs(delta[..., 2])
-
-
-def cylinder_clearance_m(pos_m: FloatArray, field: ObstacleField) -> FloatArray:
-    """Signed distance [N, M] from each point to each solid cylinder (negative inside)."""
-    horiz, vert = _horizontal_vertical(pos_m, field)
-    out = np.empty(horiz.shape)
-    for (i, j), h in np.ndenumerate(horiz):
-        out[i, j] = kernel.clearance(h, vert[i, j], field.regions[j])
-    return out
-
-
-def safety_level(
-    pos_m: FloatArray, rho: FloatArray, field: ObstacleField, safety_m: float
-) -> FloatArray:
-    """Level [N, M] of the safety cylinder (r + d_s, h + d_s) on the ray through each point.
-
-    It equals the rim level ``rho_safe`` only in the rim's direction and is much lower beside
-    the middle of a tall cylinder, where the rim level would hold an aircraft far off the wall.
-    """
-    horiz, vert = _horizontal_vertical(pos_m, field)
-    out = np.empty(horiz.shape)
-    for (i, j), h in np.ndenumerate(horiz):
-        out[i, j] = kernel.safety_level(h, vert[i, j], rho[i, j], field.regions[j], safety_m)
-    return out
-
-
-def rotational_tangents(outward: FloatArray, heading_dir: FloatArray) -> FloatArray:
-    """The four rotational-field unit tangents [N, 4, 3] (cw, ccw, up, down, all ⊥ g) of outward
-    normals g [N, 3] and horizontal unit courses ê_h [N, 3] (Eq. 31–35, corrected)."""
-    out = np.empty((outward.shape[0], 4, 3))
-    for i, (g, h) in enumerate(zip(outward.tolist(), heading_dir.tolist(), strict=True)):
-        t_cw, t_up = kernel.tangents(tuple(g), tuple(h))
-        out[i] = (t_cw, np.negative(t_cw), t_up, np.negative(t_up))
-    return out
-
-
 @dataclass(frozen=True, slots=True)
 class AvoidanceResult:
     """Output of :func:`avoid`.
@@ -346,33 +292,3 @@ def avoid(
         terms[..., 5],
         terms,
     )
-
-
-def normal_braking(
-    accel_m_s2: FloatArray,
-    vel_m_s: FloatArray,
-    avoidance: AvoidanceResult,
-    params: AvoidanceParams,
-    accel_max_m_s2: float,
-) -> tuple[FloatArray, BoolArray]:
-    """Brake the inward velocity in time to stop at the safety distance (``kernel.braking``).
-
-    The modulation of :func:`avoid` removes the inward part of the *commanded* velocity; an
-    aircraft that tracks velocity with a lag still carries its inward speed into the region,
-    so inside a region the normal acceleration is kept at or above
-    a_n,min = −v_n |v_n| / (2 s) − a_max (ρ − ρ_safe)₊ / (1 − ρ), s = clearance − d_s
-    (an addition to the paper, which models first-order kinematics). Returns μ [N, 3] and
-    where the braking raised the normal acceleration.
-    """
-    mu = np.asarray(accel_m_s2, dtype=np.float64)
-    out, braked = np.empty(mu.shape), np.empty(mu.shape[0], dtype=bool)
-    kernel.braking_rows(
-        mu,
-        np.asarray(vel_m_s, dtype=np.float64),
-        avoidance.terms,
-        params.safety_m,
-        accel_max_m_s2,
-        out,
-        braked,
-    )
-    return out, braked

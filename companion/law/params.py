@@ -301,7 +301,7 @@ class AvoidanceParams:
     """The latched mode is released once ρ_E > 1 + exit_hysteresis for every obstacle."""
     directional_safety: bool = False
     """Modulate and brake in full from the level of the safety cylinder in the aircraft's own
-    direction instead of the level of its rim (see ``obstacles.safety_level``)."""
+    direction instead of the level of its rim (see ``kernel.safety_level``)."""
     mode_switch_margin: float = math.inf
     """A latched mode switches to the one v̂_d0 fits best once that one scores this much more."""
     khatib_eta: float = 4000.0
