@@ -315,6 +315,13 @@ def initial_memory(
     )
 
 
+def _rows(value: ArrayLike) -> FloatArray:
+    """Float64 rows, contiguous and writable like those the cycle is loaded for at import."""
+    arr = np.asarray(value, dtype=np.float64)
+    flags = arr.flags
+    return arr if flags.c_contiguous and flags.writeable else arr.copy()
+
+
 def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
     try:
         dt = float(dt_s)
@@ -368,9 +375,7 @@ def control_cycle(
         Only for wrong shapes: follower arrays not [N, 3] with N = len(memory.follower_modes),
         or a target that does not have three components.
     """
-    # Contiguous and writable, as the cycle was compiled for (see _load_compiled_cycle).
-    pos = np.require(followers.pos_m, np.float64, ("C", "W"))
-    vel = np.require(followers.vel_m_s, np.float64, ("C", "W"))
+    pos, vel = _rows(followers.pos_m), _rows(followers.vel_m_s)
     n = memory.follower_modes.shape[0]
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
