@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -229,21 +230,7 @@ def drag_n(speed_m_s: FloatArray, lift_n: FloatArray, env: Envelope) -> FloatArr
     return np.array(rows, dtype=np.float64).reshape(speed.shape)
 
 
-@dataclass(frozen=True, slots=True)
-class EnvelopeResult:
-    """Eq. 3 outputs after the envelope clamps, what the clamps took away, and which acted."""
-
-    thrust_n: FloatArray
-    lift_n: FloatArray
-    bank_rad: FloatArray
-    accel_achieved_m_s2: FloatArray
-    accel_lost_m_s2: FloatArray
-    speed_limited: BoolArray
-    gamma_limited: BoolArray
-    lift_limited: BoolArray
-    bank_limited: BoolArray
-    thrust_limited: BoolArray
-    basis: FlightPathBasis
+_CLAMPS = ("speed", "gamma", "lift", "bank", "thrust")
 
 
 def invert_within_envelope(
@@ -251,8 +238,9 @@ def invert_within_envelope(
     vel_m_s: FloatArray,
     env: Envelope,
     fallback_dir: FloatArray | None = None,
-) -> EnvelopeResult:
-    """Eq. 3 within the flight envelope for every row."""
+) -> SimpleNamespace:
+    """Eq. 3 within the flight envelope for every row: (T, L, φ), the achieved and the lost μ,
+    which clamp acted (``speed_limited``, …) and the basis."""
     mu, vel = _rows(accel_m_s2), _rows(vel_m_s)
     erec = record(env)[0]
     parts, tlb, achieved, flags = [], [], [], []
@@ -268,7 +256,16 @@ def invert_within_envelope(
     lost = np.array(mu, dtype=np.float64).reshape(-1, 3) - ach_arr
     flag_cols = np.array(flags, dtype=bool).reshape(-1, 5).T
     basis = _basis(np.array(parts, dtype=np.float64).reshape(-1, 6))
-    return EnvelopeResult(t, lf, bk, ach_arr, lost, *flag_cols, basis)
+    limited = {f"{name}_limited": flag for name, flag in zip(_CLAMPS, flag_cols, strict=True)}
+    return SimpleNamespace(
+        thrust_n=t,
+        lift_n=lf,
+        bank_rad=bk,
+        accel_achieved_m_s2=ach_arr,
+        accel_lost_m_s2=lost,
+        basis=basis,
+        **limited,
+    )
 
 
 def attitude_setpoints(

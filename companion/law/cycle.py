@@ -451,14 +451,7 @@ def control_cycle(
         nonfinite_output=bool(any_nonfinite),
         notes=tuple(notes),
     )
-    new_memory = LawMemory(
-        leader=leader,
-        leader_mode=int(leader_mode),
-        follower_modes=modes,
-        target_m=target,
-        n_obstacles=len(obstacles),
-        context=context,
-    )
+    new_memory = LawMemory(leader, int(leader_mode), modes, target, len(obstacles), context)
     return CycleOutput(
         memory=new_memory,
         setpoints=AttitudeSetpoints(table[12], table[13], table[14]),
