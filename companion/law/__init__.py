@@ -14,8 +14,8 @@ hold one group of terms each, named for what they are:
 * :mod:`.inversion` — Eq. 3 within the flight envelope, and the attitude setpoint;
 * :mod:`.cycle` — one control cycle, and the per-flight :class:`LawContext`.
 
-The NumPy-facing functions of ``leader``, ``formation``, ``obstacles``, ``baseline`` and
-``inversion`` run the kernel's terms over [N, 3] rows.
+The NumPy-facing functions of ``leader``, ``formation``, ``obstacles`` and ``baseline`` (for
+the in-process simulation and the figures) run the kernel's terms over [N, 3] rows.
 """
 
 from companion.law.cycle import (

@@ -335,7 +335,6 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
 
 
 _NO_TARGET = np.full(3, math.nan)
-_FLAGS = {name: k for k, name in enumerate(kernel.FLAG_COLUMNS)}
 
 
 def control_cycle(
@@ -422,8 +421,9 @@ def control_cycle(
         modes,
     )
     leader = LeaderState(pos_m=leader_out[0], vel_m_s=leader_out[1], accel_m_s2=leader_out[2])
-    table, flag_table = values.T, flags.T
-    inside, invalid, nonfinite = flag_table[_FLAGS["inside"] :]
+    table = values.T
+    # The columns of kernel.FLAG_COLUMNS, in order.
+    saturated, speed, gamma, lift, bank, thrust, in_region, inside, invalid, nonfinite = flags.T
     if any_invalid:
         notes.append(f"followers {np.flatnonzero(invalid).tolist()}: invalid state, flown level")
     if n_close:
@@ -439,15 +439,15 @@ def control_cycle(
         dt_used_s=dt,
         dt_replaced=dt_replaced,
         coincident_pairs=int(n_close),
-        in_region=flag_table[_FLAGS["in_region"]],
+        in_region=in_region,
         inside_obstacle=inside,
-        accel_saturated=flag_table[_FLAGS["saturated"]],
+        accel_saturated=saturated,
         accel_lost_m_s2=values[:, 15:18],
-        speed_limited=flag_table[_FLAGS["speed"]],
-        gamma_limited=flag_table[_FLAGS["gamma"]],
-        lift_limited=flag_table[_FLAGS["lift"]],
-        bank_limited=flag_table[_FLAGS["bank"]],
-        thrust_limited=flag_table[_FLAGS["thrust"]],
+        speed_limited=speed,
+        gamma_limited=gamma,
+        lift_limited=lift,
+        bank_limited=bank,
+        thrust_limited=thrust,
         nonfinite_output=bool(any_nonfinite),
         notes=tuple(notes),
     )

@@ -3,8 +3,8 @@
 The functions below take one aircraft's vector components (tuples of three floats) and the
 parameter groups as records (:mod:`companion.law.layout`: ``fp["k_s"]``); the loops over
 followers, pairs and obstacles are written out. :func:`cycle` runs one control cycle for any
-number of followers in one call, and the ``*_rows`` functions run single terms over [N, 3]
-rows for the NumPy-facing functions of the other modules.
+number of followers in one call; :func:`avoid_rows` and :func:`khatib_rows` run the obstacle
+terms over [N, 3] rows for :mod:`companion.law.obstacles` and :mod:`companion.law.baseline`.
 
 Everything is compiled with numba (``cache=True``, machine code cached next to this file).
 numba invalidates a cache only when the file of the cached function changes, so every
@@ -216,11 +216,10 @@ def formation_forces(pos: Any, valid: Any, leader_pos: Any, fp: Any, force: Any)
     cutoff = math.inf
     if n_valid >= fp["neighbour_min_n"]:
         cutoff = neighbour_cutoff_m(fp, n_valid)
-    rep = np.zeros((n, 3))
-    n_close = repulsion(pos, valid, fp["k_r_q2"], fp["separation_floor_m"], cutoff, rep)
+    force[:] = 0.0
+    n_close = repulsion(pos, valid, fp["k_r_q2"], fp["separation_floor_m"], cutoff, force)
     for i in range(n):
         if not valid[i]:
-            force[i, 0] = force[i, 1] = force[i, 2] = 0.0
             continue
         rz = pos[i, 2] - leader_pos[2]
         fx, fy, fz = attraction(
@@ -231,9 +230,9 @@ def formation_forces(pos: Any, valid: Any, leader_pos: Any, fp: Any, force: Any)
             fp["r_a_m"],
             fp["attraction_max"],
         )
-        force[i, 0] = fx + rep[i, 0]
-        force[i, 1] = fy + rep[i, 1]
-        force[i, 2] = fz + rep[i, 2]
+        force[i, 0] += fx
+        force[i, 1] += fy
+        force[i, 2] += fz
         if fp["k_plane"]:
             force[i, 2] += -fp["k_plane"] * rz
     return n_close
