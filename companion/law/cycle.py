@@ -334,9 +334,6 @@ def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
     return dt, False
 
 
-_NO_TARGET = np.full(3, math.nan)
-
-
 def control_cycle(
     memory: LawMemory,
     followers: FollowerStates,
@@ -407,7 +404,7 @@ def control_cycle(
         leader.accel_m_s2,
         memory.leader_mode,
         target,
-        _NO_TARGET if memory.target_m is None else memory.target_m,
+        target if memory.target_m is None else memory.target_m,
         dt,
         *context.records,
         context.regions,

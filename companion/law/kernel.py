@@ -754,17 +754,18 @@ def cycle(
 ) -> Any:
     """Steps 2–4 of one control cycle (``cycle`` docstring) for N followers.
 
-    The leader comes as its position, velocity and last acceleration ([3] each);
-    ``target_prev`` is NaN before the first target. ``regions`` [M, 10] are the followers'
-    obstacle rows (:data:`REGION_COLUMNS`), ``leader_regions`` those of the inflated obstacles
-    (empty without formation-level avoidance). Fills ``leader_out`` [3, 3], ``values``
+    The leader comes as its position, velocity and last acceleration ([3] each),
+    ``target_prev`` is the previous target (the target itself on the first cycle).
+    ``regions`` [M, 10] are the followers' obstacle rows (:data:`REGION_COLUMNS`),
+    ``leader_regions`` those of the inflated obstacles (empty without formation-level
+    avoidance). Fills ``leader_out`` [3, 3], ``values``
     [N, 18], ``flags`` [N, 10] (:data:`FLAG_COLUMNS`) and ``new_modes`` [N]; returns
     (coincident pairs, leader mode, anyone inside an obstacle, any invalid state, any
     non-finite output).
     """
     lp, fp, ap, env = lrec[0], frec[0], arec[0], erec[0]
     tv = (0.0, 0.0, 0.0)
-    if dt != 0.0 and not math.isnan(target_prev[0]):
+    if dt != 0.0:
         tv = saturate(
             (target[0] - target_prev[0]) / dt,
             (target[1] - target_prev[1]) / dt,
