@@ -47,7 +47,8 @@ def test_kernel_remainder_is_the_ieee_remainder(x: float, y: float) -> None:
 
 def test_a_new_process_loads_the_compiled_cycle_from_the_cache() -> None:
     """This process compiled (or loaded) the cycle, so a new process finds it in the on-disk
-    cache instead of compiling it again."""
+    cache when it imports the law, and its cycles, with obstacles or without, run that one
+    specialisation (none compiles at a flight's first cycle)."""
     params = fixed_wing_scale()
     memory = initial_memory(np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), 2, 0, params)
     states = FollowerStates(np.array([[30.0, 0.0, 100.0], [-30.0, 0.0, 100.0]]), np.ones((2, 3)))
@@ -55,13 +56,16 @@ def test_a_new_process_loads_the_compiled_cycle_from_the_cache() -> None:
     child = (
         "import numpy as np\n"
         "from companion.law import FollowerStates, control_cycle, fixed_wing_scale\n"
-        "from companion.law import initial_memory, kernel\n"
+        "from companion.law import Obstacle, initial_memory, kernel\n"
         "params = fixed_wing_scale()\n"
         "memory = initial_memory(np.zeros(3), np.array([18.0, 0.0, 0.0]), 2, 0, params)\n"
         "states = FollowerStates(np.array([[30.0, 0, 100], [-30.0, 0, 100]]), np.ones((2, 3)))\n"
         "control_cycle(memory, states, [900.0, 0.0, 100.0], [], params, 0.02)\n"
+        "tower = Obstacle(np.array([60.0, 0.0, 100.0]), 15.0, 80.0)\n"
+        "control_cycle(memory, states, np.zeros(3), [tower], params, 0.02)\n"
         "stats = kernel.cycle.stats\n"
         "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
+        "print(len(kernel.cycle.signatures))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", child],
@@ -72,7 +76,7 @@ def test_a_new_process_loads_the_compiled_cycle_from_the_cache() -> None:
         check=False,
     )
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["1", "0"]
+    assert done.stdout.split() == ["1", "0", "1"]
 
 
 def test_the_cycle_is_compiled() -> None:
