@@ -265,7 +265,7 @@ class FormationParams:
     speed_max_m_s: float = math.inf
     """Upper clip of |v_d0|."""
     neighbour_min_n: int = 48
-    """From this many followers on, the repulsion uses a cKDTree neighbour cutoff."""
+    """From this many followers on, the repulsion counts only neighbours within a cutoff."""
     cutoff_spacings: float = 3.0
     """Neighbour cutoff in mean sphere spacings r_a √(4π/N) (used only with the cutoff)."""
     separation_floor_m: float = 1e-3
