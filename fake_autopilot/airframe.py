@@ -12,38 +12,20 @@ Two presets exist:
 - ``Airframe.ideal()``: the same aircraft with zero lags, so roll and pitch equal their commands
   and the model is exactly the corrected paper Eq. 1.
 
-The aerodynamic force model lives here once, in :func:`force_model`: C_L = C_L0 + C_Lα α clipped
-to ±C_Lmax (stall), then to the C_L that keeps |L| ≤ n_max m g (the load-factor limit acts as an
-α limiter, so the drag is that of the C_L actually flown), L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²).
-It is written against a tiny math namespace (:class:`ScalarMath` for floats, :class:`ArrayMath`
-for NumPy arrays, :class:`fake_autopilot.jit.CompiledMath` for floats in compiled code) whose
-functions it binds once, and it reads the airframe through the flat tuple of
-:func:`aero_constants`, so the per-call cost on plain floats is a handful of float operations.
-The dynamics' compiled and batch paths, :func:`aerodynamic_forces_n` and the helpers below (lift
-and drag at (V, α)) all use it.
+The aerodynamic force model (C_L = C_L0 + C_Lα α clipped to ±C_Lmax, then to the C_L that keeps
+|L| ≤ n_max m g; L = q̄ S C_L, D = q̄ S (C_D0 + k C_L²)) is compiled with the rest of the model in
+:mod:`fake_autopilot.point_mass`; :meth:`Airframe.lift_n` and :meth:`Airframe.drag_n` call it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
-import numpy as np
+from fake_autopilot.point_mass import constants_of, forces_n
 
-__all__ = [
-    "AeroConstants",
-    "Airframe",
-    "ArrayMath",
-    "ForceModel",
-    "ScalarMath",
-    "aero_constants",
-    "aerodynamic_forces_n",
-    "force_model",
-    "math_for",
-]
+__all__ = ["Airframe"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,11 +150,11 @@ class Airframe:
 
     def lift_n(self, airspeed_m_s: float, alpha_rad: float) -> float:
         """Lift L at (V, α) with the stall and load-factor clamps (as the dynamics fly it)."""
-        return aerodynamic_forces_n(self, airspeed_m_s, alpha_rad)[0]
+        return forces_n(constants_of(self), airspeed_m_s, alpha_rad)[0]
 
     def drag_n(self, airspeed_m_s: float, alpha_rad: float) -> float:
         """Drag D at (V, α) with the stall and load-factor clamps (as the dynamics fly it)."""
-        return aerodynamic_forces_n(self, airspeed_m_s, alpha_rad)[1]
+        return forces_n(constants_of(self), airspeed_m_s, alpha_rad)[1]
 
     def alpha_for_lift_rad(self, lift_n: float, airspeed_m_s: float) -> float:
         """Angle of attack that gives ``lift_n`` at ``airspeed_m_s`` on the linear lift curve.
@@ -214,152 +196,3 @@ class Airframe:
             raise ValueError(f"cannot hold level flight at {airspeed_m_s} m/s (below stall)")
         bank = min(self.bank_max_rad, math.acos(weight / lift_max))
         return airspeed_m_s * airspeed_m_s / (self.g_m_s2 * math.tan(bank))
-
-
-# --------------------------------------------------------------------------- math namespaces
-def _as_is(function: Callable[..., Any]) -> Callable[..., Any]:
-    """The identity decorator: plain Python needs no compilation."""
-    return function
-
-
-def _uncompiled(_signature: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``entry`` of a namespace that does not compile: the identity decorator, whatever the
-    signature."""
-    return _as_is
-
-
-class ScalarMath:
-    """The few operations the shared maths needs, for Python floats.
-
-    ``inline`` marks a helper of the shared maths: here the identity, in the compiled namespace
-    (:class:`fake_autopilot.jit.CompiledMath`) it makes the helper callable from compiled code.
-    """
-
-    inline = staticmethod(_as_is)
-    sin = staticmethod(math.sin)
-    cos = staticmethod(math.cos)
-    floor = staticmethod(math.floor)
-    any = staticmethod(bool)
-
-    @staticmethod
-    def clip(x: float, lo: float, hi: float) -> float:
-        return lo if x < lo else hi if x > hi else x
-
-    @staticmethod
-    def maximum(a: float, b: float) -> float:
-        return a if a > b else b
-
-    @staticmethod
-    def where(cond: bool, a: Any, b: Any) -> Any:
-        return a if cond else b
-
-
-class ArrayMath:
-    """The same operations for NumPy arrays (element-wise).
-
-    ``inline`` and ``entry(signature)`` (the decorator of a function called from Python, given
-    its compiled signature) are the identity: NumPy code runs as it is written.
-    """
-
-    inline = staticmethod(_as_is)
-    entry = staticmethod(_uncompiled)
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
-    floor = staticmethod(np.floor)
-    maximum = staticmethod(np.maximum)
-    where = staticmethod(np.where)
-    any = staticmethod(np.any)
-
-    @staticmethod
-    def clip(x: Any, lo: Any, hi: Any) -> Any:
-        # Two ufuncs cost less than np.clip's Python-level dispatch on small arrays.
-        return np.minimum(np.maximum(x, lo), hi)
-
-
-def math_for(value: Any) -> type[ScalarMath] | type[ArrayMath]:
-    """The namespace for ``value``: :class:`ArrayMath` for an ndarray, else :class:`ScalarMath`."""
-    return ArrayMath if isinstance(value, np.ndarray) else ScalarMath
-
-
-AeroConstants = tuple[float, float, float, float, float, float, float]
-"""(½ ρ S, C_L0, C_Lα, C_Lmax, n_max m g, C_D0, k): what :func:`force_model` reads."""
-
-ForceModel = Callable[[AeroConstants, Any, Any], tuple[Any, Any]]
-"""``forces(constants, airspeed_m_s, alpha_rad) -> (lift_n, drag_n)``, see :func:`force_model`."""
-
-
-def aero_constants(airframe: Airframe) -> AeroConstants:
-    """The airframe numbers the force model needs, as one flat tuple.
-
-    The products are formed in the order the force model would form them, so reading them from
-    here gives bit-identical forces.
-    """
-    af = airframe
-    return (
-        0.5 * af.air_density_kg_m3 * af.wing_area_m2,
-        af.cl0,
-        af.cl_alpha_per_rad,
-        af.cl_max,
-        af.load_factor_max * af.mass_kg * af.g_m_s2,
-        af.cd0,
-        af.cd_k,
-    )
-
-
-def force_model(xp: type[ScalarMath] | type[ArrayMath]) -> ForceModel:
-    """The lift/drag model with ``xp``'s functions bound once (the one definition of the model).
-
-    Parameters
-    ----------
-    xp : ScalarMath, ArrayMath or a subclass
-        Math namespace of the values the returned function will be called with; the function is
-        wrapped by its ``inline`` decorator.
-
-    Returns
-    -------
-    ForceModel
-        ``forces(constants, airspeed_m_s, alpha_rad)`` with ``constants`` from
-        :func:`aero_constants`; returns (L, D) = (q̄ S C_L, q̄ S (C_D0 + k C_L²)) with the stall
-        cap and the load-factor limit applied to C_L.
-    """
-    clip, maximum = xp.clip, xp.maximum
-
-    @xp.inline
-    def forces(constants: AeroConstants, airspeed_m_s: Any, alpha_rad: Any) -> tuple[Any, Any]:
-        half_rho_s, cl0, cl_alpha, cl_max, lift_max, cd0, cd_k = constants
-        qs = half_rho_s * airspeed_m_s * airspeed_m_s
-        cl = clip(cl0 + cl_alpha * alpha_rad, -cl_max, cl_max)
-        # Load-factor limit as an α limiter: the wing flies the C_L that gives |L| ≤ n_max m g.
-        cl_load = lift_max / maximum(qs, 1e-12)
-        cl = clip(cl, -cl_load, cl_load)
-        return qs * cl, qs * (cd0 + cd_k * cl * cl)
-
-    return forces
-
-
-_FORCE_MODELS = {ScalarMath: force_model(ScalarMath), ArrayMath: force_model(ArrayMath)}
-
-
-def aerodynamic_forces_n(
-    airframe: Airframe, airspeed_m_s: Any, alpha_rad: Any, xp: Any = None
-) -> tuple[Any, Any]:
-    """Lift and drag (N) at airspeed V and angle of attack α, stall and load clamps applied.
-
-    Parameters
-    ----------
-    airframe : Airframe
-        The aircraft.
-    airspeed_m_s, alpha_rad : float or ndarray
-        V and α (α = θ − γ without wind).
-    xp : ScalarMath or ArrayMath, optional
-        Math namespace; chosen from ``airspeed_m_s`` when omitted.
-
-    Returns
-    -------
-    (lift_n, drag_n)
-        L = q̄ S C_L and D = q̄ S (C_D0 + k C_L²) with the C_L actually flown (:func:`force_model`).
-    """
-    if xp is None:
-        xp = math_for(airspeed_m_s)
-    forces = _FORCE_MODELS.get(xp) or force_model(xp)
-    return forces(aero_constants(airframe), airspeed_m_s, alpha_rad)

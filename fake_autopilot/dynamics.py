@@ -27,19 +27,14 @@ crashed state never changes again. Outside the flight envelope the model is sing
 This is a model for debugging guidance and control logic, not an aerodynamic simulation: no wind,
 no sideslip, no altitude-dependent air.
 
-The model is written once: the right-hand side, RK4 and the post-step rules (and the force model,
-`fake_autopilot.airframe.force_model`) are defined against a tiny math namespace whose functions
-are bound as closure locals (:class:`_Model`). Bound to :class:`fake_autopilot.jit.CompiledMath`
-they are compiled with numba for plain floats: :func:`step` and :func:`derivatives` for one
-aircraft, and :func:`advance_fleet`, one compiled loop that advances N aircraft held in an (N, 9)
-array through several steps per call (a whole control period of a formation costs a few
-microseconds). Bound to NumPy they run element-wise on struct-of-arrays (:func:`step_batch`).
-The compiled code gives the same floats as the model interpreted on Python floats (numba keeps
-IEEE semantics: no fast-math, no contraction into fused multiply-adds; the transcendental
-functions are the C library's, as Python's), the NumPy path agrees to round-off; with
-``NUMBA_DISABLE_JIT=1`` the same code runs interpreted. The states :func:`step` creates skip
-``PlaneState``'s validation (a valid state and a finite result need none); states and arrays
-built from outside are validated.
+The compiled model lives in :mod:`fake_autopilot.point_mass` (plain numba functions of a
+named-constants record); this module holds the value types and the Python entry points:
+:func:`step` and :func:`derivatives` for one aircraft and :func:`advance_fleet`, one compiled loop
+that advances N aircraft held in an (N, 9) array through several steps per call (a whole control
+period of a formation costs a few microseconds). The compiled code gives the same floats as the
+same functions interpreted on Python floats (``NUMBA_DISABLE_JIT=1``). The states :func:`step`
+creates skip ``PlaneState``'s validation (a valid state and a finite result need none); states and
+arrays built from outside are validated.
 """
 
 from __future__ import annotations
@@ -52,22 +47,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fake_autopilot.airframe import (
-    AeroConstants,
-    Airframe,
-    ArrayMath,
-    aero_constants,
-    aerodynamic_forces_n,
-    force_model,
-    math_for,
+from fake_autopilot.airframe import Airframe
+from fake_autopilot.point_mass import (
+    AIRSPEED_GUARD_M_S,
+    COS_GAMMA_GUARD,
+    GAMMA_GUARD_RAD,
+    advance_rows,
+    advance_state,
+    constants_of,
+    lift_array_n,
+    state_rates,
+    wrap_angle,
 )
-from fake_autopilot.jit import CompiledMath
 
 __all__ = [
+    "AIRSPEED_GUARD_M_S",
     "COMMAND_COLUMNS",
+    "COS_GAMMA_GUARD",
+    "GAMMA_GUARD_RAD",
     "STATE_COLUMNS",
     "AttitudeCommand",
-    "AttitudeCommands",
     "PlaneState",
     "PlaneStates",
     "StateRates",
@@ -80,19 +79,9 @@ __all__ = [
     "state_array",
     "states_from_array",
     "step",
-    "step_batch",
     "velocity_ned_m_s",
     "wrap_angle_rad",
 ]
-
-#: Floor of V in the 1/V denominators (m/s); far below any flyable airspeed.
-AIRSPEED_GUARD_M_S = 1.0
-#: Floor of cos γ in the 1/cos γ denominator of ψ̇.
-COS_GAMMA_GUARD = 0.05
-#: |γ| is kept below this after each step (rad) so the point-mass model stays defined.
-GAMMA_GUARD_RAD = 1.5
-
-_TWO_PI = 2.0 * math.pi
 
 
 # --------------------------------------------------------------------------- value types
@@ -209,15 +198,6 @@ class PlaneStates:
         return int(self.north_m.shape[0])
 
     @classmethod
-    def from_states(cls, states: Sequence[PlaneState]) -> PlaneStates:
-        """Pack scalar states into arrays (copies)."""
-        columns = {
-            name: np.array([getattr(s, name) for s in states], dtype=np.float64)
-            for name in _FLOAT_STATE_FIELDS
-        }
-        return cls(**columns, crashed=np.array([s.crashed for s in states], dtype=np.bool_))
-
-    @classmethod
     def from_array(cls, states: FloatArray) -> PlaneStates:
         """The columns of a fleet state array (N, 9) (see :func:`advance_fleet`), copied."""
         if not (isinstance(states, np.ndarray) and states.ndim == 2 and states.shape[1] == 9):
@@ -234,310 +214,7 @@ class PlaneStates:
         crashed = self.crashed.tolist()
         return [PlaneState(*row, crashed=c) for *row, c in zip(*columns, crashed, strict=True)]
 
-    def positions_ned_m(self) -> FloatArray:
-        """Positions as an (N, 3) array (north, east, down)."""
-        return np.stack([self.north_m, self.east_m, self.down_m], axis=1)
 
-
-@dataclass(frozen=True, slots=True)
-class AttitudeCommands:
-    """Commands of N aircraft as struct-of-arrays (each field shape (N,))."""
-
-    roll_rad: FloatArray
-    pitch_rad: FloatArray
-    thrust_frac: FloatArray
-
-    def __post_init__(self) -> None:
-        n = np.shape(self.roll_rad)
-        for name in ("roll_rad", "pitch_rad", "thrust_frac"):
-            value = getattr(self, name)
-            if not isinstance(value, np.ndarray) or value.ndim != 1 or value.shape != n:
-                raise ValueError(f"AttitudeCommands.{name} must be a 1-D array of shape {n}")
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"AttitudeCommands.{name} must be finite")
-
-    @classmethod
-    def from_commands(cls, commands: Sequence[AttitudeCommand]) -> AttitudeCommands:
-        """Pack scalar commands into arrays."""
-        return cls(
-            roll_rad=np.array([c.roll_rad for c in commands], dtype=np.float64),
-            pitch_rad=np.array([c.pitch_rad for c in commands], dtype=np.float64),
-            thrust_frac=np.array([c.thrust_frac for c in commands], dtype=np.float64),
-        )
-
-
-# --------------------------------------------------------------------------- shared maths
-#: What the integrator reads of an airframe, as one flat tuple (see :func:`_constants`).
-_Constants = tuple[AeroConstants, float, float, float, float, float, float, float, float, float]
-
-
-def _constants(af: Airframe) -> _Constants:
-    """(aero constants, m, g, m g, φ_max, T_max, τ_φ, φ̇_max, τ_θ, θ̇_max) of ``af``."""
-    return (
-        aero_constants(af),
-        af.mass_kg,
-        af.g_m_s2,
-        af.mass_kg * af.g_m_s2,
-        af.bank_max_rad,
-        af.thrust_max_n,
-        af.roll_tau_s,
-        af.roll_rate_max_rad_s,
-        af.pitch_tau_s,
-        af.pitch_rate_max_rad_s,
-    )
-
-
-_CONSTANTS_TYPE = (
-    "Tuple((UniTuple(float64, 7), float64, float64, float64, float64, float64, float64, float64,"
-    " float64, float64))"
-)
-#: Compiled signatures of the entry points (the compiled namespace converts arguments to them).
-_ADVANCE_SIGNATURE = (
-    f"Tuple((float64, float64, float64, float64, float64, float64, float64, float64, boolean))"
-    f"({_CONSTANTS_TYPE}, {', '.join(['float64'] * 11)}, boolean, float64)"
-)
-_RATES_SIGNATURE = f"UniTuple(float64, 8)({_CONSTANTS_TYPE}, {', '.join(['float64'] * 8)})"
-_WRAP_SIGNATURE = "float64(float64)"
-_FLEET_SIGNATURE = (
-    f"int64({_CONSTANTS_TYPE}, float64[:, :], float64[:, :], float64, int64, float64[:, :],"
-    " float64[:, :, :], float64[:, :])"
-)
-
-
-class _Model:
-    """The model's maths (Eq. 1, the inner loop, RK4 and the post-step rules), written once.
-
-    ``_Model(xp)`` binds the namespace's functions (and the force model built on them) as
-    closure locals and wraps every definition in the namespace's decorators: ``xp.inline`` for
-    the helpers, ``xp.entry(signature)`` for what Python calls (``advance``, ``rates``, ``wrap``
-    and the fleet loop ``fleet``). With :class:`~fake_autopilot.jit.CompiledMath` the entry
-    points are numba-compiled functions on floats; with :class:`ArrayMath` the decorators are
-    the identity and the same source runs element-wise on NumPy arrays. The attitude enters as
-    the five variables the right-hand side depends on (V, γ, ψ, φ, θ): the position feeds nothing
-    back.
-    """
-
-    __slots__ = ("advance", "fleet", "rates", "wrap")
-
-    def __init__(self, xp: type[CompiledMath] | type[ArrayMath]) -> None:
-        sin, cos, floor = xp.sin, xp.cos, xp.floor
-        clip, maximum, where, any_ = xp.clip, xp.maximum, xp.where, xp.any
-        inline = xp.inline
-        forces = force_model(xp)
-        pi, two_pi = math.pi, _TWO_PI
-        half_pi = 0.5 * math.pi
-
-        @inline
-        def wrap(angle: Any) -> Any:
-            """Angle wrapped to [−π, π)."""
-            return angle - two_pi * floor((angle + pi) / two_pi)
-
-        @inline
-        def prepare(
-            c: _Constants, roll: Any, pitch: Any, cmd_roll: Any, cmd_pitch: Any, cmd_thrust: Any
-        ) -> tuple[Any, Any, Any, Any, Any]:
-            """Clamp the command; an ideal axis (τ = 0) takes its command now.
-
-            Returns (φ, θ, φ_cmd, θ_cmd, T) with T in newtons.
-            """
-            bank_max, thrust_max, roll_tau, pitch_tau = c[4], c[5], c[6], c[8]
-            roll_cmd = clip(cmd_roll, -bank_max, bank_max)
-            pitch_cmd = clip(cmd_pitch, -half_pi, half_pi)
-            thrust = clip(cmd_thrust, 0.0, 1.0) * thrust_max
-            if roll_tau == 0.0:
-                roll = roll_cmd + 0.0 * roll
-            if pitch_tau == 0.0:
-                pitch = pitch_cmd + 0.0 * pitch
-            return roll, pitch, roll_cmd, pitch_cmd, thrust
-
-        @inline
-        def rates(
-            c: _Constants,
-            v: Any,
-            gamma: Any,
-            heading: Any,
-            roll: Any,
-            pitch: Any,
-            roll_cmd: Any,
-            pitch_cmd: Any,
-            thrust: Any,
-        ) -> tuple[Any, ...]:
-            """Right-hand side of Eq. 1 plus the inner loop: (ṅ, ė, ḋ, V̇, γ̇, ψ̇, φ̇, θ̇).
-
-            Roll and pitch follow first-order lags with rate limits; an ideal axis has rate 0.
-            """
-            aero, m, g, mg, _, _, roll_tau, roll_rate_max, pitch_tau, pitch_rate_max = c
-            sin_g = sin(gamma)
-            cos_g = cos(gamma)
-            lift, drag = forces(aero, v, pitch - gamma)
-            v_den = maximum(v, AIRSPEED_GUARD_M_S)
-            horizontal = v * cos_g
-            roll_error = roll_cmd - roll
-            pitch_error = pitch_cmd - pitch
-            return (
-                horizontal * cos(heading),
-                horizontal * sin(heading),
-                -v * sin_g,
-                (thrust - drag) / m - g * sin_g,
-                (lift * cos(roll) - mg * cos_g) / (m * v_den),
-                lift * sin(roll) / (m * v_den * maximum(cos_g, COS_GAMMA_GUARD)),
-                clip(roll_error / roll_tau, -roll_rate_max, roll_rate_max)
-                if roll_tau != 0.0
-                else 0.0 * roll_error,
-                clip(pitch_error / pitch_tau, -pitch_rate_max, pitch_rate_max)
-                if pitch_tau != 0.0
-                else 0.0 * pitch_error,
-            )
-
-        @inline
-        def advance(
-            c: _Constants,
-            n: Any,
-            e: Any,
-            d: Any,
-            v: Any,
-            gamma: Any,
-            heading: Any,
-            roll: Any,
-            pitch: Any,
-            cmd_roll: Any,
-            cmd_pitch: Any,
-            cmd_thrust: Any,
-            crashed: Any,
-            dt: float,
-        ) -> tuple[Any, ...]:
-            """One RK4 step plus the post-step rules; returns (n, e, d, V, γ, ψ, φ, θ, crashed)."""
-            roll0, pitch0, roll_cmd, pitch_cmd, thrust = prepare(
-                c, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
-            )
-            half = 0.5 * dt
-            n1, e1, d1, v1, g1, h1, r1, p1 = rates(
-                c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust
-            )
-            n2, e2, d2, v2, g2, h2, r2, p2 = rates(
-                c, v + half * v1, gamma + half * g1, heading + half * h1, roll0 + half * r1,
-                pitch0 + half * p1, roll_cmd, pitch_cmd, thrust,
-            )  # fmt: skip
-            n3, e3, d3, v3, g3, h3, r3, p3 = rates(
-                c, v + half * v2, gamma + half * g2, heading + half * h2, roll0 + half * r2,
-                pitch0 + half * p2, roll_cmd, pitch_cmd, thrust,
-            )  # fmt: skip
-            n4, e4, d4, v4, g4, h4, r4, p4 = rates(
-                c, v + dt * v3, gamma + dt * g3, heading + dt * h3, roll0 + dt * r3,
-                pitch0 + dt * p3, roll_cmd, pitch_cmd, thrust,
-            )  # fmt: skip
-            sixth = dt / 6.0
-            new_n = n + sixth * (n1 + 2.0 * n2 + 2.0 * n3 + n4)
-            new_e = e + sixth * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
-            new_d = d + sixth * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-            new_v = maximum(v + sixth * (v1 + 2.0 * v2 + 2.0 * v3 + v4), 0.0)
-            new_gamma = clip(
-                gamma + sixth * (g1 + 2.0 * g2 + 2.0 * g3 + g4), -GAMMA_GUARD_RAD, GAMMA_GUARD_RAD
-            )
-            new_heading = wrap(heading + sixth * (h1 + 2.0 * h2 + 2.0 * h3 + h4))
-            new_roll = roll0 + sixth * (r1 + 2.0 * r2 + 2.0 * r3 + r4)
-            new_pitch = pitch0 + sixth * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
-            hit = new_d >= 0.0
-            if any_(hit):
-                # On contact the aircraft is put on the ground and stops; the rest stays as hit.
-                new_d = where(hit, 0.0 * new_d, new_d)
-                new_v = where(hit, 0.0 * new_v, new_v)
-            if any_(crashed):
-                # A state that was already crashed does not move at all.
-                return (
-                    where(crashed, n, new_n), where(crashed, e, new_e), where(crashed, d, new_d),
-                    where(crashed, v, new_v), where(crashed, gamma, new_gamma),
-                    where(crashed, heading, new_heading), where(crashed, roll, new_roll),
-                    where(crashed, pitch, new_pitch), where(crashed, crashed, hit),
-                )  # fmt: skip
-            return new_n, new_e, new_d, new_v, new_gamma, new_heading, new_roll, new_pitch, hit
-
-        @inline
-        def state_rates(
-            c: _Constants,
-            v: Any,
-            gamma: Any,
-            heading: Any,
-            roll: Any,
-            pitch: Any,
-            cmd_roll: Any,
-            cmd_pitch: Any,
-            cmd_thrust: Any,
-        ) -> tuple[Any, ...]:
-            """The right-hand side at a state, the command prepared as a step prepares it."""
-            roll0, pitch0, roll_cmd, pitch_cmd, thrust = prepare(
-                c, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
-            )
-            return rates(c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust)
-
-        def fleet(
-            c: _Constants,
-            states: FloatArray,
-            cmds: FloatArray,
-            dt: float,
-            substeps: int,
-            out: FloatArray,
-            track: FloatArray,
-            velocity: FloatArray,
-        ) -> int:
-            """Advance each row of ``states`` (N, 9) by ``substeps`` steps into ``out``.
-
-            The rows of ``cmds`` (N, 3) are held over the steps; the position after each step
-            goes to ``track[step, aircraft]`` unless ``track`` is empty, the inertial velocity
-            after the last (the kinematic rows of the right-hand side) to ``velocity[aircraft]``
-            unless ``velocity`` is empty. A row is read whole before its output is written, so
-            ``out`` may be ``states``. Returns 0, or i + 1 when row i of the input is invalid
-            (not finite, V < 0, crashed flag other than 0 or 1), or −(i + 1) when its result
-            left the finite range; the rows before i are done then. ``x − x`` is 0 for a finite
-            float and NaN otherwise, so one sum tests them all.
-            """
-            record = track.shape[0] != 0
-            kinematics = velocity.shape[0] != 0
-            for i in range(states.shape[0]):
-                n, e, d, v = states[i, 0], states[i, 1], states[i, 2], states[i, 3]
-                gamma, heading, roll, pitch = states[i, 4], states[i, 5], states[i, 6], states[i, 7]
-                flag = states[i, 8]
-                cmd_roll, cmd_pitch, cmd_thrust = cmds[i, 0], cmds[i, 1], cmds[i, 2]
-                if not (
-                    (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading)
-                    + (roll - roll) + (pitch - pitch) + (cmd_roll - cmd_roll)
-                    + (cmd_pitch - cmd_pitch) + (cmd_thrust - cmd_thrust) == 0.0
-                    and v >= 0.0
-                    and (flag == 0.0 or flag == 1.0)
-                ):  # fmt: skip
-                    return i + 1
-                crashed = flag == 1.0
-                for k in range(substeps):
-                    n, e, d, v, gamma, heading, roll, pitch, crashed = advance(
-                        c, n, e, d, v, gamma, heading, roll, pitch, cmd_roll, cmd_pitch,
-                        cmd_thrust, crashed, dt,
-                    )  # fmt: skip
-                    if record:
-                        track[k, i, 0] = n
-                        track[k, i, 1] = e
-                        track[k, i, 2] = d
-                if (n - n) + (e - e) + (d - d) + (v - v) + (gamma - gamma) + (heading - heading) + (
-                    roll - roll
-                ) + (pitch - pitch) != 0.0:
-                    return -(i + 1)
-                out[i, 0], out[i, 1], out[i, 2], out[i, 3] = n, e, d, v
-                out[i, 4], out[i, 5], out[i, 6], out[i, 7] = gamma, heading, roll, pitch
-                out[i, 8] = 1.0 if crashed else 0.0
-                if kinematics:
-                    velocity[i, 0], velocity[i, 1], velocity[i, 2] = state_rates(
-                        c, v, gamma, heading, roll, pitch, cmd_roll, cmd_pitch, cmd_thrust
-                    )[:3]
-            return 0
-
-        entry = xp.entry
-        self.wrap = entry(_WRAP_SIGNATURE)(wrap)
-        self.advance = entry(_ADVANCE_SIGNATURE)(advance)
-        self.rates = entry(_RATES_SIGNATURE)(state_rates)
-        self.fleet = entry(_FLEET_SIGNATURE)(fleet)
-
-
-_COMPILED = _Model(CompiledMath)
-_ARRAY = _Model(ArrayMath)
 _INF = math.inf
 
 
@@ -592,9 +269,9 @@ def _integrated_state(
     return s  # type: ignore[return-value]
 
 
-def wrap_angle_rad(angle_rad: Any) -> Any:
-    """Wrap an angle (float or array) to [−π, π)."""
-    return (_ARRAY if isinstance(angle_rad, np.ndarray) else _COMPILED).wrap(angle_rad)
+def wrap_angle_rad(angle_rad: float) -> float:
+    """Wrap an angle to [−π, π) (the compiled model's wrap)."""
+    return wrap_angle(angle_rad)
 
 
 # --------------------------------------------------------------------------- public API
@@ -622,8 +299,8 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
         return state
     try:
         new = _integrated_state(
-            *_COMPILED.advance(
-                _constants(airframe),
+            *advance_state(
+                constants_of(airframe),
                 state.north_m,
                 state.east_m,
                 state.down_m,
@@ -647,52 +324,6 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
             f"domain): state {state}, command {cmd}, dt_s {dt_s}"
         )
     return new
-
-
-def step_batch(
-    states: PlaneStates, cmds: AttitudeCommands, airframe: Airframe, dt_s: float
-) -> PlaneStates:
-    """Advance N aircraft by one RK4 step; the same maths as :func:`step`, element-wise.
-
-    Parameters
-    ----------
-    states : PlaneStates
-        N states as arrays of shape (N,).
-    cmds : AttitudeCommands
-        N commands as arrays of shape (N,).
-    airframe : Airframe
-        One airframe shared by every aircraft.
-    dt_s : float
-        Step length, > 0.
-
-    Returns
-    -------
-    PlaneStates
-        New arrays (the inputs are not modified).
-    """
-    dt = _check_dt(dt_s)
-    if cmds.roll_rad.shape != states.north_m.shape:
-        raise ValueError(
-            f"{cmds.roll_rad.shape[0]} commands for {states.north_m.shape[0]} aircraft"
-        )
-    return PlaneStates(
-        *_ARRAY.advance(
-            _constants(airframe),
-            states.north_m,
-            states.east_m,
-            states.down_m,
-            states.airspeed_m_s,
-            states.gamma_rad,
-            states.heading_rad,
-            states.roll_rad,
-            states.pitch_rad,
-            cmds.roll_rad,
-            cmds.pitch_rad,
-            cmds.thrust_frac,
-            states.crashed,
-            dt,
-        )
-    )
 
 
 #: Columns of a fleet state array (:func:`advance_fleet`): the :class:`PlaneState` fields in
@@ -843,8 +474,8 @@ def advance_fleet(
     if not shapes_ok:
         _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
     try:
-        status = _COMPILED.fleet(
-            _constants(airframe), states, cmds, dt, substeps, out, track, velocity
+        status = advance_rows(
+            constants_of(airframe), states, cmds, dt, substeps, out, track, velocity
         )
     except TypeError:  # no compiled signature matches: an argument of the wrong type
         _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
@@ -873,8 +504,8 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
     for that (T, L, φ).
     """
     return StateRates(
-        *_COMPILED.rates(
-            _constants(airframe),
+        *state_rates(
+            constants_of(airframe),
             state.airspeed_m_s,
             state.gamma_rad,
             state.heading_rad,
@@ -889,7 +520,7 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
 
 def velocity_ned_m_s(state: PlaneState | PlaneStates) -> tuple[Any, Any, Any]:
     """Inertial velocity (north, east, down) in m/s; floats or (N,) arrays."""
-    xp = math_for(state.airspeed_m_s)
+    xp: Any = np if isinstance(state.airspeed_m_s, np.ndarray) else math
     horizontal = state.airspeed_m_s * xp.cos(state.gamma_rad)
     return (
         horizontal * xp.cos(state.heading_rad),
@@ -905,8 +536,11 @@ def angle_of_attack_rad(state: PlaneState | PlaneStates) -> Any:
 
 def load_factor(state: PlaneState | PlaneStates, airframe: Airframe) -> Any:
     """Load factor n = |L|/(m g) at the state's airspeed and attitude, every clamp applied."""
-    xp = math_for(state.airspeed_m_s)
-    lift, _ = aerodynamic_forces_n(airframe, state.airspeed_m_s, angle_of_attack_rad(state), xp)
+    alpha = angle_of_attack_rad(state)
+    if isinstance(alpha, np.ndarray):
+        lift = lift_array_n(constants_of(airframe), state.airspeed_m_s, alpha)
+    else:
+        lift = airframe.lift_n(state.airspeed_m_s, alpha)
     return abs(lift) / (airframe.mass_kg * airframe.g_m_s2)
 
 

@@ -13,17 +13,13 @@ from hypothesis import strategies as st
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
     AttitudeCommand,
-    AttitudeCommands,
     PlaneState,
-    PlaneStates,
     _integrated_state,
     derivatives,
     load_factor,
     specific_energy_j_kg,
     step,
-    step_batch,
     velocity_ned_m_s,
-    wrap_angle_rad,
 )
 
 DT = 0.004
@@ -272,51 +268,6 @@ def test_ground_contact_crashes_and_freezes() -> None:
     assert step(crashed, cmd, af, DT) == crashed
 
 
-def test_batch_path_matches_scalar_path() -> None:
-    rng = np.random.default_rng(7)
-    states = [
-        PlaneState(
-            *rng.uniform(-100, 100, 2),
-            rng.uniform(-200, -0.01),
-            rng.uniform(12, 25),
-            *rng.uniform(-0.3, 0.3, 1),
-            *rng.uniform(-3, 3, 1),
-            *rng.uniform(-0.6, 0.6, 2),
-        )
-        for _ in range(6)
-    ]
-    states.append(dataclasses.replace(states[0], down_m=-0.01, gamma_rad=-0.5))  # will crash
-    cmds = [AttitudeCommand(*rng.uniform(-1, 1, 2), rng.uniform(0, 1)) for _ in states]
-    for af in (IDEAL, DEFAULT):
-        batch = PlaneStates.from_states(states)
-        scalar = list(states)
-        for _ in range(50):
-            batch = step_batch(batch, AttitudeCommands.from_commands(cmds), af, DT)
-            scalar = [step(s, c, af, DT) for s, c in zip(scalar, cmds, strict=True)]
-        for got, want in zip(batch.to_states(), scalar, strict=True):
-            assert got.crashed == want.crashed
-            np.testing.assert_allclose(
-                dataclasses.astuple(got)[:8], dataclasses.astuple(want)[:8], rtol=1e-12, atol=1e-9
-            )
-        assert scalar[-1].crashed
-        # The helpers give the same numbers on arrays as on single states.
-        np.testing.assert_allclose(
-            load_factor(batch, af), [load_factor(s, af) for s in scalar], rtol=1e-12
-        )
-        np.testing.assert_allclose(
-            np.column_stack(velocity_ned_m_s(batch)),
-            [velocity_ned_m_s(s) for s in scalar],
-            rtol=1e-12,
-            atol=1e-12,
-        )
-        np.testing.assert_allclose(
-            specific_energy_j_kg(batch, af), [specific_energy_j_kg(s, af) for s in scalar]
-        )
-        np.testing.assert_allclose(
-            batch.positions_ned_m(), [(s.north_m, s.east_m, s.down_m) for s in scalar]
-        )
-
-
 def test_bad_inputs_raise_clear_errors() -> None:
     with pytest.raises(ValueError, match="thrust_frac"):
         AttitudeCommand(0.0, 0.0, float("nan"))
@@ -325,8 +276,6 @@ def test_bad_inputs_raise_clear_errors() -> None:
     state = PlaneState(0.0, 0.0, -100.0, 18.0, 0.0, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="dt_s"):
         step(state, AttitudeCommand(0.0, 0.0, 0.5), IDEAL, 0.0)
-    with pytest.raises(ValueError, match="pitch_rad"):
-        AttitudeCommands(np.zeros(2), np.zeros(3), np.zeros(2))
 
 
 # --------------------------------------------------------------------------- properties
@@ -479,32 +428,6 @@ def test_step_matches_a_textbook_rk4_of_the_model(
     assert_states_close(list(dataclasses.astuple(got)[:8]), want, 1e-12)
 
 
-@settings(max_examples=200, deadline=None)
-@given(
-    pairs=st.lists(st.tuples(plane_states, commands), min_size=1, max_size=6),
-    crashed=st.lists(st.booleans(), min_size=6, max_size=6),
-    dt=st.floats(1e-3, 0.05),
-    ideal=st.booleans(),
-)
-def test_scalar_step_equals_batch_step_on_random_states(
-    pairs: list[tuple[PlaneState, AttitudeCommand]], crashed: list[bool], dt: float, ideal: bool
-) -> None:
-    af = IDEAL if ideal else DEFAULT
-    states = [dataclasses.replace(s, crashed=c) for (s, _), c in zip(pairs, crashed, strict=False)]
-    cmds = [c for _, c in pairs]
-    batch = step_batch(
-        PlaneStates.from_states(states), AttitudeCommands.from_commands(cmds), af, dt
-    ).to_states()
-    for state, cmd, got in zip(states, cmds, batch, strict=True):
-        want = step(state, cmd, af, dt)
-        assert got.crashed == want.crashed
-        if state.crashed:
-            assert got == state and want is state
-        assert_states_close(
-            list(dataclasses.astuple(got)[:8]), list(dataclasses.astuple(want)[:8]), 1e-12
-        )
-
-
 def test_integrated_states_are_ordinary_frozen_plane_states() -> None:
     state = PlaneState(1.0, 2.0, -100.0, 18.0, 0.05, 3.1, 0.2, 0.1)
     out = step(state, AttitudeCommand(0.3, 0.1, 0.4), DEFAULT, DT)
@@ -530,11 +453,3 @@ def test_a_non_finite_result_is_rejected_not_returned() -> None:
             values = list(finite)
             values[k] = bad
             assert _integrated_state(*values, False) is None
-
-
-def test_wrap_angle_is_the_same_on_floats_and_arrays() -> None:
-    angles = np.array([-7.0, -math.pi, -1.0, 0.0, 1.0, math.pi, 7.0, 100.0])
-    wrapped = wrap_angle_rad(angles)
-    assert np.all((wrapped >= -math.pi) & (wrapped < math.pi))
-    assert wrapped.tolist() == [wrap_angle_rad(float(a)) for a in angles]
-    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)

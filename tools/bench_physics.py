@@ -3,7 +3,7 @@
 Physics, for N aircraft: N calls of ``dynamics.step`` per physics step (the compiled model on
 plain floats), one call of the compiled fleet kernel ``dynamics.advance_fleet`` per physics step,
 one call per control period (5 steps, with the position track and the velocities the in-process
-simulation asks for), and one call of ``dynamics.step_batch`` (NumPy struct-of-arrays) per step.
+simulation asks for).
 The fleet kernel is also timed *interpreted*: the same workloads run in a child process started
 with ``NUMBA_DISABLE_JIT=1``, where the model's definitions are plain Python, timed alternately
 with the compiled ones in every repeat. Judging: one call of ``world.judge`` for N aircraft
@@ -12,8 +12,9 @@ spread around a tower, nobody inside it), positions passed as the emulator passe
 floats below ``app.BATCH_MIN_AIRCRAFT`` aircraft, an (N, 3) array from there), and one call of
 ``world.CollisionScreen.clear`` on a control period's track.
 
-With ``--baseline REV`` the step, batch and judge measurements are also made on
-``fake_autopilot/airframe.py``, ``dynamics.py``, ``world.py`` (and ``jit.py`` where it exists) as
+With ``--baseline REV`` the step and judge measurements are also made on
+``fake_autopilot/airframe.py``, ``dynamics.py``, ``world.py`` (and ``jit.py`` or ``point_mass.py``
+where they exist) as
 they were at git revision REV (read with ``git show`` and loaded as separate modules), timed
 alternately with the current code in every repeat, so the before/after ratios come from the same
 run on the same, possibly busy, host. ``--compile-times`` measures the import and first call of
@@ -76,7 +77,7 @@ def load_baseline(rev: str) -> Impl:
     present = set(_git("ls-tree", "--name-only", rev, "fake_autopilot/").split())
     names = tuple(
         name
-        for name in ("airframe", "jit", "dynamics", "world")
+        for name in ("point_mass", "airframe", "jit", "dynamics", "world")
         if f"fake_autopilot/{name}.py" in present
     )
     folder = Path(_BASELINE_DIR.name) / short
@@ -148,28 +149,22 @@ def _timed(body: Callable[[int], None]) -> Run:
 def physics_runs(impl: Impl, n: int) -> dict[str, Run]:
     """The physics workloads of ``impl`` for N aircraft, each advancing the fleet k times.
 
-    ``step``: N calls of ``step`` per physics step; ``batch``: one ``step_batch`` call per step;
-    ``fleet``: one ``advance_fleet`` call per step; ``period``: one ``advance_fleet`` call of
+    ``step``: N calls of ``step`` per physics step; ``fleet``: one ``advance_fleet`` call per
+    step; ``period``: one ``advance_fleet`` call of
     ``SUBSTEPS`` steps with track and velocities. The last two only where ``advance_fleet``
     exists (not in revisions before it).
     """
     dyn = impl.dynamics
     airframe = impl.airframe.Airframe.default()
     states, cmds = _fleet(n, dyn)
-    batch_cmds = dyn.AttitudeCommands.from_commands(cmds)
-    step, step_batch = dyn.step, dyn.step_batch
+    step = dyn.step
 
     def scalar(k: int) -> None:
         fleet = states
         for _ in range(k):
             fleet = [step(s, c, airframe, DT_S) for s, c in zip(fleet, cmds, strict=True)]
 
-    def batch(k: int) -> None:
-        fleet = dyn.PlaneStates.from_states(states)
-        for _ in range(k):
-            fleet = step_batch(fleet, batch_cmds, airframe, DT_S)
-
-    runs = {"step": _timed(scalar), "batch": _timed(batch)}
+    runs = {"step": _timed(scalar)}
     advance_fleet = getattr(dyn, "advance_fleet", None)
     if advance_fleet is not None:
         x0 = dyn.state_array(states)
@@ -472,34 +467,34 @@ def _physics_table(
 ) -> None:
     head = (
         "| N | step µs / aircraft step | kernel µs / fleet step | kernel µs / aircraft step "
-        f"| kernel µs / control period ({SUBSTEPS} steps) | batch µs / fleet step "
+        f"| kernel µs / control period ({SUBSTEPS} steps) "
         "| interpreted kernel µs / fleet step | compiled / interpreted kernel speed |"
     )
-    rule = "|---:|---:|---:|---:|---:|---:|---:|---:|"
+    rule = "|---:|---:|---:|---:|---:|---:|---:|"
     if baseline:
         head += " before: step µs / aircraft step | step speed-up |"
-        head += " before: batch µs / fleet step | batch speed-up |"
+        head += f" before: kernel µs / control period ({SUBSTEPS} steps) | kernel speed-up |"
         rule += "---:|---:|---:|---:|"
     print(head)
     print(rule)
     for n in sizes:
         mine = physics_runs(current, n)
-        names = ["step", "fleet", "period", "batch"]
+        names = ["step", "fleet", "period"]
         runs = [mine[name] for name in names] + [worker.run("fleet", n)]
         if baseline:
             old = physics_runs(baseline, n)
-            runs += [old["step"], old["batch"]]
+            runs += [old["step"], old["period"]]
         times = race(runs, seconds, repeats)
-        step, fleet, period, batch, interpreted = times[:5]
+        step, fleet, period, interpreted = times[:4]
         row = (
             f"| {n} | {_us(step, n)} | {_us(fleet)} | {_us(fleet, n)} | {_us(period)} "
-            f"| {_us(batch)} | {_us(interpreted)} | {_median_ratio(interpreted, fleet):.0f} |"
+            f"| {_us(interpreted)} | {_median_ratio(interpreted, fleet):.0f} |"
         )
         if baseline:
-            old_step, old_batch = times[5], times[6]
+            old_step, old_period = times[4], times[5]
             row += (
                 f" {_us(old_step, n)} | {_median_ratio(old_step, step):.2f} "
-                f"| {_us(old_batch)} | {_median_ratio(old_batch, batch):.2f} |"
+                f"| {_us(old_period)} | {_median_ratio(old_period, period):.2f} |"
             )
         print(row, flush=True)
 
