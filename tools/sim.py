@@ -1,8 +1,8 @@
 """In-process simulation: the companion's law flying the emulator's aircraft, without the wire.
 
 :func:`fly` runs the same code paths as a real flight except the sockets: the emulator's
-point-mass dynamics and inner loop (:mod:`fake_autopilot.dynamics`) at the physics rate, its
-collision judging (:mod:`fake_autopilot.world`) at every physics step, and the companion's
+simulation core (:class:`fake_autopilot.simulation.Simulation`: point-mass dynamics and inner
+loop at the physics rate, collision judging after every physics step), and the companion's
 control cycle (:mod:`companion.law.cycle`) at the control rate, fed the NED states through
 :mod:`companion.frames` and answering with the ``SET_ATTITUDE_TARGET`` fields (NED roll, pitch,
 thrust fraction), optionally rounded to float32 as on the wire. :func:`fly_scenario` flies a
@@ -42,22 +42,12 @@ from fake_autopilot.dynamics import (
     STATE_COLUMNS,
     PlaneState,
     PlaneStates,
-    advance_fleet,
     load_factor,
     state_array,
-    states_from_array,
     velocity_ned_m_s,
 )
-from fake_autopilot.world import (
-    CollisionEvent,
-    CollisionKey,
-    CollisionKind,
-    CollisionScreen,
-    Cylinder,
-    Home,
-    World,
-    judge,
-)
+from fake_autopilot.simulation import Simulation
+from fake_autopilot.world import CollisionEvent, CollisionKind, Cylinder, Home, World
 from tools.fw_scenarios import (
     FwScenario,
     LoiterScenario,
@@ -439,11 +429,11 @@ def fly(
     Each control period: the aircraft states (NED) are converted to ENU by
     ``companion.frames`` exactly as the telemetry would be, the law runs one
     :func:`companion.law.cycle.control_cycle`, and its ``SET_ATTITUDE_TARGET`` fields
-    (roll_ned, pitch, thrust_frac) are held over the period's physics steps, the emulator's
-    own inner loop and RK4, all advanced by one :func:`fake_autopilot.dynamics.advance_fleet`
-    call. Collisions are judged at every physics step by :func:`fake_autopilot.world.judge`
-    (each reported once, when it starts); a :class:`fake_autopilot.world.CollisionScreen` lets
-    a period in which nobody comes near the ground, a tower or another aircraft skip that.
+    (roll_ned, pitch, thrust_frac) are held over the period's physics steps by the emulator's
+    own simulation core (:class:`fake_autopilot.simulation.Simulation`, without vehicles: the
+    setpoints are flown as a perfect offboard link delivers them): its inner loop and RK4 and
+    its collision judging after every physics step, each collision reported once, when it
+    starts.
     ``dt`` of the law is the control period of the simulated clock, as the real program takes
     it from ``time_boot_ms``.
 
@@ -477,39 +467,37 @@ def fly(
     """
     substeps = config.substeps()
     dt_control = 1.0 / config.control_rate_hz
-    dt_physics = dt_control / substeps
     n = int(np.shape(follower_pos_m)[0])
-    initial = state_array(
+    initial = (
         list(initial_states)
         if initial_states is not None
-        else trimmed_states(follower_pos_m, follower_vel_m_s, airframe)
+        else trimmed_states(follower_pos_m, follower_vel_m_s, airframe).to_states()
     )
     if len(initial) != n:
         raise ValueError(f"{len(initial)} initial states for {n} followers")
     obstacles = law_obstacles(towers)
-    world = World(SIM_HOME, world_cylinders(towers))
-    screen = CollisionScreen(world)
-    ongoing: frozenset[CollisionKey] = frozenset()
+    sim = Simulation(
+        World(SIM_HOME, world_cylinders(towers)), [airframe] * n, initial, dt_control / substeps
+    )
     memory = initial_memory(leader_pos_m, leader_vel_m_s, n, len(obstacles), params)
     goal = np.asarray(goal_m, dtype=float)
     goal_enu = goal.tolist()
     wire = config.wire_float32
     n_cycles = math.floor(duration_s / dt_control + 1e-9) + 1
-    # Everything a sample holds, preallocated: the kernel writes each period's states and
-    # velocities straight into the next sample, the setpoints go where the kernel reads them.
+    # Everything a sample holds, preallocated; the setpoints go where the simulation reads them.
+    time_s = np.empty(n_cycles)
     states = np.empty((n_cycles, n, len(STATE_COLUMNS)))
-    states[0] = initial
+    states[0] = state_array(initial)
     vel_ned = np.empty((n_cycles, n, 3))
-    vel_ned[0] = [velocity_ned_m_s(s) for s in states_from_array(initial)]
+    vel_ned[0] = [velocity_ned_m_s(s) for s in initial]
     setpoints = np.empty((n_cycles, n, len(COMMAND_COLUMNS)))
     leader = np.empty((n_cycles, 2, 3))
     modes = np.empty((n_cycles, n), dtype=np.int64)
-    track = np.empty((substeps, n, 3))
     events: list[tuple[float, str, int, int]] = []
     stop_at = math.inf
     k = 0
     for k in range(n_cycles):
-        t = k * dt_control
+        t = time_s[k] = sim.t_s
         pos = states[k, :, :3]
         followers = FollowerStates.from_ned(_f32(pos, wire), _f32(vel_ned[k], wire))
         out = control_cycle(
@@ -537,26 +525,13 @@ def fly(
             stop_at = t + config.stop_after_goal_s
         if t >= stop_at - 1e-9 or k == n_cycles - 1:
             break
-        advance_fleet(
-            states[k],
-            cmd,
-            airframe,
-            dt_physics,
-            substeps,
-            out=states[k + 1],
-            track=track,
-            velocity=vel_ned[k + 1],
-        )
-        if screen.clear(track):  # nobody near the ground, a tower or another aircraft
-            ongoing = frozenset()
-            continue
-        for s in range(substeps):
-            verdict = judge(track[s].tolist(), world, t + (s + 1) * dt_physics, ongoing)
-            ongoing = verdict.ongoing
-            events.extend(_event_row(e) for e in verdict.events)
+        result = sim.step(cmd, substeps)
+        states[k + 1] = result.states
+        vel_ned[k + 1] = result.velocity_ned_m_s
+        events.extend(_event_row(e) for e in result.collisions)
     n_samples = k + 1
     return _build_record(
-        np.arange(n_samples) * dt_control,
+        time_s[:n_samples],
         states[:n_samples],
         vel_ned[:n_samples],
         setpoints[:n_samples],
