@@ -13,10 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fake_autopilot.app import BATCH_MIN_AIRCRAFT, Fleet
 from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, RealtimeClock
-from fake_autopilot.dynamics import AttitudeCommand
-from fake_autopilot.scenario import default_scenario
 from tests.emulator_harness import running_emulator, wait_for
 from tools.bench_emulator import FrameRecord, respond, setpoint_for
 
@@ -155,22 +152,3 @@ def test_lockstep_gate_waits_for_attachment_then_every_answer():
     assert gate.deadline_wall_s() == pytest.approx(51.1)
     assert gate.decide(51.1) is GateDecision.TIMEOUT
     assert gate.timeouts == 1 and gate.last_missing == (1,)
-
-
-def test_fleet_batch_path_matches_the_scalar_path():
-    n = BATCH_MIN_AIRCRAFT + 5
-    scenario = default_scenario(n)
-    states = [a.state for a in scenario.aircraft]
-    commands = [AttitudeCommand(0.02 * (i % 7), 0.06, 0.4 + 0.01 * i) for i in range(n)]
-    airframes = [scenario.airframe] * n
-    batch, scalar = Fleet(states, commands), Fleet(states, commands)
-    for k in range(50):
-        batch.step(airframes, scenario.airframe, 0.004)
-        scalar.step(airframes, None, 0.004)
-        if k % 10 == 0:  # reading mid-way unpacks the batch without disturbing it
-            assert batch.state(3).north_m == pytest.approx(scalar.state(3).north_m, abs=1e-9)
-    for i in range(n):
-        b, s = batch.state(i), scalar.state(i)
-        assert (b.north_m, b.east_m, b.down_m, b.airspeed_m_s, b.roll_rad) == pytest.approx(
-            (s.north_m, s.east_m, s.down_m, s.airspeed_m_s, s.roll_rad), abs=1e-9
-        )

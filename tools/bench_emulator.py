@@ -441,7 +441,7 @@ def measure_inprocess_load(n: int, rate_hz: float) -> float:
             emu.physics_step(stream_api=True)
             if k % every == 0:
                 for ac, datagram in zip(emu.aircraft, setpoints, strict=True):
-                    ac.links[1].link.datagram_received(datagram, (HOST, port))
+                    ac.links["api"].link.datagram_received(datagram, (HOST, port))
             try:
                 while True:
                     sink.recv(65535)
@@ -452,7 +452,7 @@ def measure_inprocess_load(n: int, rate_hz: float) -> float:
         await emu.open()
         api_sink = (HOST, port)
         for ac in emu.aircraft:  # the API links talk to the sink as to a learned peer
-            ac.links[1].link.datagram_received(setpoints[ac.index], api_sink)
+            ac.links["api"].link.datagram_received(setpoints[ac.index], api_sink)
         one_second()
         t0 = time.process_time()
         one_second()

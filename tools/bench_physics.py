@@ -9,7 +9,7 @@ with ``NUMBA_DISABLE_JIT=1``, where the model's definitions are plain Python, ti
 with the compiled ones in every repeat. Judging: one call of ``world.judge`` for N aircraft
 positions, in a *clear* scene (every obstacle far from the fleet) and a *near* scene (the fleet
 spread around a tower, nobody inside it), positions passed as the emulator passes them (rows of
-floats below ``app.BATCH_MIN_AIRCRAFT`` aircraft, an (N, 3) array from there), and one call of
+floats below ``world.PAIR_TREE_MIN_AIRCRAFT`` aircraft, an (N, 3) array from there), and one call of
 ``world.CollisionScreen.clear`` on a control period's track.
 
 With ``--baseline REV`` the step and judge measurements are also made on
@@ -49,7 +49,7 @@ import numpy as np
 from fake_autopilot import airframe as airframe_module
 from fake_autopilot import dynamics as dynamics_module
 from fake_autopilot import world as world_module
-from fake_autopilot.app import BATCH_MIN_AIRCRAFT
+from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT
 
 DT_S = 0.004  # the emulator's default 250 Hz physics rate
 SUBSTEPS = 5  # physics steps per 50 Hz control period
@@ -271,7 +271,7 @@ def judge_run(impl: Impl, n: int, scene: str) -> Callable[[int], None]:
         2.0,
     )
     points = _formation(n)
-    positions: Any = [list(p) for p in points] if n < BATCH_MIN_AIRCRAFT else np.array(points)
+    positions: Any = [list(p) for p in points] if n < PAIR_TREE_MIN_AIRCRAFT else np.array(points)
     judge = w.judge
     verdict = judge(positions, world, 0.0)
     if verdict.events or not verdict.ongoing == frozenset():
@@ -517,7 +517,7 @@ def _judge_table(
             if baseline:
                 runs.append(judge_run(baseline, n, scene))
             times = race(runs, seconds, repeats)
-            form = "rows of floats" if n < BATCH_MIN_AIRCRAFT else "array"
+            form = "rows of floats" if n < PAIR_TREE_MIN_AIRCRAFT else "array"
             row = f"| {n} | {scene} | {form} | {_us(times[0])} | {_us(times[1])} |"
             if baseline:
                 row += f" {_us(times[2])} | {_median_ratio(times[2], times[0]):.2f} |"
