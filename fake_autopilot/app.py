@@ -32,12 +32,13 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
-from fake_autopilot.aircraft import COMPID, Aircraft, vehicle_config
+from fake_autopilot.aircraft import Aircraft, vehicle_config
+from fake_autopilot.bind import bind_links
 from fake_autopilot.clock import GateDecision, LockstepGate, RealtimeClock
-from fake_autopilot.codec import Codec, mavlink
+from fake_autopilot.codec import mavlink
 from fake_autopilot.config import ConfigError, EmulatorConfig, PortPlan
 from fake_autopilot.event_log import EventLog
-from fake_autopilot.link import Link, bind_link, is_loopback
+from fake_autopilot.link import Link
 from fake_autopilot.param_table import ParamStore
 from fake_autopilot.scenario import Scenario
 from fake_autopilot.services.params import ParamBank
@@ -142,50 +143,14 @@ class Emulator:
 
     async def open(self) -> dict[str, Any]:
         """Bind every link and return the READY description."""
-        cfg, ports = self.config, self.config.ports
-        accept_foreign = not is_loopback(ports.bind_address)
-        period_hz = 1.0 / cfg.clock.control_period_s
-        onboard_overrides = {
-            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: period_hz,
-            mavlink.MAVLINK_MSG_ID_ATTITUDE: period_hz,
-        }
-        described = []
-        for i, ac in enumerate(self.aircraft):
-            for name, local, remote, profile, overrides in (
-                ("gcs", ports.gcs_local(i), ports.gcs_remote(), "normal", {}),
-                ("api", ports.api_local(i), ports.api_remote(i), "onboard", onboard_overrides),
-            ):
-                link = Link(
-                    f"{name}{i}",
-                    Codec(ac.sysid, COMPID),
-                    remote,
-                    ac.on_link_messages,
-                    tlog=self.tlog,
-                    accept_foreign=accept_foreign,
-                )
-                try:
-                    await bind_link(link, local)
-                except OSError as exc:
-                    raise ConfigError(
-                        f"cannot bind the {name} link of aircraft {i} to {local}: {exc}"
-                    ) from exc
-                self._links.append(link)
-                ac.add_link(name, link, profile, overrides)
-            gcs, api = ac.links["gcs"].link, ac.links["api"].link
-            described.append(
-                {
-                    "index": i,
-                    "sysid": ac.sysid,
-                    "gcs_port": gcs.local_address[1],
-                    "api_port": api.local_address[1],
-                    "gcs_remote": list(gcs.default_remote or ()) or None,
-                    "api_remote": list(api.default_remote or ()) or None,
-                }
-            )
+        cfg = self.config
+        self._links, described = await bind_links(
+            self.aircraft, cfg.ports, 1.0 / cfg.clock.control_period_s, self.tlog
+        )
         return {
             "pid": os.getpid(),
             "clock": cfg.clock_mode,
-            "bind_address": ports.bind_address,
+            "bind_address": cfg.ports.bind_address,
             "cpu": self.pinned_cpu,
             "physics_rate_hz": cfg.clock.physics_rate_hz,
             "control_rate_hz": cfg.clock.control_rate_hz,

@@ -75,7 +75,7 @@ def mission_state(vehicle: Vehicle) -> int:
     """MISSION_STATE of the vehicle's mission (no mission / not started / active / complete)."""
     if not vehicle.mission:
         return mavlink.MISSION_STATE_NO_MISSION
-    if vehicle.mission_finished:
+    if vehicle.progress.finished:
         return mavlink.MISSION_STATE_COMPLETE
     if vehicle.mode is FlightMode.AUTO_MISSION:
         return mavlink.MISSION_STATE_ACTIVE

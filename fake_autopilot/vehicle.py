@@ -76,6 +76,7 @@ __all__ = [
     "CommandResult",
     "MissionCurrentChanged",
     "MissionItemReached",
+    "MissionProgress",
     "MissionWaypoint",
     "ModeChanged",
     "ModeResult",
@@ -349,6 +350,87 @@ def waypoints_from_items(
     return tuple(out)
 
 
+@dataclass(slots=True)
+class MissionProgress:
+    """Where a vehicle is in its mission: the current item, whether it is done, the leg's start.
+
+    Pure AUTO.MISSION bookkeeping: the guidance target of the current item (a leg from where the
+    previous item was reached, or a circle for a loiter item and once the mission is done, as
+    PX4 fixed wing circles its last item) and when an item counts as reached (NAV_ACC_RAD, plus
+    the loiter radius for a loiter item).
+
+    Attributes
+    ----------
+    waypoints : tuple[MissionWaypoint, ...]
+        The mission being flown.
+    index : int
+        Index into ``waypoints`` of the current item.
+    finished : bool
+        The last item (or a loiter item) was reached; the aircraft circles it.
+    leg_start_ne : tuple[float, float] | None
+        Start of the current leg (None: where the aircraft is when the leg is first flown).
+    """
+
+    waypoints: tuple[MissionWaypoint, ...] = ()
+    index: int = 0
+    finished: bool = False
+    leg_start_ne: tuple[float, float] | None = None
+
+    @property
+    def current_seq(self) -> int | None:
+        """Sequence number of the current item (None without a mission)."""
+        if not self.waypoints:
+            return None
+        return self.waypoints[min(self.index, len(self.waypoints) - 1)].seq
+
+    def restart(self, index: int) -> int | None:
+        """Make item ``index`` current and not yet reached; returns its seq (None: no mission)."""
+        self.index = index
+        self.finished = False
+        self.leg_start_ne = None
+        return self.current_seq
+
+    def target(
+        self, state: PlaneState, config: VehicleConfig, airspeed_m_s: float | None
+    ) -> GuidanceTarget:
+        """What the guidance flies for the current item."""
+        wp = self.waypoints[min(self.index, len(self.waypoints) - 1)]
+        if self.finished or wp.kind is WaypointKind.LOITER:
+            radius = wp.loiter_radius_m or config.loiter_radius_m
+            return LoiterTarget(wp.north_m, wp.east_m, wp.altitude_m, radius, True, airspeed_m_s)
+        start = self.leg_start_ne or (state.north_m, state.east_m)
+        return LegTarget(start[0], start[1], wp.north_m, wp.east_m, wp.altitude_m, airspeed_m_s)
+
+    def advance(
+        self, state: PlaneState, config: VehicleConfig, now_s: float
+    ) -> tuple[list[VehicleEvent], bool]:
+        """Check the current item against the true state.
+
+        Returns the events (MissionItemReached, MissionCurrentChanged) and whether the reached
+        item asks for AUTO.RTL (a RETURN item).
+        """
+        if self.finished or not self.waypoints:
+            return [], False
+        wp = self.waypoints[self.index]
+        if wp.kind is WaypointKind.RETURN:
+            self.finished = True
+            return [MissionItemReached(wp.seq, now_s)], True
+        distance = math.hypot(state.north_m - wp.north_m, state.east_m - wp.east_m)
+        acceptance = wp.acceptance_radius_m or config.acceptance_radius_m
+        if wp.kind is WaypointKind.LOITER:
+            acceptance += wp.loiter_radius_m or config.loiter_radius_m
+        if distance > acceptance:
+            return [], False
+        events: list[VehicleEvent] = [MissionItemReached(wp.seq, now_s)]
+        if wp.kind is WaypointKind.LOITER or self.index == len(self.waypoints) - 1:
+            self.finished = True
+            return events, False
+        self.index += 1
+        self.leg_start_ne = (wp.north_m, wp.east_m)
+        events.append(MissionCurrentChanged(self.waypoints[self.index].seq, now_s))
+        return events, False
+
+
 # --------------------------------------------------------------------------- the vehicle
 _MANUAL_LIKE = frozenset(
     {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ALTCTL, FlightMode.POSCTL}
@@ -404,12 +486,8 @@ class Vehicle:
         False once the aircraft has crashed (from the state given to :meth:`tick`).
     in_failsafe : bool
         True after the offboard-loss failsafe until the next mode change.
-    mission : tuple[MissionWaypoint, ...]
-        The mission being flown in AUTO.MISSION.
-    mission_index : int
-        Index into ``mission`` of the current item.
-    mission_finished : bool
-        The last item was reached (the aircraft circles it).
+    progress : MissionProgress
+        The mission flown in AUTO.MISSION and how far it has got.
     airspeed_target_m_s : float | None
         Airspeed the auto modes hold (None: the airframe's cruise).
     last_setpoint, last_setpoint_s : AttitudeCommand | None, float | None
@@ -427,9 +505,7 @@ class Vehicle:
     home_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     in_air: bool = True
     in_failsafe: bool = False
-    mission: tuple[MissionWaypoint, ...] = ()
-    mission_index: int = 0
-    mission_finished: bool = False
+    progress: MissionProgress = field(default_factory=MissionProgress)
     airspeed_target_m_s: float | None = None
     last_setpoint: AttitudeCommand | None = None
     last_setpoint_s: float | None = None
@@ -439,7 +515,6 @@ class Vehicle:
     _pending: list[VehicleEvent] = field(default_factory=list)
     _target: GuidanceTarget | None = None
     _needs_latch: bool = True
-    _leg_start_ne: tuple[float, float] | None = None
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -466,11 +541,14 @@ class Vehicle:
         return sum(self.rejected_setpoints.values())
 
     @property
+    def mission(self) -> tuple[MissionWaypoint, ...]:
+        """The mission flown in AUTO.MISSION."""
+        return self.progress.waypoints
+
+    @property
     def mission_current_seq(self) -> int | None:
         """Sequence number of the current mission item (None without a mission)."""
-        if not self.mission:
-            return None
-        return self.mission[min(self.mission_index, len(self.mission) - 1)].seq
+        return self.progress.current_seq
 
     @property
     def custom_mode(self) -> int:
@@ -531,7 +609,7 @@ class Vehicle:
     def set_mission(self, waypoints: Sequence[MissionWaypoint], now_s: float) -> None:
         """Replace the mission (a new upload) and restart it from its first item."""
         _check_time(now_s)
-        self.mission = tuple(waypoints)
+        self.progress.waypoints = tuple(waypoints)
         self._restart_mission(0, now_s)
         if not self.mission and self.mode is FlightMode.AUTO_MISSION:
             self._set_mode(FlightMode.AUTO_LOITER, "mission", now_s)
@@ -549,11 +627,9 @@ class Vehicle:
         return False
 
     def _restart_mission(self, index: int, now_s: float) -> None:
-        self.mission_index = index
-        self.mission_finished = False
-        self._leg_start_ne = None
-        if self.mission:
-            self._pending.append(MissionCurrentChanged(self.mission[index].seq, now_s))
+        seq = self.progress.restart(index)
+        if seq is not None:
+            self._pending.append(MissionCurrentChanged(seq, now_s))
         if self.mode is FlightMode.AUTO_MISSION:
             self._needs_latch = True
 
@@ -628,7 +704,10 @@ class Vehicle:
             )
         self._latch(state)
         if self.mode is FlightMode.AUTO_MISSION:
-            self._advance_mission(state, now_s)
+            events, rtl = self.progress.advance(state, self.config, now_s)
+            self._pending.extend(events)
+            if rtl:
+                self._set_mode(FlightMode.AUTO_RTL, "mission", now_s)
         events, self._pending = self._pending, []
         return events
 
@@ -651,7 +730,7 @@ class Vehicle:
         self.in_failsafe = False
         self._needs_latch = True
         if mode is FlightMode.AUTO_MISSION:
-            self._leg_start_ne = None
+            self.progress.leg_start_ne = None
         self._pending.append(ModeChanged(old, mode, reason, now_s))
 
     def _latch(self, state: PlaneState) -> None:
@@ -671,50 +750,15 @@ class Vehicle:
             self._target = LoiterTarget(north, east, altitude, radius, True, speed)
         elif self.mode in _MANUAL_LIKE:
             self._target = LevelTarget(speed)
-        elif self.mode is FlightMode.AUTO_MISSION and self._leg_start_ne is None:
-            self._leg_start_ne = (state.north_m, state.east_m)
+        elif self.mode is FlightMode.AUTO_MISSION and self.progress.leg_start_ne is None:
+            self.progress.leg_start_ne = (state.north_m, state.east_m)
 
     def _guidance_target(self, state: PlaneState) -> GuidanceTarget:
         if self.mode is FlightMode.AUTO_MISSION and self.mission:
-            return self._mission_target(state)
+            return self.progress.target(state, self.config, self.airspeed_target_m_s)
         if self._target is None:  # OFFBOARD without a setpoint cannot happen; hold level
             return LevelTarget(self.airspeed_target_m_s)
         return self._target
-
-    def _mission_target(self, state: PlaneState) -> GuidanceTarget:
-        wp = self.mission[min(self.mission_index, len(self.mission) - 1)]
-        if self.mission_finished or wp.kind is WaypointKind.LOITER:
-            radius = wp.loiter_radius_m or self.config.loiter_radius_m
-            return LoiterTarget(
-                wp.north_m, wp.east_m, wp.altitude_m, radius, True, self.airspeed_target_m_s
-            )
-        start = self._leg_start_ne or (state.north_m, state.east_m)
-        return LegTarget(
-            start[0], start[1], wp.north_m, wp.east_m, wp.altitude_m, self.airspeed_target_m_s
-        )
-
-    def _advance_mission(self, state: PlaneState, now_s: float) -> None:
-        if self.mission_finished or not self.mission:
-            return
-        wp = self.mission[self.mission_index]
-        if wp.kind is WaypointKind.RETURN:
-            self._pending.append(MissionItemReached(wp.seq, now_s))
-            self.mission_finished = True
-            self._set_mode(FlightMode.AUTO_RTL, "mission", now_s)
-            return
-        distance = math.hypot(state.north_m - wp.north_m, state.east_m - wp.east_m)
-        acceptance = wp.acceptance_radius_m or self.config.acceptance_radius_m
-        if wp.kind is WaypointKind.LOITER:
-            acceptance += wp.loiter_radius_m or self.config.loiter_radius_m
-        if distance > acceptance:
-            return
-        self._pending.append(MissionItemReached(wp.seq, now_s))
-        if wp.kind is WaypointKind.LOITER or self.mission_index == len(self.mission) - 1:
-            self.mission_finished = True  # PX4 fixed wing circles the last item when done
-            return
-        self.mission_index += 1
-        self._leg_start_ne = (wp.north_m, wp.east_m)
-        self._pending.append(MissionCurrentChanged(self.mission[self.mission_index].seq, now_s))
 
 
 def _setpoint_problem(roll_rad: Any, pitch_rad: Any, thrust_frac: Any) -> str | None:

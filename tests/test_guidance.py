@@ -120,7 +120,7 @@ def test_mission_reaches_each_waypoint_in_order_then_circles_the_last() -> None:
     for event, wp in zip(reached, waypoints, strict=True):
         s = track[round(event.time_s / DT) - 1]
         assert math.hypot(s.north_m - wp.north_m, s.east_m - wp.east_m) <= 10.0 + 18.0 * DT
-    assert vehicle.mission_finished and vehicle.mode is FlightMode.AUTO_MISSION
+    assert vehicle.progress.finished and vehicle.mode is FlightMode.AUTO_MISSION
     # Finished: it circles the last waypoint at the loiter radius.
     tail = [math.hypot(s.north_m, s.east_m - 400.0) for s in track[-2500:]]
     assert max(abs(r - vehicle.config.loiter_radius_m) for r in tail) < 2.0
