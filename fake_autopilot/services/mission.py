@@ -11,7 +11,7 @@ API
 ``svc = MissionService(sysid, compid=1, *, capacity=DEFAULT_CAPACITY, retry_s=0.25,
 timeout_s=5.0)``
 ``svc.handle(msg, sender, now_s) -> list[MAVLink_message]``
-    Every mission-protocol message (ids in ``MissionService.handles``).
+    Every mission-protocol message (ids in ``svc.handles``).
 ``svc.poll(now_s) -> list[MAVLink_message]``
     Re-requests after ``retry_s`` of silence during an upload, and the abort after
     ``timeout_s`` (STATUSTEXT "Operation timeout"). Call it often (every ≤ 50 ms).
@@ -70,6 +70,7 @@ from __future__ import annotations
 import math
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
@@ -373,6 +374,9 @@ class MissionCount(mavlink.MAVLink_mission_count_message):
         return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
+_Handler = Callable[[mavlink.MAVLink_message, Sender, float], list[mavlink.MAVLink_message]]
+
+
 @dataclass(slots=True)
 class _Upload:
     partner: Sender
@@ -382,6 +386,16 @@ class _Upload:
     int_mode: bool
     last_recv_s: float
     last_request_s: float
+
+    def request(self, now_s: float) -> mavlink.MAVLink_message:
+        """Ask the uploader for the next item, in the kind (int or float) it speaks."""
+        self.last_request_s = now_s
+        kind = (
+            mavlink.MAVLink_mission_request_int_message
+            if self.int_mode
+            else mavlink.MAVLink_mission_request_message
+        )
+        return kind(*self.partner, len(self.items), int(self.mission_type))
 
 
 @dataclass(slots=True)
@@ -399,6 +413,14 @@ class _Completed:
     count: int
     plan_id: int
 
+    def repeats_last_item(self, msg: mavlink.MAVLink_message, sender: Sender) -> bool:
+        """``msg`` is this upload's last item again (the uploader missed the final ACK)."""
+        return (
+            self.partner == sender
+            and self.mission_type == msg.mission_type
+            and msg.seq == self.count - 1
+        )
+
 
 class MissionService:
     """PX4-style mission, geofence and rally storage and transfer protocol for one aircraft.
@@ -415,20 +437,6 @@ class MissionService:
     timeout_s : float
         Silence from the peer after which a transfer is abandoned (wall time).
     """
-
-    handles = frozenset(
-        {
-            mavlink.MAVLINK_MSG_ID_MISSION_COUNT,
-            mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
-            mavlink.MAVLINK_MSG_ID_MISSION_ITEM,
-            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
-            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
-            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
-            mavlink.MAVLINK_MSG_ID_MISSION_ACK,
-            mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
-            mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
-        }
-    )
 
     def __init__(
         self,
@@ -454,6 +462,19 @@ class MissionService:
         self._completed: _Completed | None = None
         self._downloads: dict[Sender, _Download] = {}
         self._events: list[MissionEvent] = []
+        self._routes: dict[int, _Handler] = {
+            mavlink.MAVLINK_MSG_ID_MISSION_COUNT: self._on_count,
+            mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT: self._on_item,
+            mavlink.MAVLINK_MSG_ID_MISSION_ITEM: self._on_item,
+            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_request_list,
+            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT: self._on_request,
+            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST: self._on_request,
+            mavlink.MAVLINK_MSG_ID_MISSION_ACK: self._on_ack,
+            mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._on_clear_all,
+            mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_set_current,
+        }
+        #: Ids of every mission-protocol message this service answers.
+        self.handles = frozenset(self._routes)
 
     # ----------------------------------------------------------------- accessors
     @property
@@ -504,31 +525,13 @@ class MissionService:
         self, msg: mavlink.MAVLink_message, sender: Sender, now_s: float
     ) -> list[mavlink.MAVLink_message]:
         """Answer one mission-protocol message from ``sender`` received at ``now_s``."""
-        msg_id = msg.get_msgId()
-        if msg_id not in self.handles:
+        handler = self._routes.get(msg.get_msgId())
+        if handler is None:
             return []
-        if msg.target_system not in (0, self.sysid) or msg.target_component not in (
-            self.compid,
-            *_ACCEPTED_TARGET_COMPONENTS,
-        ):
+        if not _targets(msg, self.sysid, self.compid):
             self.ignored += 1
             return []
-        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_COUNT:
-            return self._on_count(msg, sender, now_s)
-        if msg_id in (mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM):
-            return self._on_item(msg, sender, now_s)
-        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
-            return self._on_request_list(msg, sender, now_s)
-        if msg_id in (
-            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
-            mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
-        ):
-            return self._on_request(msg, sender, now_s)
-        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_ACK:
-            return self._on_ack(msg, sender, now_s)
-        if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL:
-            return self._on_clear_all(msg, sender)
-        return self._on_set_current(msg, sender)
+        return handler(msg, sender, now_s)
 
     def poll(self, now_s: float) -> list[mavlink.MAVLink_message]:
         """Upload re-requests and timeouts; expiry of finished or stalled downloads."""
@@ -539,7 +542,7 @@ class MissionService:
                 self._abort_upload("timeout")
                 out.append(_statustext("Operation timeout"))
             elif now_s - upload.last_request_s >= self.retry_s:
-                out.append(self._request(upload, now_s))
+                out.append(upload.request(now_s))
         for partner, download in list(self._downloads.items()):
             if now_s - download.last_recv_s >= self.timeout_s:
                 del self._downloads[partner]
@@ -564,7 +567,7 @@ class MissionService:
             upload.last_recv_s = now_s
             same = upload.mission_type == plan_type and upload.count == msg.count
             if same and not upload.items:
-                return [self._request(upload, now_s)]  # our first request was lost: ask again
+                return [upload.request(now_s)]  # our first request was lost: ask again
             # Mid-transfer, a new COUNT means the peer started over (perhaps with other items):
             # start over too rather than mix two plans.
             self._abort_upload("restarted by the uploader")
@@ -575,7 +578,7 @@ class MissionService:
             return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED, plan_type, 0)]
         self._completed = None
         self._upload = _Upload(sender, plan_type, msg.count, [], True, now_s, now_s)
-        return [self._request(self._upload, now_s)]
+        return [self._upload.request(now_s)]
 
     def _on_item(
         self, msg: mavlink.MAVLink_message, sender: Sender, now_s: float
@@ -583,12 +586,7 @@ class MissionService:
         upload = self._upload
         if upload is None or upload.partner != sender:
             done = self._completed
-            if (
-                done is not None
-                and done.partner == sender
-                and done.mission_type == msg.mission_type
-                and msg.seq == done.count - 1
-            ):
+            if done is not None and done.repeats_last_item(msg, sender):
                 return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED, done.mission_type, done.plan_id)]
             self.ignored += 1
             return []
@@ -602,39 +600,29 @@ class MissionService:
         if msg.seq < expected:
             return []  # duplicate of a stored item
         if msg.seq > expected:
-            return [self._request(upload, now_s)]
+            return [upload.request(now_s)]
         item, result = _parse_item(msg, upload.mission_type, upload.int_mode)
         if item is None:
             return self._fail_upload(result, f"item {msg.seq} invalid (result {result})")
         upload.items.append(item)
         if len(upload.items) < upload.count:
-            return [self._request(upload, now_s)]
+            return [upload.request(now_s)]
         self._upload = None
         items = tuple(upload.items)
         plan_id = self._store(upload.mission_type, items, sender)
         self._completed = _Completed(sender, upload.mission_type, upload.count, plan_id)
         return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED, upload.mission_type, plan_id)]
 
-    def _request(self, upload: _Upload, now_s: float) -> mavlink.MAVLink_message:
-        upload.last_request_s = now_s
-        kind = (
-            mavlink.MAVLink_mission_request_int_message
-            if upload.int_mode
-            else mavlink.MAVLink_mission_request_message
-        )
-        return kind(*upload.partner, len(upload.items), int(upload.mission_type))
-
     def _fail_upload(self, result: int, reason: str) -> list[mavlink.MAVLink_message]:
-        upload = self._upload
-        assert upload is not None
-        self._abort_upload(reason)
+        upload = self._abort_upload(reason)
         return [_ack(upload.partner, result, upload.mission_type)]
 
-    def _abort_upload(self, reason: str) -> None:
+    def _abort_upload(self, reason: str) -> _Upload:
         upload = self._upload
         assert upload is not None
         self._upload = None
         self._events.append(TransferAborted(upload.mission_type, upload.partner, reason))
+        return upload
 
     def _store(self, plan_type: MissionType, items: tuple[MissionItem, ...], sender: Sender) -> int:
         plan_id = _plan_id(items)
@@ -700,14 +688,14 @@ class MissionService:
         upload.last_recv_s = now_s
         if msg.type == mavlink.MAV_MISSION_UNSUPPORTED:
             upload.int_mode = not upload.int_mode  # the client wants the other request kind
-            return [self._request(upload, now_s)]
+            return [upload.request(now_s)]
         if msg.type != mavlink.MAV_MISSION_ACCEPTED:
             self._abort_upload(f"client result {msg.type}")
         return []
 
     # ----------------------------------------------------------------- clear and current
     def _on_clear_all(
-        self, msg: mavlink.MAVLink_message, sender: Sender
+        self, msg: mavlink.MAVLink_message, sender: Sender, _now_s: float
     ) -> list[mavlink.MAVLink_message]:
         if msg.mission_type == MissionType.ALL:
             cleared: tuple[MissionType, ...] = _PLAN_TYPES
@@ -726,7 +714,7 @@ class MissionService:
         return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type, 0)]
 
     def _on_set_current(
-        self, msg: mavlink.MAVLink_message, sender: Sender
+        self, msg: mavlink.MAVLink_message, sender: Sender, _now_s: float
     ) -> list[mavlink.MAVLink_message]:
         if not self.set_current(msg.seq):
             return [_statustext(f"WP CURR CMD: seq {msg.seq} not in list")]
@@ -735,6 +723,14 @@ class MissionService:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _targets(msg: mavlink.MAVLink_message, sysid: int, compid: int) -> bool:
+    """``msg`` is addressed to this aircraft (sysid or 0) and its mission component."""
+    return msg.target_system in (0, sysid) and msg.target_component in (
+        compid,
+        *_ACCEPTED_TARGET_COMPONENTS,
+    )
 
 
 def _plan_type(value: int) -> MissionType | None:
