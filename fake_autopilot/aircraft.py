@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from fake_autopilot.codec import mavlink
 from fake_autopilot.command_effects import CommandEffects
 from fake_autopilot.event_log import EventLog
 from fake_autopilot.link import Address, Link
@@ -31,7 +30,6 @@ from fake_autopilot.services.mission import (
     MissionChanged,
     MissionCurrentChanged,
     MissionService,
-    MissionType,
 )
 from fake_autopilot.services.params import ParamBank, ParamChanged, ParamService
 from fake_autopilot.services.setpoint import AttitudeSetpoint, RejectReason, SetpointService
@@ -50,6 +48,8 @@ from fake_autopilot.vehicle import (
 )
 from fake_autopilot.vehicle import MissionCurrentChanged as VehicleMissionCurrent
 from fake_autopilot.world import Home
+from mavwire.codec import mavlink
+from mavwire.mission_items import MissionType
 
 __all__ = ["COMPID", "Aircraft", "LinkServices", "vehicle_config"]
 

@@ -35,7 +35,6 @@ from typing import Any
 from fake_autopilot.aircraft import Aircraft, vehicle_config
 from fake_autopilot.bind import bind_links
 from fake_autopilot.clock import GateDecision, LockstepGate, RealtimeClock
-from fake_autopilot.codec import mavlink
 from fake_autopilot.config import ConfigError, EmulatorConfig, PortPlan
 from fake_autopilot.event_log import EventLog
 from fake_autopilot.link import Link
@@ -48,6 +47,7 @@ from fake_autopilot.tlog import TlogWriter
 from fake_autopilot.truth_log import TruthLog, truth_row
 from fake_autopilot.vehicle import Vehicle, VehicleConfig
 from fake_autopilot.waker import Waker
+from mavwire.codec import mavlink
 
 __all__ = ["ConfigError", "Emulator", "EmulatorConfig", "PortPlan", "pin_to_one_cpu", "run"]
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 from typing import Any
 
 from fake_autopilot.aircraft import COMPID, Aircraft
-from fake_autopilot.codec import Codec, mavlink
 from fake_autopilot.config import ConfigError, PortPlan
 from fake_autopilot.link import Link, bind_link, is_loopback
 from fake_autopilot.tlog import TlogWriter
+from mavwire.codec import Codec, mavlink
 
 __all__ = ["bind_links"]
 

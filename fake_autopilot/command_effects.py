@@ -12,13 +12,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from fake_autopilot.codec import mavlink
 from fake_autopilot.services import command as cmd_service
 from fake_autopilot.services.command import MavResult, Outcome
 from fake_autopilot.services.mission import MissionService
 from fake_autopilot.services.telemetry import TelemetryService, VehicleSample
 from fake_autopilot.simulation import Simulation
 from fake_autopilot.world import Home, lla_to_ned, ned_to_lla
+from mavwire.codec import mavlink
 
 __all__ = ["CommandEffects"]
 
