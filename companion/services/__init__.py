@@ -3,10 +3,11 @@
 Every request/response exchange with an autopilot (reading parameters, downloading a mission,
 sending a command, entering offboard) is an object with the same small interface,
 :class:`Exchange`: ``start(now_s)`` returns the first messages to send, ``handle(msg, now_s)``
-consumes one message from the autopilot and returns replies, ``poll(now_s)`` returns retries when
-a timer expired, and ``finished`` says when it is over (successfully or not; each exchange says
-which). ``now_s`` is a monotonic wall-clock reading passed in by the shell: retry timers concern the
-link, not the aircraft. None of them touches a socket or a clock; ``companion.app`` drives them.
+consumes one message from the autopilot and returns replies, ``deadline_s`` says when its next
+timer expires, ``poll(now_s)`` returns the retries due then, and ``finished`` says when it is
+over (successfully or not; each exchange says which). ``now_s`` is a monotonic wall-clock reading
+passed in by the shell: retry timers concern the link, not the aircraft. None of them touches a
+socket or a clock; :mod:`companion.exchanges` drives them, each waiting on its own deadline.
 """
 
 from __future__ import annotations
@@ -24,6 +25,11 @@ class Exchange(Protocol):
     @property
     def finished(self) -> bool:
         """True once the exchange succeeded or gave up."""
+        ...
+
+    @property
+    def deadline_s(self) -> float:
+        """When :meth:`poll` next has work (a retry, a give-up); ``inf`` while none is armed."""
         ...
 
     def start(self, now_s: float) -> list[mavlink.MAVLink_message]:

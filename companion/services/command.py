@@ -102,6 +102,11 @@ class CommandSender:
         return self.result is not None or self._timed_out
 
     @property
+    def deadline_s(self) -> float:
+        """When the command is resent (or given up) without an answer; inf once finished."""
+        return math.inf if self.finished else self._deadline_s
+
+    @property
     def accepted(self) -> bool:
         """True when the autopilot answered ``MAV_RESULT_ACCEPTED``."""
         return self.result == mavlink.MAV_RESULT_ACCEPTED
@@ -139,7 +144,7 @@ class CommandSender:
 
     def _matches(self, msg: mavlink.MAVLink_message) -> bool:
         return (
-            msg.get_type() == "COMMAND_ACK"
+            msg.get_msgId() == mavlink.MAVLINK_MSG_ID_COMMAND_ACK
             and msg.command == self.command
             and msg.get_srcSystem() == self.target_system
             and (self.target_component == 0 or msg.get_srcComponent() == self.target_component)

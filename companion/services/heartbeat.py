@@ -69,7 +69,7 @@ def companion_heartbeat() -> mavlink.MAVLink_heartbeat_message:
 def is_autopilot_heartbeat(msg: mavlink.MAVLink_message) -> bool:
     """True for a HEARTBEAT sent by an autopilot (compid 1, a real autopilot type)."""
     return (
-        msg.get_type() == "HEARTBEAT"
+        msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT
         and msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
         and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
         and msg.type not in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER)

@@ -145,9 +145,9 @@ class OffboardEntry:
     """Bring one aircraft into OFFBOARD once its setpoint stream is old enough.
 
     Feed it the stamps of the setpoints sent (:meth:`on_setpoint_sent`), the autopilot's time
-    (:meth:`on_autopilot_time`), its messages (:meth:`handle`) and wall-clock ticks
-    (:meth:`poll`). It is an :class:`~companion.services.Exchange` whose :meth:`start` sends
-    nothing (the stream must run first).
+    (:meth:`on_autopilot_time`), its messages (:meth:`handle`) and its wall-clock deadline
+    (:meth:`poll` at :attr:`deadline_s`). It is an :class:`~companion.services.Exchange`
+    whose :meth:`start` sends nothing (the stream must run first).
 
     Attributes
     ----------
@@ -178,6 +178,19 @@ class OffboardEntry:
     def finished(self) -> bool:
         """True once OFFBOARD was confirmed or given up."""
         return self.engaged or self.error is not None
+
+    @property
+    def deadline_s(self) -> float:
+        """When the mode command is resent, or the confirmation is given up (inf: no timer).
+
+        The request itself waits on the autopilot's time (:meth:`on_autopilot_time`), not on a
+        wall-clock deadline.
+        """
+        if self.finished:
+            return math.inf
+        if self._command is not None:
+            return self._command.deadline_s
+        return math.inf if self._confirm_deadline_s is None else self._confirm_deadline_s
 
     def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
         """Nothing to send until the stream has run long enough."""

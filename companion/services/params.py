@@ -164,6 +164,11 @@ class ParamReader:
         return not self._queue and not self._pending
 
     @property
+    def deadline_s(self) -> float:
+        """When the oldest outstanding request is resent or given up (inf with none)."""
+        return min((deadline_s for _, deadline_s in self._pending.values()), default=math.inf)
+
+    @property
     def ok(self) -> bool:
         """True when finished with every value read."""
         return self.finished and not self.failed
@@ -174,7 +179,10 @@ class ParamReader:
 
     def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
         """Record a PARAM_VALUE we asked for; send the next request in its place."""
-        if msg.get_type() != "PARAM_VALUE" or msg.get_srcSystem() != self.target_system:
+        if (
+            msg.get_msgId() != mavlink.MAVLINK_MSG_ID_PARAM_VALUE
+            or msg.get_srcSystem() != self.target_system
+        ):
             return []
         name = msg.param_id
         if name not in self._pending:
