@@ -292,7 +292,7 @@ class Navigator:
 
 
 class PlainItem(Protocol):
-    """A mission item as plain values (e.g. a row of a QGroundControl plan).
+    """A mission item as plain values (e.g. a ``tools.mission_io.PlanItem`` read from a plan file).
 
     ``x``/``y`` are latitude/longitude in degrees, ``z`` the altitude in metres in ``frame``
     (MAV_FRAME); ``command`` is the MAV_CMD id and ``param1``…``param4`` its parameters.
