@@ -7,16 +7,16 @@ limit and why the flight ends. It touches no socket, clock or MAVLink object, so
 (over UDP) and an in-process simulation fly the same mission logic and differ only in how the
 aircraft are reached.
 
-Interface (one :class:`Navigator` per flight)::
+Interface (one :class:`Navigator` per flight; an in-process simulation drives it the same way)::
 
-    nav = Navigator(path, NavigatorParams.for_law(law_params, goal_radius_m=30.0))
-    target_m = nav.target_m(leader_pos_m)           # the target of the first cycle
-    while True:
+    params = NavigatorParams.for_law(law_params, goal_radius_m=30.0, time_limit_s=600.0)
+    nav = navigator_from_items(items, home, params)   # or Navigator(target_path, params)
+    target_m = nav.target_m(leader_pos_m)             # the target of the first cycle
+    while not nav.done:
         leader_pos_m = <one law cycle towards target_m>   # the leader's position after it
-        step = nav.update(leader_pos_m, flight_s)       # judge that cycle
-        if step.done:
-            break                                       # step.reason says why
-        target_m = step.target_m                        # the next cycle's target
+        step = nav.update(leader_pos_m, flight_s)         # judge that cycle
+        target_m = step.target_m                          # the next cycle's target
+    nav.reason                                        # why it ended (an EndReason)
 
 ``flight_s`` is the flight time of the cycle just flown, in seconds from the first cycle (which
 is at 0): the companion takes it from the autopilot's ``time_boot_ms``, a simulation from its
@@ -220,6 +220,9 @@ class Navigator:
         Index of the waypoint being flown to.
     progress : LoiterProgress
         How far the loiter has come (unchanged before the loiter begins).
+    reason : EndReason or None
+        Why the mission is over, from the first :meth:`update` that judged it so (None while
+        it goes on); :attr:`done` says whether it is.
     """
 
     def __init__(self, path: TargetPath, params: NavigatorParams) -> None:
@@ -231,6 +234,12 @@ class Navigator:
         self.orbit: LoiterOrbit | None = path.loiter
         self.waypoint = 0
         self.progress = LoiterProgress()
+        self.reason: EndReason | None = None
+
+    @property
+    def done(self) -> bool:
+        """True once an :meth:`update` judged the mission over."""
+        return self.reason is not None
 
     @property
     def loiter_now(self) -> LoiterOrbit | None:
@@ -280,6 +289,8 @@ class Navigator:
         limit_s = self.params.time_limit_s
         if reason is None and limit_s is not None and flight_s >= limit_s:
             reason = EndReason.TIME_LIMIT
+        if self.reason is None:
+            self.reason = reason
         return NavStep(
             target_m=self.target_m(pos),
             waypoint=self.waypoint,

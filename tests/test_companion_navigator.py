@@ -100,6 +100,7 @@ def test_waypoint_index_never_decreases_and_the_target_is_its_waypoint(pts, lead
         assert last <= step.waypoint == nav.waypoint < len(pts)
         np.testing.assert_array_equal(step.target_m, nav.points_m[step.waypoint])
         last = step.waypoint
+        assert nav.done == step.done and nav.reason is step.reason
         if step.done:
             assert step.reason is EndReason.GOAL and step.reached == len(pts) - 1
             break
@@ -132,6 +133,15 @@ def test_a_leader_outside_the_radius_is_not_accepted_and_the_time_limit_ends_the
 def test_the_goal_wins_over_the_time_limit_in_the_same_cycle() -> None:
     nav = Navigator(_path([(0.0, 0.0, 100.0)]), NavigatorParams(30.0, time_limit_s=1.0))
     assert nav.update((0.0, 0.0, 100.0), 1.0).reason is EndReason.GOAL
+
+
+def test_the_navigator_keeps_the_first_reason_the_mission_ended_for() -> None:
+    nav = Navigator(_path([(0.0, 0.0, 100.0)]), NavigatorParams(30.0, time_limit_s=1.0))
+    assert not nav.done and nav.reason is None
+    assert nav.update((0.0, 0.0, 100.0), 1.0).reason is EndReason.GOAL
+    assert nav.done and nav.reason is EndReason.GOAL
+    assert nav.update((500.0, 0.0, 100.0), 2.0).reason is EndReason.TIME_LIMIT
+    assert nav.reason is EndReason.GOAL
 
 
 # --------------------------------------------------------------------------- loiter
@@ -239,3 +249,26 @@ def test_plain_items_the_companion_would_refuse_are_refused() -> None:
         navigator_from_items([_Item(22, 3, *_lla(0.0, 0.0, 50.0))], HOME, NavigatorParams())
     with pytest.raises(ValueError, match="altitude frame"):
         navigator_from_items([_Item(16, 2, *_lla(0.0, 0.0, 50.0))], HOME, NavigatorParams())
+
+
+def test_an_in_process_leader_flies_a_plan_of_plain_items_to_its_end() -> None:
+    """The loop of the module docstring, driven by a point-mass leader instead of the law: it
+    flies both waypoints, captures the loiter circle and ends after the loiter's turns."""
+    items = [
+        _Item(16, 3, *_lla(400.0, 0.0, 100.0)),
+        _Item(16, 3, *_lla(400.0, 400.0, 100.0)),
+        _Item(18, 3, *_lla(0.0, 400.0, 100.0), param1=1.0, param3=150.0),
+    ]
+    nav = navigator_from_items(items, HOME, NavigatorParams(goal_radius_m=10.0))
+    pos, speed_m_s, dt_s = np.array([0.0, 0.0, 100.0]), 20.0, 0.1
+    target, flight_s, reached, captured = nav.target_m(pos), 0.0, [], []
+    while not nav.done:
+        assert flight_s < 600.0
+        offset = target - pos
+        pos = pos + offset * min(1.0, speed_m_s * dt_s / float(np.linalg.norm(offset)))
+        step = nav.update(pos, flight_s)
+        reached += [] if step.reached is None else [step.reached]
+        captured += [flight_s] if step.captured else []
+        target, flight_s = step.target_m, flight_s + dt_s
+    assert reached == [0, 1] and len(captured) == 1
+    assert nav.reason is EndReason.LOITER_FLOWN and nav.progress.turns >= 1.0
