@@ -127,6 +127,12 @@ class _Transfer:
         """True when the transfer completed."""
         return self._done and self.error is None
 
+    @property
+    def deadline_s(self) -> float:
+        """When the retry timer next fires (a resend, or failure when out of tries); inf once
+        finished, so a shell can sleep until then instead of polling."""
+        return math.inf if self.finished else self._deadline_s
+
     def _accepts(self, msg: mavlink.MAVLink_message) -> bool:
         """True for a message of this transfer's type from its autopilot while it runs."""
         return (
