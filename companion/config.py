@@ -2,8 +2,9 @@
 
 Gains start from one of the law's presets (:func:`companion.law.params.fixed_wing_scale`, the
 default, or :func:`~companion.law.params.paper_scale`) and may be overridden from a scenario TOML
-file. The companion reads two tables of that file and ignores every other one (they belong to the
-emulator and the launcher)::
+file. The companion reads two tables of that file and skips the others of
+:data:`mavwire.scenario_tables.SCENARIO_TABLES` (they belong to the emulator and the tools); a
+table that no program owns is an error::
 
     [formation]
     preset = "fixed_wing"        # or "paper"
@@ -44,6 +45,7 @@ from companion.law.params import (
     paper_scale,
 )
 from companion.services.params import ENVELOPE_PARAMS
+from mavwire.scenario_tables import unknown_table_message, unknown_tables
 
 __all__ = ["CompanionConfig", "ConfigError", "load_scenario_tables"]
 
@@ -218,6 +220,9 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    unknown = unknown_tables(doc)
+    if unknown:
+        raise ConfigError(f"{path}: {unknown_table_message(unknown[0])}")
     out: dict[str, Any] = {}
     companion = doc.get("companion", {})
     if not isinstance(companion, dict):
@@ -233,7 +238,10 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: [companion.airframe] must be a table")
     for key, value in companion.items():
         if key not in known:
-            raise ConfigError(f"{path}: [companion].{key} is not a companion setting")
+            raise ConfigError(
+                f"{path}: [companion].{key} is not a companion setting "
+                f"(known keys: {', '.join(sorted(known))})"
+            )
         out[key] = value
     formation = doc.get("formation", {})
     if not isinstance(formation, dict):
@@ -259,7 +267,10 @@ def _override(base: Any, overrides: Mapping[str, Any], table: str) -> Any:
     changes = {}
     for key, value in overrides.items():
         if key not in defaults:
-            raise ConfigError(f"[{table}].{key} is not a field of {type(base).__name__}")
+            raise ConfigError(
+                f"[{table}].{key} is not a field of {type(base).__name__} "
+                f"(known keys: {', '.join(defaults)})"
+            )
         changes[key] = _coerce(f"[{table}].{key}", defaults[key], value)
     return dataclasses.replace(base, **changes)
 

@@ -11,10 +11,11 @@ The format is described in docs/scenario_format.md. In short::
     [[obstacles]]     north_m, east_m, radius_m, height_m (vertical cylinders on the ground)
     [emulator]        collision_distance_m
 
-Other top-level tables (``[formation]``, ``[mission]``, ``[companion]``, ...) belong to other
-programs that read the same file: they are ignored here. Inside the tables above, an unknown key
-or a bad value raises :class:`ScenarioError`, whose message names the file, the table and field,
-and what is wrong.
+The other top-level tables of :data:`mavwire.scenario_tables.SCENARIO_TABLES` (``[formation]``,
+``[companion]``, ``[mission]``, ``[criteria]``, ``[sim]``) belong to the companion and the tools
+that read the same file: they are skipped here. A table that no program owns, an unknown key
+inside the tables above or a bad value raises :class:`ScenarioError`, whose message names the
+file, the table and field, and what is wrong (with the known names for an unknown one).
 
 Each aircraft starts trimmed for steady flight at its airspeed and flight-path angle: wings level,
 pitch = γ + α with α giving L = m g cos γ. It starts airborne and armed (a fixed wing cannot
@@ -38,6 +39,7 @@ from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.vehicle import INITIAL_MODES
 from fake_autopilot.world import Cylinder, Home, World, judge
+from mavwire.scenario_tables import unknown_table_message, unknown_tables
 
 __all__ = [
     "DEFAULT_HOME",
@@ -55,8 +57,6 @@ DEFAULT_SPACING_M = 60.0
 DEFAULT_ALTITUDE_M = 100.0
 MAX_AIRCRAFT = 254
 """Aircraft i has sysid i + 1; 255 belongs to ground stations."""
-
-_OWN_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator")
 
 
 class ScenarioError(ValueError):
@@ -158,10 +158,12 @@ class _Reader:
             raise self.error(key, f"must be a string, got {value!r}")
         return value
 
-    def finish(self) -> None:
+    def finish(self, known: tuple[str, ...] = ()) -> None:
+        """Refuse any key of the table that was not read (``known`` adds names to list)."""
         unknown = sorted(set(self.table) - self.used)
         if unknown:
-            raise self.error(unknown[0], "unknown key")
+            names = ", ".join(sorted(self.used | set(known)))
+            raise self.error(unknown[0], f"unknown key (known keys: {names})")
 
 
 def _rows(source: str, data: Mapping[str, Any], name: str) -> list[Any]:
@@ -199,9 +201,11 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
         raise r.error("preset", f"must be one of {sorted(_PRESETS)}, got {preset!r}")
     base = _PRESETS[preset]()
     changes: dict[str, float] = {}
+    known: list[str] = []
     for f in dataclasses.fields(Airframe):
         name = f.name
         deg_name = name.replace("_rad", "_deg") if "_rad" in name else None
+        known += [name] if deg_name is None else [name, deg_name]
         if deg_name and r.has(name) and r.has(deg_name):
             raise r.error(deg_name, f"give either {name} or {deg_name}, not both")
         if r.has(name):
@@ -210,7 +214,7 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
             # "per_deg" is a slope (per degree → per radian); the others are angles or rates.
             convert = math.degrees if "_per_" in name else math.radians
             changes[name] = convert(r.number(deg_name))
-    r.finish()
+    r.finish(tuple(known))
     try:
         return dataclasses.replace(base, **changes)
     except (TypeError, ValueError) as exc:
@@ -273,6 +277,9 @@ def _read_emulator(source: str, data: Mapping[str, Any]) -> float:
 # --------------------------------------------------------------------------- entry points
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from parsed TOML data (``source`` names it in errors)."""
+    unknown = unknown_tables(data)
+    if unknown:
+        raise ScenarioError(source, unknown[0], unknown_table_message(unknown[0]))
     home = _read_home(source, data)
     airframe = _read_airframe(source, data)
     rows = _rows(source, data, "aircraft")

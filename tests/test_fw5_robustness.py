@@ -1,4 +1,4 @@
-"""FW-5 beyond its one geometry: the loiter-next-to-a-tower family of ``tools.fw_scenarios.fw5``.
+"""FW-5 beyond its one geometry: the loiter-next-to-a-tower family (``fw_scenarios.write_fw5``).
 
 The fast tests check the family's geometry and the sweep tool's pure parts. The slow test flies
 a handful of geometries with the law's fixed-wing preset (``fixed_wing_scale``: directional
@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from tools import fw5_sweep as sweep
 from tools import fw_scenarios as fw
+from tools import metrics
 
 _ORBIT_M = fw.FW5_ORBIT_RADIUS_M
 
@@ -42,7 +43,9 @@ def test_default_family_member_is_the_suite_fw5() -> None:
     sc = fw.fw5()
     assert sc.tower.center_m == (1350.0, 0.0, fw.ALTITUDE_M)
     assert (sc.tower.radius_m, sc.tower.half_height_m) == (30.0, 100.0)
-    assert (sc.tower.semi_axis_h_m, sc.tower.semi_axis_v_m) == (110.0, 208.0)
+    # The influence region the law sizes by reaction distance (not the suite sketch's 110 m).
+    assert sc.tower.semi_axis_h_m == pytest.approx(122.1, abs=0.1)
+    assert sc.tower.semi_axis_v_m == pytest.approx(207.8, abs=0.1)
     assert sc.start_m == (800.0, 0.0, fw.ALTITUDE_M)
     assert sc.center_m == (1200.0, 0.0, fw.ALTITUDE_M) and sc.radius_m == 80.0
     assert _surface_gap_m(sc) == pytest.approx(40.0)
@@ -118,13 +121,15 @@ def test_loiter_criteria_name_each_failure() -> None:
         "bank_over_max_s": 0.0,
         "load_over_max_s": 0.0,
         "collisions": 0,
+        "time_to_goal_s": 30.0,
+        "orbit_rms_m": 4.9,
     }
-    assert fw.loiter_failed_criteria(good, 4.9, sc) == []
-    bad = dict(good, min_clearance_m=9.0, collisions=1)
-    failures = fw.loiter_failed_criteria(bad, 5.1, sc)
+    assert metrics.failed_criteria(good, sc.criteria) == []
+    bad = dict(good, min_clearance_m=9.0, collisions=1, orbit_rms_m=5.1)
+    failures = metrics.failed_criteria(bad, sc.criteria)
     assert [f.split()[0] for f in failures] == ["orbit", "min", "1"]
     assert "9.00 m < 10.0 m" in failures[1]
-    assert fw.loiter_failed_criteria(good, math.nan, sc) != []
+    assert metrics.failed_criteria(dict(good, orbit_rms_m=math.nan), sc.criteria) != []
 
 
 PASSING_TODAY = [

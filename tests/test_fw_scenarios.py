@@ -1,4 +1,4 @@
-"""Fixed-wing benchmark suite FW-0 … FW-5 (geometry and criteria in tools/fw_scenarios.py).
+"""Fixed-wing benchmark suite FW-0 … FW-5 (the scenario files of mission_files/, FW-0 data).
 
 Assumed everywhere (the suite's fixed-wing scale): default airframe of docs/architecture.md
 with the load-factor limit set to 2 (``fw_airframe``), cruise 18 m/s, bank limit 45°, airspeed
@@ -173,9 +173,9 @@ def _summary(scenario: fw.FwScenario):
     rec = fly_scenario(scenario)
     summary = metrics.summarize(
         rec,
-        settle_after_s=scenario.criteria.rms_after_s,
+        settle_after_s=scenario.criteria.formation_rms_after_s,
         settle_radius_fraction=scenario.criteria.settle_radius_fraction,
-        settle_spread=scenario.criteria.settle_spread,
+        settle_spread=scenario.criteria.settle_spread_max,
     )
     return rec, summary
 
@@ -189,7 +189,7 @@ def test_fw1_assembly_from_the_scaled_fig9_start() -> None:
     """
     sc = fw.fw1()
     rec, s = _summary(sc)
-    assert fw.failed_criteria(s, sc.criteria) == []
+    assert metrics.failed_criteria(s, sc.criteria) == []
     # The far wingman starts ~330 m from the leader: assembly takes a while, it is not instant.
     assert s["settle_time_s"] > 30.0
     assert rec.time_s[-1] == pytest.approx(sc.duration_s)
@@ -206,7 +206,7 @@ def test_fw2_formation_keeps_its_shape_along_the_curved_leader_path(scale: float
     """
     sc = fw.fw2(scale)
     rec, s = _summary(sc)
-    assert fw.failed_criteria(s, sc.criteria) == []
+    assert metrics.failed_criteria(s, sc.criteria) == []
     assert s["airspeed_min_m_s"] >= fw.AIRSPEED_MIN_M_S
     assert s["airspeed_max_m_s"] <= fw.AIRSPEED_MAX_M_S
     # The path does curve: the leader's heading swings by tens of degrees.
@@ -223,7 +223,7 @@ def test_fw3a_individual_avoidance_of_a_head_on_tower() -> None:
     """
     sc = fw.fw3(False)
     rec, s = _summary(sc)
-    assert fw.failed_criteria(s, sc.criteria) == []
+    assert metrics.failed_criteria(s, sc.criteria) == []
     assert s["radius_error_max_m"] > 0.5 * rec.formation_radius_m  # the formation did split
     assert np.any(rec.mode != 0)
 
@@ -238,7 +238,7 @@ def test_fw3b_formation_level_avoidance_keeps_the_triangle() -> None:
     """
     sc = fw.fw3(True)
     rec, s = _summary(sc)
-    assert fw.failed_criteria(s, sc.criteria) == []
+    assert metrics.failed_criteria(s, sc.criteria) == []
     # The leader itself went round: its track leaves the centre line by more than R*.
     assert np.abs(rec.leader_pos_m[:, 1]).max() > rec.formation_radius_m
     again = fly_scenario(dataclasses.replace(sc, duration_s=40.0))
@@ -250,7 +250,7 @@ def test_fw3b_formation_level_avoidance_keeps_the_triangle() -> None:
 def _orbit_rms_m(rec, scenario: fw.LoiterScenario) -> float:
     """RMS of the centroid's orbit-radius error over the judged laps (after the capture)."""
     err = metrics.orbit_radius_error_m(rec, np.array(scenario.center_m), scenario.radius_m)
-    return float(np.sqrt(np.mean(err[rec.time_s >= scenario.capture_s] ** 2)))
+    return float(np.sqrt(np.mean(err[rec.time_s >= scenario.criteria.loiter_capture_s] ** 2)))
 
 
 @pytest.mark.slow
@@ -263,7 +263,7 @@ def test_fw5_loiter_capture_without_the_tower() -> None:
     """
     sc = fw.fw5()
     rec = fly_loiter(sc, with_tower=False)
-    assert _orbit_rms_m(rec, sc) <= sc.orbit_rms_max_m
+    assert _orbit_rms_m(rec, sc) <= sc.criteria.orbit_rms_max_m
     s = metrics.summarize(rec)
     assert s["min_pairwise_m"] >= 15.0 and s["collisions"] == 0
     assert s["bank_over_max_s"] == s["airspeed_below_min_s"] == s["load_over_max_s"] == 0.0
@@ -278,5 +278,5 @@ def test_fw5_loiter_next_to_the_tower() -> None:
     sc = fw.fw5()
     rec = fly_loiter(sc)
     s = metrics.summarize(rec)
-    assert s["min_clearance_m"] >= sc.min_clearance_m
-    assert _orbit_rms_m(rec, sc) <= sc.orbit_rms_max_m
+    assert s["min_clearance_m"] >= sc.criteria.clearance_min_m
+    assert _orbit_rms_m(rec, sc) <= sc.criteria.orbit_rms_max_m

@@ -57,7 +57,7 @@ height_m = 90
 [emulator]
 collision_distance_m = 3.0
 
-[formation]                 # read by other programs; ignored here
+[formation]                 # read by the companion; skipped here
 radius_m = 29
 [companion]
 anything = "goes"
@@ -150,7 +150,8 @@ def test_slope_given_per_degree_is_converted(tmp_path: Path) -> None:
         ("collision_distance_m = 3.0", "physics_hz = 250", "emulator.physics_hz"),
         ("north_m = 300\neast_m = 50", "north_m = 10\neast_m = -20", "aircraft[0]"),
         ("north_m = 100\neast_m = 0", "north_m = 11\neast_m = -20\nalt_m = 80", "aircraft[1]"),
-        ("[home]", "home = 3\n[formation2]", "home"),
+        ("[home]", "home = 3\n[formation2]", "formation2"),
+        ("[emulator]", "[emulatr]", "emulatr"),
     ],
 )
 def test_bad_file_names_file_and_field(tmp_path: Path, old: str, new: str, where: str) -> None:
@@ -201,3 +202,18 @@ def test_default_scenario_flies_without_collisions() -> None:
     assert min(spacing) == pytest.approx(60.0, abs=0.5)
     assert max(spacing) == pytest.approx(60.0, abs=0.5)
     assert all(v.mode is FlightMode.AUTO_LOITER for v in vehicles)
+
+
+def test_unknown_table_lists_the_known_ones(tmp_path: Path) -> None:
+    """A misspelt table is refused with the file, the table and the known tables named."""
+    path = write(tmp_path, GOOD.replace("[formation]", "[formaton]", 1))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.where == "formaton"
+    assert "known tables: home, airframe" in str(info.value) and "criteria" in str(info.value)
+
+
+def test_unknown_key_lists_the_known_ones(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD.replace("height_m = 90", "height_m = 90\ncolour = 1", 1))
+    with pytest.raises(ScenarioError, match=r"known keys: east_m, height_m, north_m, radius_m"):
+        load_scenario(path)

@@ -218,7 +218,7 @@ def test_collisions_are_found_at_the_same_physics_step_as_by_a_step_by_step_loop
 def test_bad_configuration_is_rejected_clearly() -> None:
     with pytest.raises(ValueError, match="whole multiple"):
         SimConfig(physics_rate_hz=240.0).substeps()
-    floating = dataclasses.replace(fw.FW3_TOWER, center_m=(700.0, 0.0, 150.0))
+    floating = dataclasses.replace(fw.fw3(False).towers[0], center_m=(700.0, 0.0, 150.0))
     with pytest.raises(ValueError, match="stand on the ground"):
         world_cylinders((floating,))
     sc = fw.fw1()

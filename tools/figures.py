@@ -360,7 +360,7 @@ def figures_12_13(out: Path) -> list[Path]:
 
 
 def _fw_report(name: str, rec: TrajectoryRecord, scenario: fw.FwScenario) -> None:
-    s = metrics.summarize(rec, settle_after_s=scenario.criteria.rms_after_s)
+    s = metrics.summarize(rec, settle_after_s=scenario.criteria.formation_rms_after_s)
     _report(
         name,
         settle=s["settle_time_s"],
@@ -371,7 +371,7 @@ def _fw_report(name: str, rec: TrajectoryRecord, scenario: fw.FwScenario) -> Non
         bank_max=s["bank_abs_max_deg"],
         v_min=s["airspeed_min_m_s"],
         v_max=s["airspeed_max_m_s"],
-        failed="; ".join(fw.failed_criteria(s, scenario.criteria)) or "none",
+        failed="; ".join(metrics.failed_criteria(s, scenario.criteria)) or "none",
     )
 
 

@@ -10,7 +10,8 @@ Each case is one :func:`tools.fw_scenarios.fw5` geometry (tower bearing, gap bet
 and tower surface, tower radius) flown by :func:`tools.sim.fly_loiter` with the law's
 fixed-wing preset, in which two avoidance options are replaced: ``mode_switch_margin`` (``inf``
 never switches a latched side) and ``directional_safety``. A case passes when the FW-5
-criteria hold (:func:`tools.fw_scenarios.loiter_failed_criteria`): orbit RMS of the formation
+criteria hold (the ``[criteria]`` of ``mission_files/fw5_loiter.toml``, judged by
+:func:`tools.metrics.failed_criteria`): orbit RMS of the formation
 centroid over the judged laps, clearance to the solid tower, follower pair distance, envelope,
 no collision. The table lists the numbers and, for a failing case, which criteria failed.
 
@@ -140,7 +141,7 @@ def law_for(case: Fw5Case) -> LawParams:
 def orbit_error_m(record: TrajectoryRecord, scenario: fw.LoiterScenario) -> np.ndarray:
     """Orbit-radius error of the formation centroid over the judged laps (after the capture)."""
     err = metrics.orbit_radius_error_m(record, np.array(scenario.center_m), scenario.radius_m)
-    return err[record.time_s >= scenario.capture_s]
+    return err[record.time_s >= scenario.criteria.loiter_capture_s]
 
 
 def orbit_rms_m(record: TrajectoryRecord, scenario: fw.LoiterScenario) -> float:
@@ -167,7 +168,7 @@ def judge(record: TrajectoryRecord, case: Fw5Case) -> Fw5Result:
         min_clearance_m=float(summary["min_clearance_m"]),
         min_pairwise_m=float(summary["min_pairwise_m"]),
         side_switches=side_switches(record.mode),
-        failures=tuple(fw.loiter_failed_criteria(summary, rms, scenario)),
+        failures=tuple(metrics.failed_criteria(dict(summary, orbit_rms_m=rms), scenario.criteria)),
     )
 
 

@@ -1,4 +1,4 @@
-"""The fixed-wing benchmark scenarios FW-0 … FW-5 as data (geometry, initial state, criteria).
+"""The fixed-wing benchmark suite FW-0 … FW-5: its scenario files and the suite's shapes.
 
 Fixed-wing scale (the paper's distances scaled up so that a real small airframe can fly them):
 cruise 18 m/s, bank limit 45°, airspeed band 14–24 m/s, load-factor limit 2, three followers on a
@@ -7,28 +7,62 @@ formation sphere of radius R* = 29 m (side 50 m), altitude 100 m. The frame is t
 semi-axes are sized by the reaction distance of a fixed wing, not by the paper's Eq. 21 (which
 would give a region too small to turn in).
 
-Nothing here runs a simulation: :mod:`tools.sim` flies a scenario, :mod:`tools.metrics`
-summarises the run and :func:`failed_criteria` compares that summary with the scenario's pass
-criteria.
+Each flying scenario is one file under ``mission_files/`` (world, aircraft, formation, mission,
+``[criteria]``), read by :func:`tools.scenario_file.in_process_scenario`: :func:`fw1`,
+:func:`fw3` and :func:`fw5` read the suite's files; the families (FW-2 scales, FW-5 tower
+placements) are written as scenario files by :func:`write_fw2` and :func:`write_fw5`. FW-0 (the
+inner-loop steps) flies no formation and is data here. Nothing here runs a simulation:
+:mod:`tools.sim` flies a scenario, :mod:`tools.metrics` summarises the run and judges it
+(:func:`tools.metrics.failed_criteria`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import tempfile
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fake_autopilot.airframe import Airframe
+from fake_autopilot.world import Home, ned_to_lla
+from tools.scenario_file import (
+    FwScenario,
+    LoiterScenario,
+    PassCriteria,
+    Tower,
+    in_process_scenario,
+    scenario_text,
+)
+
+__all__ = [
+    "FwScenario",
+    "LoiterScenario",
+    "PassCriteria",
+    "Tower",
+    "circle_followers",
+    "curved_path_point",
+    "curved_path_tangent",
+    "fw0_steps",
+    "fw1",
+    "fw2",
+    "fw3",
+    "fw5",
+    "fw_airframe",
+    "write_fw2",
+    "write_fw5",
+]
 
 CRUISE_M_S = 18.0
 ALTITUDE_M = 100.0
 FORMATION_RADIUS_M = 29.0
 FOLLOWER_BEARINGS_DEG = (90.0, 210.0, 330.0)
-GOAL_RADIUS_M = 30.0
 BANK_MAX_DEG = 45.0
 AIRSPEED_MIN_M_S = 14.0
 AIRSPEED_MAX_M_S = 24.0
@@ -36,6 +70,15 @@ LOAD_FACTOR_MAX = 2.0
 SAFETY_MARGIN_M = 10.0
 
 Vec3 = tuple[float, float, float]
+
+MISSION_FILES = Path(__file__).resolve().parent.parent / "mission_files"
+FW1_FILE = MISSION_FILES / "fw1_assembly.toml"
+FW3_FILE = MISSION_FILES / "fw3_tower.toml"
+FW3B_FILE = MISSION_FILES / "fw3b_tower_formation.toml"
+FW5_FILE = MISSION_FILES / "fw5_loiter.toml"
+FW5_ORBIT_RADIUS_M = 80.0
+FW5_CENTER_EAST_M = 1200.0
+"""The FW-5 loiter circle of ``fw5_loiter.toml`` (its plan's last item), for the family."""
 
 
 def fw_airframe(ideal: bool = False) -> Airframe:
@@ -48,126 +91,10 @@ def fw_airframe(ideal: bool = False) -> Airframe:
     return dataclasses.replace(base, load_factor_max=LOAD_FACTOR_MAX)
 
 
-@dataclass(frozen=True, slots=True)
-class Tower:
-    """A solid vertical cylinder and its influence ellipsoid, ENU.
-
-    Attributes
-    ----------
-    center_m : (x, y, z)
-        Centre of the cylinder (half-way up its axis).
-    radius_m, half_height_m : float
-        Solid cylinder.
-    semi_axis_h_m, semi_axis_v_m : float
-        Influence ellipsoid semi-axes A (horizontal) and B (vertical).
-    """
-
-    center_m: Vec3
-    radius_m: float
-    half_height_m: float
-    semi_axis_h_m: float
-    semi_axis_v_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class PassCriteria:
-    """Thresholds a run must meet; ``None`` means the scenario does not judge that metric.
-
-    Attributes
-    ----------
-    settle_within_s : float or None
-        e_R < ``settle_radius_fraction``·R* and e_S < ``settle_spread`` from this time on.
-    min_pairwise_m, min_clearance_m : float or None
-        Lower bounds on the follower pair distance and the clearance to the solid obstacles.
-    formation_rms_max_m, side_spread_max : float or None
-        Upper bounds on the formation RMS and the side spread after ``rms_after_s``.
-    radius_error_max_fraction : float or None
-        Upper bound on max e_R over the whole run, as a fraction of R*.
-    reformation_max_s : float or None
-        Upper bound on the re-formation time after the last obstacle region.
-    goal_required : bool
-        The formation centroid must reach the goal sphere before the timeout.
-    envelope_required : bool
-        No time below V_min, above bank limit + 1° or above the load-factor limit.
-    """
-
-    settle_within_s: float | None = None
-    settle_radius_fraction: float = 0.05
-    settle_spread: float = 0.05
-    min_pairwise_m: float | None = None
-    min_clearance_m: float | None = None
-    formation_rms_max_m: float | None = None
-    side_spread_max: float | None = None
-    rms_after_s: float = 0.0
-    radius_error_max_fraction: float | None = None
-    reformation_max_s: float | None = None
-    goal_required: bool = False
-    envelope_required: bool = True
-
-
-@dataclass(frozen=True, slots=True)
-class FwScenario:
-    """One fixed-wing benchmark scenario.
-
-    Attributes
-    ----------
-    name : str
-        Identifier (``"FW-3a"``).
-    leader_pos_m, leader_vel_m_s : (x, y, z)
-        Initial virtual-leader state.
-    follower_pos_m, follower_vel_m_s : tuple of (x, y, z)
-        Initial follower states, one per follower.
-    towers : tuple of Tower
-        Obstacles.
-    goal_m : (x, y, z)
-        The target the virtual leader is attracted to (Eq. 12/13) and the goal sphere centre.
-    duration_s : float
-        Timeout of the run.
-    path_scale : float or None
-        FW-2 only: the leader flies the §VI path shape scaled by this factor
-        (:func:`curved_path_point`) instead of chasing a fixed goal.
-    formation_level : bool
-        FW-3(b): the leader avoids the tower inflated by R* + 10 m; the followers keep formation.
-    criteria : PassCriteria
-        What the run must achieve.
-    goal_radius_m : float
-        Radius of the goal sphere of the formation centroid.
-    formation_radius_m : float
-        Nominal R* of the suite (the law's own R* follows from its gains: 29.09 m).
-    notes : str
-        Free text on choices the suite leaves open.
-    """
-
-    name: str
-    leader_pos_m: Vec3
-    leader_vel_m_s: Vec3
-    follower_pos_m: tuple[Vec3, ...]
-    follower_vel_m_s: tuple[Vec3, ...]
-    towers: tuple[Tower, ...]
-    goal_m: Vec3
-    duration_s: float
-    criteria: PassCriteria
-    path_scale: float | None = None
-    formation_level: bool = False
-    goal_radius_m: float = GOAL_RADIUS_M
-    formation_radius_m: float = FORMATION_RADIUS_M
-    notes: str = ""
-
-    @property
-    def n_followers(self) -> int:
-        """Number of followers."""
-        return len(self.follower_pos_m)
-
-
 def _vec3(values: NDArray[np.float64]) -> Vec3:
     """Three floats from an array of shape (3,)."""
     x, y, z = (float(v) for v in values)
     return (x, y, z)
-
-
-def _timeout_s(start_m: Vec3, goal_m: Vec3) -> float:
-    """Timeout rule of the suite: twice the straight distance at cruise speed."""
-    return 2.0 * math.dist(start_m, goal_m) / CRUISE_M_S
 
 
 def circle_followers(leader_m: Vec3, vel_m_s: Vec3) -> tuple[tuple[Vec3, ...], tuple[Vec3, ...]]:
@@ -217,25 +144,6 @@ def fw0_turn_radius_m(airspeed_m_s: float = CRUISE_M_S, bank_deg: float = BANK_M
     return airspeed_m_s**2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
 
 
-def fw1() -> FwScenario:
-    """FW-1 assembly: Fig. 9 scaled ×10; leader straight and level along +x."""
-    leader = (200.0, 100.0, 200.0)
-    vel = (CRUISE_M_S, 0.0, 0.0)
-    duration = 150.0
-    return FwScenario(
-        name="FW-1",
-        leader_pos_m=leader,
-        leader_vel_m_s=vel,
-        follower_pos_m=((20.0, 20.0, 160.0), (-100.0, 20.0, 170.0), (200.0, 0.0, 150.0)),
-        follower_vel_m_s=(vel, vel, vel),
-        towers=(),
-        goal_m=(leader[0] + 3.0 * CRUISE_M_S * duration, leader[1], leader[2]),
-        duration_s=duration,
-        criteria=PassCriteria(settle_within_s=120.0, min_pairwise_m=15.0),
-        notes="goal far ahead on +x so that the leader flies straight for the whole run",
-    )
-
-
 def curved_path_point(x_m: NDArray[np.float64] | float, scale: float) -> NDArray[np.float64]:
     """FW-2 leader path: y = 10 s sin(x/(8 s)), z = 100 + 0.05 x (§VI shape scaled by s).
 
@@ -263,144 +171,114 @@ FW2_SCALES = (21.0, 8.0, 5.0)
 FW2_LENGTH_X_M = 2000.0
 
 
-def fw2(scale: float) -> FwScenario:
-    """FW-2 curved leader path of scale s (21: R_min 134 m, 8: 51 m, 5: 32 m < turn radius).
+def write_fw2(scale: float, directory: Path) -> Path:
+    """Write the FW-2 scenario of scale s (and its plan) into ``directory``; return its path.
 
-    Everyone starts on the path tangent (heading 51° at x = 0) at cruise speed, so that the
-    run measures formation keeping along the curve rather than a start transient.
+    Scales 21: R_min 134 m, 8: 51 m, 5: 32 m (below the turn radius). Everyone starts on the
+    path tangent (heading 51° at x = 0) at cruise speed, so that the run measures formation
+    keeping along the curve rather than a start transient; the plan's one waypoint is the end of
+    the path, and in process the leader chases a carrot on the path (``[sim] curved_path_scale``).
     """
     start = _vec3(curved_path_point(0.0, scale))
     vel = _vec3(CRUISE_M_S * curved_path_tangent(0.0, scale))
     goal = _vec3(curved_path_point(FW2_LENGTH_X_M, scale))
-    pos, vels = circle_followers(start, vel)
-    return FwScenario(
-        name=f"FW-2 s={scale:g}",
-        leader_pos_m=start,
-        leader_vel_m_s=vel,
-        follower_pos_m=pos,
-        follower_vel_m_s=vels,
-        towers=(),
-        goal_m=goal,
-        duration_s=_timeout_s(start, goal),
-        criteria=PassCriteria(
-            formation_rms_max_m=3.0, side_spread_max=0.10, rms_after_s=60.0, goal_required=True
-        ),
-        path_scale=scale,
+    pos, _ = circle_followers(start, vel)
+    heading_deg = math.degrees(math.atan2(vel[0], vel[1]))
+    gamma_deg = math.degrees(math.asin(vel[2] / math.hypot(*vel)))
+    stem = f"fw2_s{scale:g}"
+    doc = _suite_doc(
+        FW3_FILE,
+        mission={"name": f"FW-2 s={scale:g}", "plan": f"{stem}.plan"},
+        criteria={
+            "formation_rms_max_m": 3.0,
+            "side_spread_max": 0.10,
+            "formation_rms_after_s": 60.0,
+            "goal_reached": True,
+        },
+        sim={"curved_path_scale": scale},
     )
+    doc["aircraft"] = [
+        {
+            "north_m": p[1],
+            "east_m": p[0],
+            "alt_m": p[2],
+            "heading_deg": heading_deg,
+            "airspeed_m_s": CRUISE_M_S,
+            "gamma_deg": gamma_deg,
+        }
+        for p in pos
+    ]
+    doc["obstacles"] = []
+    doc["companion"]["leader_start_m"] = list(start)
+    home = doc["home"]
+    lat, lon, _ = ned_to_lla(goal[1], goal[0], 0.0, Home(**home))
+    plan = json.loads((MISSION_FILES / "fw3_tower.plan").read_text())
+    plan["geoFence"]["circles"] = []
+    plan["mission"]["items"][0]["params"][4:7] = [
+        round(float(lat), 7),
+        round(float(lon), 7),
+        goal[2],
+    ]
+    return _write(directory, stem, doc, plan)
 
 
-FW3_TOWER = Tower(
-    center_m=(700.0, 0.0, ALTITUDE_M),
-    radius_m=30.0,
-    half_height_m=100.0,
-    semi_axis_h_m=110.0,
-    semi_axis_v_m=208.0,
-)
+def fw2(scale: float) -> FwScenario:
+    """The FW-2 scenario of scale s as the in-process simulation flies it (:func:`write_fw2`)."""
+    with tempfile.TemporaryDirectory() as directory:
+        return _fw(in_process_scenario(write_fw2(scale, Path(directory))))
+
+
+def _fw(scenario: FwScenario | LoiterScenario) -> FwScenario:
+    assert isinstance(scenario, FwScenario), scenario
+    return scenario
+
+
+def fw1() -> FwScenario:
+    """FW-1 assembly (``mission_files/fw1_assembly.toml``): Fig. 9 scaled ×10."""
+    return _fw(in_process_scenario(FW1_FILE))
 
 
 def fw3(formation_level: bool) -> FwScenario:
-    """FW-3 head-on tower (start, tower centre and goal collinear: the exact tie).
+    """FW-3 head-on tower: (a) ``fw3_tower.toml``, (b) ``fw3b_tower_formation.toml``.
 
     ``formation_level=False`` is FW-3(a): the leader flies through, every follower avoids on
-    its own. ``True`` is FW-3(b): the leader avoids the tower inflated by R* + 10 m.
+    its own. ``True`` is FW-3(b): the leader avoids the tower inflated by R*.
     """
-    leader = (0.0, 0.0, ALTITUDE_M)
-    vel = (CRUISE_M_S, 0.0, 0.0)
-    goal = (1600.0, 0.0, ALTITUDE_M)
-    pos, vels = circle_followers(leader, vel)
-    common: dict[str, Any] = {
-        "min_clearance_m": SAFETY_MARGIN_M,
-        "min_pairwise_m": 15.0,
-        "goal_required": True,
-    }
-    if formation_level:
-        criteria = PassCriteria(radius_error_max_fraction=0.3, reformation_max_s=10.0, **common)
-    else:
-        criteria = PassCriteria(reformation_max_s=30.0, **common)
-    return FwScenario(
-        name="FW-3b" if formation_level else "FW-3a",
-        leader_pos_m=leader,
-        leader_vel_m_s=vel,
-        follower_pos_m=pos,
-        follower_vel_m_s=vels,
-        towers=(FW3_TOWER,),
-        goal_m=goal,
-        duration_s=_timeout_s(leader, goal),
-        criteria=criteria,
-        formation_level=formation_level,
-    )
+    return _fw(in_process_scenario(FW3B_FILE if formation_level else FW3_FILE))
 
 
-@dataclass(frozen=True, slots=True)
-class LoiterScenario:
-    """FW-5: the formation captures a counter-clockwise loiter circle next to a tower.
-
-    The virtual leader is steered onto the circle (``tools.sim.loiter_target``); the orbit is
-    judged on the formation centroid over the last ``laps`` laps, after ``capture_s``.
-
-    Attributes
-    ----------
-    center_m : (x, y, z)
-        Loiter centre; ``radius_m`` its radius.
-    tower : Tower
-        The tower next to the orbit (its surface 40 m outside it in the suite's FW-5).
-    start_m, start_vel_m_s : (x, y, z)
-        Initial leader state (400 m short of the circle, heading +x); followers around it.
-    laps : int
-        Laps over which the orbit error is judged after capture.
-    orbit_rms_max_m, min_clearance_m : float
-        Pass thresholds.
-    capture_s : float
-        Time allowed to capture the circle before the laps are judged.
-    min_pairwise_m : float
-        Lower bound on the follower pair distance (the FW-1/FW-3 bound of the suite).
-    """
-
-    center_m: Vec3
-    radius_m: float
-    tower: Tower
-    start_m: Vec3
-    start_vel_m_s: Vec3
-    laps: int = 2
-    orbit_rms_max_m: float = 5.0
-    min_clearance_m: float = SAFETY_MARGIN_M
-    capture_s: float = 40.0
-    min_pairwise_m: float = 15.0
-
-    @property
-    def lap_s(self) -> float:
-        """Time of one lap at cruise speed."""
-        return 2.0 * math.pi * self.radius_m / CRUISE_M_S
-
-    @property
-    def duration_s(self) -> float:
-        """Capture time plus the judged laps."""
-        return self.capture_s + self.laps * self.lap_s
+def _suite_doc(base: Path, **tables: dict[str, Any]) -> dict[str, Any]:
+    """The TOML document of ``base`` with the given tools tables replaced."""
+    doc = tomllib.loads(base.read_text(encoding="utf-8"))
+    doc.update(tables)
+    return doc
 
 
-FW5_CENTER_M: Vec3 = (1200.0, 0.0, ALTITUDE_M)
-FW5_ORBIT_RADIUS_M = 80.0
-FW5_TOWER_HALF_HEIGHT_M = 100.0
-FW5_TOWER_SEMI_AXIS_H_M = 110.0
-"""Nominal horizontal influence semi-axis of the 30 m FW-5 tower (the law sizes its own)."""
-FW5_TOWER_SEMI_AXIS_V_M = 208.0
+def _write(directory: Path, stem: str, doc: dict[str, Any], plan: dict[str, Any]) -> Path:
+    (directory / f"{stem}.plan").write_text(json.dumps(plan, indent=2) + "\n")
+    path = directory / f"{stem}.toml"
+    path.write_text(scenario_text(doc))
+    return path
 
 
-def fw5(
+def write_fw5(
+    directory: Path,
     tower_bearing_deg: float = 0.0,
     tower_offset_m: float = 40.0,
     tower_radius_m: float = 30.0,
-) -> LoiterScenario:
-    """FW-5 (goal non-reachable with obstacle nearby): loiter r = 80 m next to a tower.
+) -> Path:
+    """Write a member of the FW-5 family (loiter r = 80 m next to a tower) into ``directory``.
 
-    The defaults are the suite's FW-5: tower of radius 30 m due east of the loiter centre,
-    its surface 40 m outside the orbit. The other values make a family of the same scenario
-    for robustness sweeps; the start (400 m west of the centre, heading +x) never moves, so
-    the bearing also changes where the tower lies relative to the approach (at 180° it
-    stands between the start and the circle).
+    The defaults give ``mission_files/fw5_loiter.toml`` itself: tower of radius 30 m due east of
+    the loiter centre, its surface 40 m outside the orbit. The other values move the tower (the
+    file's ``[[obstacles]]``; the written plan has no fence of its own, so the uploaded fence is
+    the moved tower) for robustness sweeps; the start (400 m west of the centre, heading +x)
+    never moves, so the bearing also changes where the tower lies relative to the approach (at
+    180° it stands between the start and the circle).
 
     Parameters
     ----------
+    directory : Path
     tower_bearing_deg : float
         Direction of the tower's axis seen from the loiter centre, ENU (from +x, east,
         counter-clockwise).
@@ -409,10 +287,6 @@ def fw5(
         positive puts the tower outside the circle, negative inside it.
     tower_radius_m : float
         Radius of the solid cylinder (its height stays 200 m: no overflight).
-
-    Returns
-    -------
-    LoiterScenario
 
     Raises
     ------
@@ -438,115 +312,37 @@ def fw5(
                 f"inside an orbit of radius {FW5_ORBIT_RADIUS_M} m"
             )
     bearing = math.radians(tower_bearing_deg)
-    cx, cy, cz = FW5_CENTER_M
-    return LoiterScenario(
-        center_m=FW5_CENTER_M,
-        radius_m=FW5_ORBIT_RADIUS_M,
-        tower=Tower(
-            center_m=(cx + axis_m * math.cos(bearing), cy + axis_m * math.sin(bearing), cz),
-            radius_m=tower_radius_m,
-            half_height_m=FW5_TOWER_HALF_HEIGHT_M,
-            # The reaction distance grows about one for one with the radius.
-            semi_axis_h_m=FW5_TOWER_SEMI_AXIS_H_M + (tower_radius_m - 30.0),
-            semi_axis_v_m=FW5_TOWER_SEMI_AXIS_V_M,
-        ),
-        start_m=(cx - 400.0, cy, cz),
-        start_vel_m_s=(CRUISE_M_S, 0.0, 0.0),
-    )
+    stem = f"fw5_b{tower_bearing_deg:g}_o{tower_offset_m:g}_r{tower_radius_m:g}"
+    doc = _suite_doc(FW5_FILE)
+    doc["mission"] = dict(doc["mission"], plan=f"{stem}.plan")
+    height_m = doc["obstacles"][0]["height_m"]
+    doc["obstacles"] = [
+        {
+            "north_m": axis_m * math.sin(bearing),
+            "east_m": FW5_CENTER_EAST_M + axis_m * math.cos(bearing),
+            "radius_m": tower_radius_m,
+            "height_m": height_m,
+        }
+    ]
+    plan = json.loads((MISSION_FILES / "fw5_loiter.plan").read_text())
+    plan["geoFence"]["circles"] = []
+    return _write(directory, stem, doc, plan)
 
 
-def loiter_failed_criteria(
-    summary: dict[str, Any], orbit_rms_m: float, scenario: LoiterScenario
-) -> list[str]:
-    """The FW-5 criteria a run misses (empty = pass), each with its measured value.
+def fw5(
+    tower_bearing_deg: float = 0.0,
+    tower_offset_m: float = 40.0,
+    tower_radius_m: float = 30.0,
+) -> LoiterScenario:
+    """A member of the FW-5 family (:func:`write_fw5`) as the in-process simulation flies it.
 
-    Parameters
-    ----------
-    summary : dict
-        :func:`tools.metrics.summarize` of the run.
-    orbit_rms_m : float
-        RMS of the centroid's orbit-radius error over the judged laps (after the capture).
-    scenario : LoiterScenario
-
-    Returns
-    -------
-    list of str
-        Orbit accuracy, clearance to the solid tower, follower pair distance, envelope and
-        collision events, in that order.
+    With the defaults this is ``mission_files/fw5_loiter.toml`` read directly.
     """
-    failures: list[str] = []
-    if not orbit_rms_m <= scenario.orbit_rms_max_m:
-        failures.append(f"orbit RMS {orbit_rms_m:.2f} m > {scenario.orbit_rms_max_m} m")
-    if not summary["min_clearance_m"] >= scenario.min_clearance_m:
-        failures.append(
-            f"min clearance {summary['min_clearance_m']:.2f} m < {scenario.min_clearance_m} m"
-        )
-    if not summary["min_pairwise_m"] >= scenario.min_pairwise_m:
-        failures.append(
-            f"min pairwise {summary['min_pairwise_m']:.2f} m < {scenario.min_pairwise_m} m"
-        )
-    for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
-        if summary[key] != 0.0:
-            failures.append(f"{key} = {summary[key]:.2f}")
-    if summary["collisions"] != 0:
-        failures.append(f"{summary['collisions']} collision events")
-    return failures
-
-
-def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str]:
-    """The criteria a run's :func:`tools.metrics.summarize` output misses (empty = pass).
-
-    The summary must have been computed with ``settle_after_s = criteria.rms_after_s`` and
-    carry ``settle_time_s`` (settle time at the criteria's fractions) when ``settle_within_s``
-    is judged.
-    """
-    failures: list[str] = []
-
-    def check(ok: bool, text: str) -> None:
-        if not ok:
-            failures.append(text)
-
-    r_star = summary["formation_radius_m"]
-    if criteria.settle_within_s is not None:
-        check(
-            summary["settle_time_s"] <= criteria.settle_within_s,
-            f"settle {summary['settle_time_s']:.1f} s > {criteria.settle_within_s} s",
-        )
-    if criteria.min_pairwise_m is not None:
-        check(
-            summary["min_pairwise_m"] >= criteria.min_pairwise_m,
-            f"min pairwise {summary['min_pairwise_m']:.2f} m < {criteria.min_pairwise_m} m",
-        )
-    if criteria.min_clearance_m is not None:
-        check(
-            summary["min_clearance_m"] >= criteria.min_clearance_m,
-            f"min clearance {summary['min_clearance_m']:.2f} m < {criteria.min_clearance_m} m",
-        )
-    if criteria.formation_rms_max_m is not None:
-        check(
-            summary["formation_rms_m"] <= criteria.formation_rms_max_m,
-            f"formation RMS {summary['formation_rms_m']:.2f} m > {criteria.formation_rms_max_m} m",
-        )
-    if criteria.side_spread_max is not None:
-        check(
-            summary["side_spread_max"] <= criteria.side_spread_max,
-            f"side spread {summary['side_spread_max']:.3f} > {criteria.side_spread_max}",
-        )
-    if criteria.radius_error_max_fraction is not None:
-        limit = criteria.radius_error_max_fraction * r_star
-        check(
-            summary["radius_error_max_m"] <= limit,
-            f"max e_R {summary['radius_error_max_m']:.2f} m > {limit:.2f} m",
-        )
-    if criteria.reformation_max_s is not None:
-        check(
-            summary["reformation_time_s"] <= criteria.reformation_max_s,
-            f"re-formation {summary['reformation_time_s']:.1f} s > {criteria.reformation_max_s} s",
-        )
-    if criteria.goal_required:
-        check(math.isfinite(summary["time_to_goal_s"]), "goal not reached before the timeout")
-    if criteria.envelope_required:
-        for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
-            check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")
-    check(summary["collisions"] == 0, f"{summary['collisions']} collision events")
-    return failures
+    if (tower_bearing_deg, tower_offset_m, tower_radius_m) == (0.0, 40.0, 30.0):
+        scenario = in_process_scenario(FW5_FILE)
+    else:
+        with tempfile.TemporaryDirectory() as directory:
+            path = write_fw5(Path(directory), tower_bearing_deg, tower_offset_m, tower_radius_m)
+            scenario = in_process_scenario(path)
+    assert isinstance(scenario, LoiterScenario), scenario
+    return scenario

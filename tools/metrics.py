@@ -16,7 +16,8 @@ The definitions are the project's benchmark definitions:
 - chatter index: sign changes of the heading rate (dead band 0.02 rad/s) while inside an
   influence region, summed over followers.
 
-:func:`summarize` gathers them in one dictionary used by the tests, the launcher and the docs.
+:func:`summarize` gathers them in one dictionary used by the tests, the launcher and the docs;
+:func:`failed_criteria` judges that dictionary against a scenario file's ``[criteria]``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from tools.scenario_file import PassCriteria
     from tools.sim import TrajectoryRecord
 
 FloatArray = NDArray[np.float64]
@@ -321,3 +323,69 @@ def _nan_max_deg(angle_rad: FloatArray) -> float:
     """Largest |angle| in degrees ignoring NaN; NaN when every entry is NaN."""
     finite = np.isfinite(angle_rad)
     return float(np.degrees(np.abs(angle_rad[finite]).max())) if finite.any() else math.nan
+
+
+def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str]:
+    """The ``[criteria]`` a run misses (empty = pass), each with its measured value.
+
+    ``summary`` is :func:`summarize` of the run, computed with ``settle_after_s =
+    criteria.formation_rms_after_s`` and the criteria's settle fractions when those are judged.
+    A loiter adds ``orbit_rms_m`` (the centroid's orbit-radius RMS over the judged laps); the
+    launcher adds ``goal_reached`` (the companion completed the mission), which otherwise is
+    the formation centroid reaching the goal sphere. Orbit, settle, separation, clearance,
+    formation, goal, envelope and collisions are reported in that order.
+    """
+    failures: list[str] = []
+
+    def check(ok: bool, text: str) -> None:
+        if not ok:
+            failures.append(text)
+
+    c = criteria
+    if c.orbit_rms_max_m is not None:
+        rms = summary["orbit_rms_m"]
+        check(rms <= c.orbit_rms_max_m, f"orbit RMS {rms:.2f} m > {c.orbit_rms_max_m} m")
+    if c.settle_time_max_s is not None:
+        settle = summary["settle_time_s"]
+        check(settle <= c.settle_time_max_s, f"settle {settle:.1f} s > {c.settle_time_max_s} s")
+    if c.separation_min_m is not None:
+        pair = summary["min_pairwise_m"]
+        check(pair >= c.separation_min_m, f"min pairwise {pair:.2f} m < {c.separation_min_m} m")
+    if c.clearance_min_m is not None:
+        gap = summary["min_clearance_m"]
+        check(gap >= c.clearance_min_m, f"min clearance {gap:.2f} m < {c.clearance_min_m} m")
+    if c.formation_rms_max_m is not None:
+        rms = summary["formation_rms_m"]
+        check(
+            rms <= c.formation_rms_max_m, f"formation RMS {rms:.2f} m > {c.formation_rms_max_m} m"
+        )
+    if c.side_spread_max is not None:
+        spread = summary["side_spread_max"]
+        check(spread <= c.side_spread_max, f"side spread {spread:.3f} > {c.side_spread_max}")
+    if c.radius_error_max_fraction is not None:
+        limit = c.radius_error_max_fraction * summary["formation_radius_m"]
+        worst = summary["radius_error_max_m"]
+        check(worst <= limit, f"max e_R {worst:.2f} m > {limit:.2f} m")
+    if c.reformation_time_max_s is not None:
+        reform = summary["reformation_time_s"]
+        check(
+            reform <= c.reformation_time_max_s,
+            f"re-formation {reform:.1f} s > {c.reformation_time_max_s} s",
+        )
+    if c.goal_reached:
+        reached = summary.get("goal_reached", math.isfinite(summary["time_to_goal_s"]))
+        check(bool(reached), "goal not reached")
+    if c.time_to_goal_max_s is not None:
+        arrival = summary["time_to_goal_s"]
+        check(
+            arrival <= c.time_to_goal_max_s,
+            f"time to goal {arrival:.1f} s > {c.time_to_goal_max_s} s",
+        )
+    if c.envelope_kept:
+        for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
+            check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")
+    check(
+        summary["collisions"] <= c.collisions_max,
+        f"{summary['collisions']} collision events > {c.collisions_max}",
+    )
+    return failures
