@@ -1,4 +1,8 @@
-"""Command line of the companion program: ``python -m companion`` / ``companion``."""
+"""Command line of the companion program: ``python -m companion [SCENARIO]`` / ``companion``.
+
+Option names and exit statuses follow the one vocabulary of every program of the project
+(``docs/architecture.md``, "Command-line vocabulary"; :class:`mavwire.exit_codes.ExitCode`).
+"""
 
 from __future__ import annotations
 
@@ -8,24 +12,25 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from companion.app import Companion, ExitCode, StartupError
+from companion.app import Companion, StartupError
 from companion.config import CompanionConfig, ConfigError
+from mavwire.exit_codes import ExitCode
 
 _EPILOG = """\
 exit status:
-  0    mission complete: the leader reached the goal (or --max-sim-time ended the flight);
+  0    mission complete: the leader reached the goal (or --max-sim-time-s ended the flight);
        every aircraft was put on hold (AUTO.LOITER)
   1    internal error (a bug: please report the log); aircraft put on hold if flying
   2    bad arguments or scenario file, or a --log path that cannot be written
   3    start-up failure: an aircraft missing, parameters unreadable, mission empty or
        no telemetry (the aircraft are left in the mode they were in), or OFFBOARD
        refused (every aircraft is put on hold)
-  4    a link was lost in flight (no HEARTBEAT, or no telemetry frame, for --link-timeout
+  4    a link was lost in flight (no HEARTBEAT, or no telemetry frame, for --link-timeout-s
        seconds); every aircraft still reachable was put on hold
   130  stopped by SIGINT (aircraft put on hold first)
   143  stopped by SIGTERM (aircraft put on hold first)
 
-Aircraft i (0-based) is expected on UDP port API_PORT_BASE + i, where PX4 SITL's offboard
+Aircraft i (0-based) is expected on UDP port --api-local-port + i, where PX4 SITL's offboard
 API link of instance i sends (14540 + i). The companion answers each autopilot at the
 address its datagrams come from.
 """
@@ -49,10 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--aircraft", type=int, metavar="N", help=f"number of aircraft (default {d.aircraft})"
     )
     p.add_argument(
-        "--api-port-base",
+        "--api-local-port",
+        dest="api_port_base",
         type=int,
         metavar="PORT",
-        help=f"aircraft i listens on PORT + i (default {d.api_port_base})",
+        help=f"the link of aircraft i binds PORT + i (default {d.api_port_base})",
     )
     p.add_argument(
         "--bind-address",
@@ -66,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--compid", type=int, help=f"the companion's MAVLink component id (default {d.compid})"
     )
     p.add_argument(
-        "--connect-timeout",
+        "--connect-timeout-s",
         dest="connect_timeout_s",
         type=float,
         metavar="S",
@@ -74,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {d.connect_timeout_s:g})",
     )
     p.add_argument(
-        "--link-timeout",
+        "--link-timeout-s",
         dest="link_timeout_s",
         type=float,
         metavar="S",
@@ -96,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"wall-clock resend rate of the latched setpoints (default {d.keepalive_hz:g})",
     )
     p.add_argument(
-        "--obstacle-height",
+        "--obstacle-height-m",
         dest="obstacle_height_m",
         type=float,
         metavar="M",
@@ -104,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {d.obstacle_height_m:g})",
     )
     p.add_argument(
-        "--goal-radius",
+        "--goal-radius-m",
         dest="goal_radius_m",
         type=float,
         metavar="M",
@@ -112,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {d.goal_radius_m:g})",
     )
     p.add_argument(
-        "--accept-radius",
+        "--accept-radius-m",
         dest="accept_radius_m",
         type=float,
         metavar="M",
@@ -121,14 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
         "radius)",
     )
     p.add_argument(
-        "--max-sim-time",
+        "--max-sim-time-s",
         dest="max_sim_time_s",
         type=float,
         metavar="S",
         help="end the flight after S seconds of autopilot time (default: fly to the goal)",
     )
     p.add_argument(
-        "--leader-start",
+        "--leader-start-m",
         dest="leader_start_m",
         type=float,
         nargs=3,
@@ -138,9 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log", dest="log_path", metavar="PATH", help="JSON-lines log of every cycle")
     p.add_argument(
-        "--scenario",
-        metavar="FILE",
-        help="scenario TOML: its [formation] and [companion] tables override the defaults "
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="scenario TOML file: its [formation] and [companion] tables override the defaults "
         "(options given here override the file)",
     )
     p.add_argument(
@@ -169,23 +176,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = CompanionConfig.build(scenario, options)
     except ConfigError as exc:
         print(f"companion: error: {exc}", file=sys.stderr)
-        return int(ExitCode.BAD_CONFIG)
+        return int(ExitCode.USAGE)
     try:
         return int(asyncio.run(_run(config)))
     except ConfigError as exc:
         print(f"companion: error: {exc}", file=sys.stderr)
-        return int(ExitCode.BAD_CONFIG)
+        return int(ExitCode.USAGE)
     except StartupError as exc:
         logging.getLogger("companion").error("start-up failed: %s", exc)
-        return int(ExitCode.STARTUP_FAILED)
+        return int(ExitCode.SETUP_FAILED)
     except KeyboardInterrupt:
         return int(ExitCode.SIGINT)
     except Exception:
         logging.getLogger("companion").exception("internal error")
-        return 1
+        return int(ExitCode.INTERNAL_ERROR)
 
 
-async def _run(config: CompanionConfig) -> ExitCode:
+async def _run(config: CompanionConfig) -> int:
     return await Companion(config).run()
 
 

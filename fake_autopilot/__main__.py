@@ -1,7 +1,7 @@
-"""Command line of the emulator: ``python -m fake_autopilot`` / ``fake-autopilot``.
+"""Command line of the emulator: ``python -m fake_autopilot [SCENARIO]`` / ``fake-autopilot``.
 
-Exit codes: 0 clean stop (SIGINT, SIGTERM or ``--duration`` reached), 2 bad arguments or
-scenario (the message names the option, file or field), 1 internal error.
+Option names and exit statuses follow the one vocabulary of every program of the project
+(``docs/architecture.md``, "Command-line vocabulary"; :class:`mavwire.exit_codes.ExitCode`).
 """
 
 from __future__ import annotations
@@ -15,15 +15,16 @@ from pathlib import Path
 from fake_autopilot.app import ConfigError, EmulatorConfig, PortPlan, run
 from fake_autopilot.clock import ClockParams
 from fake_autopilot.scenario import ScenarioError, default_scenario, load_scenario
+from mavwire.exit_codes import ExitCode
 
 EPILOG = """\
 ports (PX4 SITL layout):
   aircraft i (0-based) has sysid i+1, compid 1 and two UDP links, each one socket that talks
   first (HEARTBEAT from boot) and also answers every peer that sends it valid MAVLink:
-    GCS link  binds GCS_LOCAL_PORT_BASE+i   and sends to GCS_PORT        (normal streams)
-    API link  binds LOCAL_PORT_BASE+i       and sends to API_PORT+i      (onboard streams)
-  defaults: GCS 18570+i -> 14550, API 14580+i -> 14540+i. A base of 0 binds ephemeral ports;
-  a remote port of 0 sends nothing until a peer speaks. The READY line on stdout reports the
+    GCS link  binds --gcs-local-port + i   and sends to --gcs-remote-port   (normal streams)
+    API link  binds --api-local-port + i   and sends to --api-remote-port + i (onboard streams)
+  defaults: GCS 18570+i -> 14550, API 14580+i -> 14540+i. A local port of 0 binds ephemeral
+  ports; a remote port of 0 sends nothing until a peer speaks. The READY line on stdout reports the
   ports actually bound:  READY {"aircraft": [{"sysid": 1, "gcs_port": ..., "api_port": ...}]}
 
 clocks:
@@ -31,8 +32,13 @@ clocks:
   lockstep  t_sim advances one control period once every aircraft has answered the last
             telemetry frame (LOCAL_POSITION_NED + ATTITUDE in one datagram on the API link)
             with a SET_ATTITUDE_TARGET whose time_boot_ms is at least the frame's, or after
-            LOCKSTEP_TIMEOUT s of wall time (counted). t_sim stays 0 until every aircraft has
-            received a setpoint. HEARTBEAT keeps 1 Hz of wall time in both.
+            --lockstep-timeout-s of wall time (counted). t_sim stays 0 until every aircraft
+            has received a setpoint. HEARTBEAT keeps 1 Hz of wall time in both.
+
+exit status:
+  0    clean stop: SIGINT, SIGTERM or --max-sim-time-s reached
+  1    internal error (a traceback is on stderr)
+  2    bad arguments or scenario file (the message names the option, file or field)
 """
 
 
@@ -65,11 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--aircraft", type=int, default=1, metavar="N", help="number of aircraft (default 1)"
     )
     p.add_argument(
-        "--scenario",
+        "scenario",
+        nargs="?",
         type=Path,
-        metavar="FILE",
-        help="TOML scenario (home, aircraft, airframe, obstacles); default: N aircraft in "
-        "AUTO.LOITER near the PX4 default home",
+        metavar="SCENARIO",
+        help="scenario TOML file (its home, aircraft, airframe, obstacles); default: N aircraft "
+        "in AUTO.LOITER near the PX4 default home",
     )
     p.add_argument(
         "--clock",
@@ -100,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="fixed RK4 physics step rate (default 250)",
     )
     p.add_argument(
-        "--lockstep-timeout",
+        "--lockstep-timeout-s",
         type=_positive,
         default=1.0,
         metavar="S",
@@ -115,14 +122,14 @@ def build_parser() -> argparse.ArgumentParser:
         "Default: on for lockstep (pin the controller to the same CPU), off for realtime",
     )
     p.add_argument(
-        "--gcs-port",
+        "--gcs-remote-port",
         type=_port,
         default=14550,
         metavar="PORT",
         help="remote port every GCS link sends to (default 14550; 0: none)",
     )
     p.add_argument(
-        "--api-port",
+        "--api-remote-port",
         type=_port,
         default=14540,
         metavar="PORT",
@@ -130,14 +137,14 @@ def build_parser() -> argparse.ArgumentParser:
         "0: none)",
     )
     p.add_argument(
-        "--local-port-base",
+        "--api-local-port",
         type=_port,
         default=14580,
         metavar="PORT",
         help="API link of aircraft i binds PORT+i (default 14580; 0: ephemeral)",
     )
     p.add_argument(
-        "--gcs-local-port-base",
+        "--gcs-local-port",
         type=_port,
         default=18570,
         metavar="PORT",
@@ -172,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
         "airspeed_m_s, gamma_rad, heading_rad, roll_rad, pitch_rad, thrust_frac, mode)",
     )
     p.add_argument(
-        "--duration",
+        "--max-sim-time-s",
         type=_positive,
         metavar="S",
         help="stop after S simulated seconds (default: run until SIGINT/SIGTERM)",
@@ -188,7 +195,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             physics_rate_hz=args.physics_rate_hz,
             control_rate_hz=args.control_rate_hz,
             speedup=args.speedup,
-            lockstep_timeout_s=args.lockstep_timeout,
+            lockstep_timeout_s=args.lockstep_timeout_s,
         )
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
@@ -196,10 +203,10 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     ports = PortPlan(
         bind_address=args.bind_address,
         remote_host=args.remote_host,
-        gcs_remote_port=args.gcs_port,
-        api_remote_base=args.api_port,
-        api_local_base=args.local_port_base,
-        gcs_local_base=args.gcs_local_port_base,
+        gcs_remote_port=args.gcs_remote_port,
+        api_remote_base=args.api_remote_port,
+        api_local_base=args.api_local_port,
+        gcs_local_base=args.gcs_local_port,
     )
     return EmulatorConfig(
         n_aircraft=args.aircraft,
@@ -211,7 +218,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         tlog_path=args.tlog,
         events_path=args.events,
         truth_path=args.truth,
-        duration_s=args.duration,
+        duration_s=args.max_sim_time_s,
         quiet=args.quiet,
     )
 
@@ -236,11 +243,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run(config, scenario)
     except (ConfigError, ScenarioError) as exc:
         print(f"fake-autopilot: error: {exc}", file=sys.stderr)
-        return 2
+        return int(ExitCode.USAGE)
     except Exception:
         traceback.print_exc()
         print("fake-autopilot: internal error", file=sys.stderr)
-        return 1
+        return int(ExitCode.INTERNAL_ERROR)
 
 
 if __name__ == "__main__":

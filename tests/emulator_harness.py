@@ -156,13 +156,13 @@ def running_emulator(
     clock : {"realtime", "lockstep"}
         ``--clock``.
     scenario : path, optional
-        ``--scenario``.
+        the positional SCENARIO.
     workdir : Path, optional
         Where the events/tlog/truth files go (a fresh temporary directory by default).
     events, tlog, truth : bool
         Write ``--events``, ``--tlog``, ``--truth`` files in ``workdir``.
     extra_args : sequence of str
-        More command-line options (``--speedup``, ``--lockstep-timeout``...).
+        More command-line options (``--speedup``, ``--lockstep-timeout-s``...).
     ready_timeout_s : float
         How long to wait for the READY line.
     """
@@ -182,20 +182,20 @@ def running_emulator(
         str(n_aircraft),
         "--clock",
         clock,
-        "--gcs-port",
+        "--gcs-remote-port",
         str(gcs_remote),
-        "--api-port",
+        "--api-remote-port",
         str(api_remote),
-        "--local-port-base",
+        "--api-local-port",
         "0",
-        "--gcs-local-port-base",
+        "--gcs-local-port",
         "0",
         "--bind-address",
         HOST,
         "--quiet",
     ]
     if scenario is not None:
-        args += ["--scenario", str(scenario)]
+        args += [str(scenario)]
     if events_path is not None:
         args += ["--events", str(events_path)]
     if tlog_path is not None:

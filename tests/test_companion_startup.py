@@ -61,8 +61,8 @@ def _upload_plan(emu, with_mission: bool = True, path: tuple[PlanItem, ...] = ()
 def _companion(emu, *args: str) -> subprocess.Popen[str]:
     cmd = [
         sys.executable, "-m", "companion",
-        "--api-port-base", str(emu.remote_api_port(0)),
-        "--connect-timeout", "10",
+        "--api-local-port", str(emu.remote_api_port(0)),
+        "--connect-timeout-s", "10",
         *args,
     ]  # fmt: skip
     return subprocess.Popen(
@@ -91,7 +91,7 @@ def _mode_events(emu) -> list[dict]:
 
 def test_missing_aircraft_is_named_and_exits_3() -> None:
     with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
-        code, err = _finish(_companion(emu, "--aircraft", "4", "--connect-timeout", "3"))
+        code, err = _finish(_companion(emu, "--aircraft", "4", "--connect-timeout-s", "3"))
     assert code == 3, err
     (failure,) = [line for line in err.splitlines() if "start-up failed" in line]
     assert "aircraft 3: no HEARTBEAT" in failure
@@ -128,24 +128,24 @@ def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     assert "aircraft" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text('[formation]\nr_a_m = "wide"\n[emulator]\nanything = 1\n')
-    assert main(["--scenario", str(bad)]) == 2
+    assert main([str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "[formation].r_a_m" in err
     bad.write_text("[companion]\nwarp_drive = true\n")
-    assert main(["--scenario", str(bad)]) == 2
+    assert main([str(bad)]) == 2
     assert "[companion].warp_drive" in capsys.readouterr().err
     bad.write_text("[formation.avoidance]\nmethod = 'teleport'\n")
-    assert main(["--scenario", str(bad)]) == 2
+    assert main([str(bad)]) == 2
     assert "[formation.avoidance].method" in capsys.readouterr().err
     bad.write_text("[companion]\nlog_path = 5\n")
-    assert main(["--scenario", str(bad)]) == 2
+    assert main([str(bad)]) == 2
     assert "log_path must be a file path" in capsys.readouterr().err
     bad.write_text("[companion]\nleader_start_m = [1.0, 2.0]\n")
-    assert main(["--scenario", str(bad)]) == 2
+    assert main([str(bad)]) == 2
     assert "leader_start_m must be 3 finite numbers" in capsys.readouterr().err
     assert main(["--log", str(tmp_path / "no" / "such" / "dir.jsonl")]) == 2
     assert "cannot write the log" in capsys.readouterr().err
-    assert main(["--scenario", str(tmp_path / "missing.toml")]) == 2
+    assert main([str(tmp_path / "missing.toml")]) == 2
     assert "missing.toml" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["--aircraft", "three"])
@@ -217,7 +217,7 @@ def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) ->
     log_path = tmp_path / "cycles.jsonl"
     with running_emulator(n_aircraft=N_AIRCRAFT, clock="lockstep", tlog=True) as emu:
         _upload_plan(emu)
-        args = ("--aircraft", str(N_AIRCRAFT), "--log", str(log_path), "--max-sim-time", "200")
+        args = ("--aircraft", str(N_AIRCRAFT), "--log", str(log_path), "--max-sim-time-s", "200")
         code, err = _finish(_companion(emu, *args))
         # The emulator applies (and logs) mode changes at its next step: wait for the holds.
         wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)

@@ -14,24 +14,24 @@ from fake_autopilot.__main__ import build_parser, main
 from tests.emulator_harness import REPO_ROOT, emulator_command, running_emulator, wait_for
 
 OPTIONS = (
+    "SCENARIO",
     "--aircraft",
-    "--scenario",
     "--clock",
     "--speedup",
     "--control-rate-hz",
     "--physics-rate-hz",
-    "--lockstep-timeout",
+    "--lockstep-timeout-s",
     "--pin-cpu",
     "--no-pin-cpu",
-    "--gcs-port",
-    "--api-port",
-    "--local-port-base",
-    "--gcs-local-port-base",
+    "--gcs-remote-port",
+    "--api-remote-port",
+    "--api-local-port",
+    "--gcs-local-port",
     "--bind-address",
     "--tlog",
     "--events",
     "--truth",
-    "--duration",
+    "--max-sim-time-s",
     "--quiet",
 )
 
@@ -58,6 +58,8 @@ def test_help_lists_and_explains_every_option():
         if action.option_strings and action.dest != "help":
             assert action.help, action.option_strings
     assert "14550" in text and "14540" in text and "18570" in text and "14580" in text
+    # The exit statuses it can return, from the one table of every program.
+    assert "exit status:" in text and "  2    bad arguments" in text
 
 
 @pytest.mark.parametrize(
@@ -68,8 +70,8 @@ def test_help_lists_and_explains_every_option():
         (["--speedup", "nan"], "--speedup"),
         (["--physics-rate-hz", "250", "--control-rate-hz", "70"], "multiple"),
         (["--clock", "sundial"], "--clock"),
-        (["--gcs-port", "70000"], "--gcs-port"),
-        (["--duration", "-1"], "--duration"),
+        (["--gcs-remote-port", "70000"], "--gcs-remote-port"),
+        (["--max-sim-time-s", "-1"], "--max-sim-time-s"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message(args, needle, capsys):
@@ -85,19 +87,19 @@ def test_bad_scenario_exits_2_naming_the_file_and_field(tmp_path):
     path.write_text(
         "[[aircraft]]\nnorth_m = 0.0\neast_m = 0.0\nalt_m = 100.0\nairspeed_m_s = 'fast'\n"
     )
-    done = _run(["--scenario", str(path), "--quiet"])
+    done = _run([str(path), "--quiet"])
     assert done.returncode == 2
     assert str(path) in done.stderr
     assert "airspeed_m_s" in done.stderr
     assert "READY" not in done.stdout
-    missing = _run(["--scenario", str(tmp_path / "absent.toml"), "--quiet"])
+    missing = _run([str(tmp_path / "absent.toml"), "--quiet"])
     assert missing.returncode == 2 and "absent.toml" in missing.stderr
 
 
 def test_scenario_with_fewer_aircraft_than_asked_exits_2(tmp_path):
     path = tmp_path / "one.toml"
     path.write_text("[[aircraft]]\nnorth_m = 0.0\neast_m = 0.0\nalt_m = 100.0\n")
-    done = _run(["--scenario", str(path), "--aircraft", "2", "--quiet"])
+    done = _run([str(path), "--aircraft", "2", "--quiet"])
     assert done.returncode == 2 and "aircraft" in done.stderr
 
 
@@ -151,17 +153,17 @@ def test_sigint_and_duration_also_exit_0(tmp_path):
     events = tmp_path / "ev.jsonl"
     done = _run(
         [
-            "--duration",
+            "--max-sim-time-s",
             "2",
             "--speedup",
             "4",
-            "--gcs-port",
+            "--gcs-remote-port",
             "0",
-            "--api-port",
+            "--api-remote-port",
             "0",
-            "--local-port-base",
+            "--api-local-port",
             "0",
-            "--gcs-local-port-base",
+            "--gcs-local-port",
             "0",
             "--events",
             str(events),

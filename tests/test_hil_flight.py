@@ -19,6 +19,7 @@ import pytest
 
 from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.scenario import load_scenario
+from mavwire.exit_codes import ExitCode
 from tools import sim
 from tools.fw_scenarios import Tower
 from tools.hil import fly
@@ -223,38 +224,36 @@ def test_speedup_flight_holds_formation_and_loses_no_setpoint(tmp_path):
     assert summary["radius_error_final_m"] < 0.05 * summary["formation_radius_m"]
 
 
-def test_flight_ended_before_the_goal_exits_3(tmp_path):
-    """The launcher's exit status means something: a flight cut short before the goal is a
-    failure (3), with the verdict in the summary."""
+def test_flight_ended_before_the_goal_exits_6(tmp_path):
+    """The launcher's exit status means something: a flight cut short before the goal misses
+    a criterion (6, CRITERIA_FAILED), with the verdict in the summary."""
     proc = subprocess.run(
         [sys.executable, "-m", "tools.fly", "--out", str(tmp_path), "--quiet", "--no-plots",
-         "--max-sim-time", "10"],
+         "--max-sim-time-s", "10"],
         cwd=REPO, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
-    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert proc.returncode == ExitCode.CRITERIA_FAILED, proc.stdout + proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["verdict"] == "goal not reached" and not summary["success"]
     assert summary["leader_goal_distance_m"] > 1000.0
     assert "FAILED (goal not reached)" in proc.stdout
 
 
-def test_collision_judged_by_the_world_exits_1(tmp_path):
+def test_collision_judged_by_the_world_exits_5(tmp_path):
     """The emulator, not the companion, is the referee: a tower that the ground station never
-    uploaded as a fence is invisible to the companion, the formation flies into it, the world
-    reports the collisions and the launcher exits 1."""
-    plan = json.loads((MISSIONS / "fw3_tower.plan").read_text())
-    plan["geoFence"]["circles"] = []
-    (tmp_path / "no_fence.plan").write_text(json.dumps(plan))
+    uploads as a fence (``[mission] fence = "none"``) is invisible to the companion, the
+    formation flies into it, the world reports the collisions and the launcher exits 5."""
+    (tmp_path / "fw3_tower.plan").write_text((MISSIONS / "fw3_tower.plan").read_text())
     scenario = (MISSIONS / "fw3_tower.toml").read_text()
-    scenario = scenario.replace('plan = "fw3_tower.plan"', 'plan = "no_fence.plan"')
+    scenario = scenario.replace("[mission]\n", '[mission]\nfence = "none"\n', 1)
     (tmp_path / "hidden_tower.toml").write_text(scenario)
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "tools.fly", str(tmp_path / "hidden_tower.toml"), "--out",
-         str(out), "--quiet", "--no-plots", "--max-sim-time", "45"],
+         str(out), "--quiet", "--no-plots", "--max-sim-time-s", "45"],
         cwd=REPO, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
-    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert proc.returncode == ExitCode.COLLISION, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["verdict"] == "collision" and summary["collisions"] >= 1
     assert summary["min_clearance_m"] < 0.0  # inside the solid tower, by the truth record

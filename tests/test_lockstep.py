@@ -80,7 +80,7 @@ def test_time_stands_still_until_every_aircraft_has_a_controller():
 def test_a_silent_controller_costs_counted_timeouts_not_a_hang():
     timeout_s = 0.2
     with running_emulator(
-        n_aircraft=1, clock="lockstep", extra_args=["--lockstep-timeout", str(timeout_s)]
+        n_aircraft=1, clock="lockstep", extra_args=["--lockstep-timeout-s", str(timeout_s)]
     ) as emu:
         records = respond(
             [emu.api_port(0)], [emu.remote_api_port(0)], stop_answering_after=5, wall_limit_s=2.0

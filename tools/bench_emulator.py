@@ -299,8 +299,8 @@ def measure_ceiling(n: int, frames: int, cpu: int | None) -> Rate:
 
 
 def _emulator(args: list[str]) -> tuple[subprocess.Popen[str], dict[str, Any]]:
-    cmd = [sys.executable, "-m", "fake_autopilot", "--quiet", "--local-port-base", "0"]
-    cmd += ["--gcs-local-port-base", "0", "--api-port", "0", *args]
+    cmd = [sys.executable, "-m", "fake_autopilot", "--quiet", "--api-local-port", "0"]
+    cmd += ["--gcs-local-port", "0", "--api-remote-port", "0", *args]
     proc = _spawn(cmd)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -319,7 +319,7 @@ def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> Ra
             "lockstep",
             "--aircraft",
             str(n),
-            "--gcs-port",
+            "--gcs-remote-port",
             "0",
             flag,
             "--physics-rate-hz",
@@ -384,7 +384,14 @@ def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, f
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind((HOST, 0))
     proc, ready = _emulator(
-        ["--clock", "realtime", "--aircraft", str(n), "--gcs-port", str(sink.getsockname()[1])]
+        [
+            "--clock",
+            "realtime",
+            "--aircraft",
+            str(n),
+            "--gcs-remote-port",
+            str(sink.getsockname()[1]),
+        ]
     )
     try:
         ports = [a["api_port"] for a in ready["aircraft"]]

@@ -5,10 +5,8 @@ ports, acts as the ground station (uploads the scenario's mission and exclusion 
 live progress line while the formation flies, and ends with a summary as text and JSON and PNG
 plots. The collisions in the summary are the emulator's world truth, not the companion's belief.
 
-Exit status: 0 the formation reached the goal (or flew the loiter the plan ends in) with no
-collision and no envelope violation; 1 a collision (judged by the emulator); 2 bad arguments or
-scenario; 3 the goal was not reached or the companion failed (see ``companion.stderr.txt``);
-4 the flight could not be set up.
+The flight is judged by the scenario file's ``[criteria]`` (:func:`tools.metrics.failed_criteria`)
+and ends with one status of :class:`mavwire.exit_codes.ExitCode` (listed in ``--help``).
 """
 
 from __future__ import annotations
@@ -23,27 +21,28 @@ from typing import Any
 
 import numpy as np
 
-from companion.config import ConfigError
 from companion.law.formation import equilibrium_radius_m
-from fake_autopilot.scenario import ScenarioError, load_scenario
+from mavwire.exit_codes import ExitCode
 from tools.gcs import GroundStation
 from tools.hil import FlightResult, FlightSetupError, fly
 from tools.hil_record import companion_law_params, hil_record
-from tools.mission_io import MissionFileError
+from tools.scenario_file import ScenarioFileError, load_scenario_file
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = REPO_ROOT / "mission_files" / "fw3_tower.toml"
 
-EXIT_OK, EXIT_COLLISION, EXIT_USAGE, EXIT_NOT_REACHED, EXIT_SETUP = 0, 1, 2, 3, 4
-
 _EPILOG = """\
 exit status:
-  0  the formation reached the goal (or flew the plan's final loiter): no collision, no
-     envelope violation
-  1  a collision (aircraft-obstacle, aircraft-aircraft or ground), judged by the emulator
-  2  bad arguments or scenario file
-  3  the goal was not reached (or the loiter not flown), or the companion exited with an error
-  4  the flight could not be set up (a program did not start, an upload failed)
+  0    every [criteria] of the scenario met (e.g. the goal reached, or the plan's final
+       loiter flown), no collision
+  1    internal error (a traceback on stderr, or the companion's in companion.stderr.txt)
+  2    bad arguments or scenario file (one line names the file and the table, key or obstacle)
+  3    the flight could not be set up (a program did not start, an upload failed, OFFBOARD
+       refused, no telemetry)
+  4    a link was lost in flight
+  5    a collision (aircraft-obstacle, aircraft-aircraft or ground), judged by the emulator
+  6    no collision, but a criterion failed (the goal not reached, envelope, a bound missed)
+  130  interrupted (Ctrl-C)
 
 outputs (in --out): summary.txt, summary.json, plots/*.png, emulator.tlog (MAVLink log),
 events.jsonl and truth.csv (emulator world truth), companion.jsonl (every control cycle),
@@ -67,7 +66,8 @@ def _parser() -> argparse.ArgumentParser:
         nargs="?",
         type=Path,
         default=DEFAULT_SCENARIO,
-        help="scenario TOML with a [mission] plan (default: mission_files/fw3_tower.toml, "
+        metavar="SCENARIO",
+        help="scenario file with a [mission] plan (default: mission_files/fw3_tower.toml, "
         "three followers avoiding a tower)",
     )
     p.add_argument(
@@ -85,11 +85,12 @@ def _parser() -> argparse.ArgumentParser:
         help="realtime clock: simulated seconds per wall second (default 1)",
     )
     p.add_argument(
-        "--max-sim-time",
+        "--max-sim-time-s",
         type=float,
         default=None,
         metavar="S",
-        help="end the flight after S simulated seconds (default: fly to the goal)",
+        help="end the flight after S simulated seconds (default: the scenario's [mission] "
+        "time_limit_s, else fly to the goal)",
     )
     p.add_argument(
         "--out",
@@ -175,6 +176,7 @@ def _summary_text(name: str, summary: dict[str, Any]) -> str:
         f"  min separation         {num('min_pairwise_m', 'm')}",
         f"  min obstacle clearance {num('min_clearance_m', 'm')}",
         f"  collisions (world)     {summary['collisions']}",
+        f"  criteria failed        {'; '.join(summary['criteria_failed']) or 'none'}",
         f"  envelope violations    V<Vmin {summary['airspeed_below_min_s']:.1f} s, "
         f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {summary['load_over_max_s']:.1f} s",
         f"  airspeed               {num('airspeed_min_m_s', 'm/s')} .. "
@@ -243,20 +245,19 @@ def _offboard_losses(events_path: Path) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (see ``--help``)."""
     args = _parser().parse_args(argv)
     scenario_path: Path = args.scenario.resolve()
     try:
-        scenario = load_scenario(scenario_path)
-    except ScenarioError as exc:
+        scenario_file = load_scenario_file(scenario_path)
+    except ScenarioFileError as exc:
         print(f"fly: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return int(ExitCode.USAGE)
+    scenario = scenario_file.emulator
+    criteria = scenario_file.criteria
     out = args.out or REPO_ROOT / "runs" / f"{scenario_path.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
-    try:
-        config, params = companion_law_params(scenario, scenario_path)
-    except ConfigError as exc:
-        print(f"fly: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    config, params = companion_law_params(scenario, scenario_path)
     radius = equilibrium_radius_m(params.formation, len(scenario.aircraft))
     positions: list[tuple[float, np.ndarray]] = []
     progress = _Progress(lambda: positions, formation_radius_m=radius, quiet=args.quiet)
@@ -283,13 +284,16 @@ def main(argv: list[str] | None = None) -> int:
             out,
             clock=args.clock,
             speedup=args.speedup,
-            max_sim_time_s=args.max_sim_time,
+            max_sim_time_s=args.max_sim_time_s or scenario_file.time_limit_s,
             progress=on_progress,
         )
-    except (FlightSetupError, MissionFileError) as exc:
+    except FlightSetupError as exc:
         progress.done()
         print(f"fly: {exc}", file=sys.stderr)
-        return EXIT_USAGE if isinstance(exc, MissionFileError) else EXIT_SETUP
+        return int(ExitCode.SETUP_FAILED)
+    except KeyboardInterrupt:
+        progress.done()
+        return int(ExitCode.SIGINT)
     progress.done()
 
     files = result.files
@@ -300,10 +304,16 @@ def main(argv: list[str] | None = None) -> int:
             f"fly: the flight left no usable record ({exc}); see {files.companion_stderr}",
             file=sys.stderr,
         )
-        return EXIT_NOT_REACHED
-    from tools.metrics import summarize
+        companion_code = result.companion_returncode
+        return companion_code if companion_code > 0 else int(ExitCode.SETUP_FAILED)
+    from tools.metrics import failed_criteria, summarize
 
-    summary = summarize(record)
+    summary = summarize(
+        record,
+        settle_after_s=criteria.formation_rms_after_s,
+        settle_radius_fraction=criteria.settle_radius_fraction,
+        settle_spread=criteria.settle_spread_max,
+    )
     emu = result.emulator_summary
     sim_time = float(emu.get("sim_time_s", record.time_s[-1]))
     summary.update(
@@ -343,18 +353,11 @@ def main(argv: list[str] | None = None) -> int:
             result.companion_returncode == 0 and goal_distance_m <= config.goal_radius_m + 1e-6
         )
         summary["leader_at_goal_s"] = final["t_s"] if reached else math.inf
-    envelope_violated = any(
-        summary[k] > 0.0 for k in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s")
-    )
-    if summary["collisions"]:
-        code, verdict = EXIT_COLLISION, "collision"
-    elif not reached:
-        code, verdict = EXIT_NOT_REACHED, "goal not reached"
-    elif envelope_violated:
-        code, verdict = EXIT_NOT_REACHED, "envelope violated"
-    else:
-        code, verdict = EXIT_OK, "loiter flown" if loiter else "goal reached"
-    summary["success"] = code == EXIT_OK
+    summary["goal_reached"] = reached
+    failures = failed_criteria(summary, criteria)
+    summary["criteria_failed"] = failures
+    code, verdict = _verdict(summary, failures, result.companion_returncode, bool(loiter))
+    summary["success"] = code == ExitCode.OK
     summary["verdict"] = verdict
 
     if not args.no_plots:
@@ -363,12 +366,35 @@ def main(argv: list[str] | None = None) -> int:
         summary["plots"] = [
             str(p) for p in plot_all(record, files.directory / "plots", scenario_path.stem)
         ]
-    text = _summary_text(scenario_path.stem, summary)
+    text = _summary_text(scenario_file.name, summary)
     (files.directory / "summary.txt").write_text(text + "\n")
     (files.directory / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     print(text)
     print(f"  records and plots in   {files.directory}")
-    return code
+    return int(code)
+
+
+def _verdict(
+    summary: dict[str, Any], failures: list[str], companion_code: int, loiter: bool
+) -> tuple[ExitCode, str]:
+    """The exit status and one-phrase verdict of a flown scenario.
+
+    A collision wins; then a companion that stopped on a set-up failure or a lost link; then
+    the criteria (the goal first: "goal not reached"); a companion that failed otherwise is an
+    internal error.
+    """
+    if summary["collisions"]:
+        return ExitCode.COLLISION, "collision"
+    if companion_code in (ExitCode.SETUP_FAILED, ExitCode.LINK_LOST):
+        return ExitCode(companion_code), ExitCode(companion_code).name.lower().replace("_", " ")
+    if failures:
+        verdict = "goal not reached" if "goal not reached" in failures else failures[0]
+        return ExitCode.CRITERIA_FAILED, verdict
+    if companion_code != 0:
+        return ExitCode.INTERNAL_ERROR, f"companion exited with {companion_code}"
+    if loiter:
+        return ExitCode.OK, "loiter flown"
+    return ExitCode.OK, "goal reached" if summary["goal_reached"] else "criteria met"
 
 
 if __name__ == "__main__":

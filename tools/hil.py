@@ -6,8 +6,9 @@ same way:
 1. start ``python -m fake_autopilot`` with the scenario on free loopback ports and wait for its
    ``READY {json}`` line;
 2. act as the ground station (:class:`tools.gcs.GroundStation`): hear every aircraft, upload the
-   scenario's mission and its exclusion fences (with the obstacles' heights written into the fence
-   items' altitude, where the companion reads them);
+   scenario's mission and the exclusion fence built from its ``[[obstacles]]``, each circle with
+   the obstacle's height in its altitude, where the companion reads it
+   (:func:`tools.scenario_file.load_scenario_file`: the one source of the world's obstacles);
 3. start ``python -m companion`` on the API ports the emulator sends to, pinned to the emulator's
    CPU in lockstep (the two processes never run at once there, and one CPU saves the cross-CPU
    wake-ups);
@@ -32,23 +33,15 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fake_autopilot.scenario import Scenario, load_scenario
-from fake_autopilot.world import lla_to_ned
 from tools.gcs import GroundStation
-from tools.mission_io import (
-    MAV_CMD_FENCE_CIRCLE_EXCLUSION,
-    MissionPlan,
-    load_mission_file,
-)
+from tools.scenario_file import load_scenario_file
 
 HOST = "127.0.0.1"
-FENCE_MATCH_M = 5.0
 
 
 class FlightSetupError(RuntimeError):
@@ -131,35 +124,6 @@ def free_port_block(n: int, attempts: int = 200) -> int:
     raise FlightSetupError(f"no block of {n} free UDP ports found")
 
 
-def mission_plan_for(scenario_path: Path) -> MissionPlan:
-    """The scenario's ``[mission] plan`` file, with fence heights from its ``[[obstacles]]``.
-
-    Each exclusion circle whose centre lies within 5 m of an obstacle's axis gets that
-    obstacle's height as its altitude.
-    """
-    try:
-        doc = tomllib.loads(scenario_path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise FlightSetupError(f"{scenario_path}: {exc}") from exc
-    mission = doc.get("mission")
-    if not isinstance(mission, dict) or not isinstance(mission.get("plan"), str):
-        raise FlightSetupError(f'{scenario_path}: mission.plan: expected plan = "FILE.plan"')
-    plan = load_mission_file(scenario_path.parent / mission["plan"])
-    scenario = load_scenario(scenario_path)
-    heights: dict[int, float] = {}
-    for item in plan.fence:
-        if item.command != MAV_CMD_FENCE_CIRCLE_EXCLUSION:
-            continue
-        home = scenario.home
-        north, east, _ = lla_to_ned(item.x, item.y, home.alt_amsl_m, home)
-        for obstacle in scenario.world.obstacles:
-            if abs(obstacle.north_m - north) < FENCE_MATCH_M and (
-                abs(obstacle.east_m - east) < FENCE_MATCH_M
-            ):
-                heights[item.seq] = obstacle.height_m
-    return plan.with_fence_heights(heights)
-
-
 class _LineReader:
     """Collect a child's stdout lines on a thread, so the caller can wait for one with a timeout."""
 
@@ -214,13 +178,15 @@ def fly(
     Parameters
     ----------
     scenario_path : path
-        Scenario TOML (emulator tables, ``[mission] plan``, companion tables).
+        Scenario file (docs/scenario_format.md); a bad one raises
+        :class:`tools.scenario_file.ScenarioFileError`.
     out_dir : path
         Directory for the tlog, events, truth, companion log and the programs' stderr.
     clock : {"lockstep", "realtime"}
         The emulator's clock; ``speedup`` applies to realtime.
     max_sim_time_s : float, optional
-        Passed to the companion: end the flight after this much simulated time.
+        Passed to the companion: end the flight after this much simulated time (the launcher
+        passes the file's ``[mission] time_limit_s`` unless told otherwise).
     progress : callable, optional
         Called every ``progress_interval_s`` of wall time with the latest companion log record
         and the ground station (whose ``latest`` holds each aircraft's newest telemetry).
@@ -236,30 +202,29 @@ def fly(
     scenario_path = Path(scenario_path).resolve()
     files = FlightFiles(Path(out_dir).resolve())
     files.directory.mkdir(parents=True, exist_ok=True)
-    scenario: Scenario = load_scenario(scenario_path)
-    plan = mission_plan_for(scenario_path)
-    n = len(scenario.aircraft)
+    scenario = load_scenario_file(scenario_path)
+    plan = scenario.plan
+    n = len(scenario.emulator.aircraft)
     started = time.monotonic()
 
     with GroundStation(HOST) as gcs:
         api_base = free_port_block(n)
         emu_cmd = _python_module(
             "fake_autopilot",
+            str(scenario_path),
             "--aircraft",
             str(n),
-            "--scenario",
-            str(scenario_path),
             "--clock",
             clock,
             "--speedup",
             str(speedup),
-            "--gcs-port",
+            "--gcs-remote-port",
             str(gcs.port),
-            "--api-port",
+            "--api-remote-port",
             str(api_base),
-            "--local-port-base",
+            "--api-local-port",
             "0",
-            "--gcs-local-port-base",
+            "--gcs-local-port",
             "0",
             "--tlog",
             str(files.tlog),
@@ -289,16 +254,15 @@ def fly(
                     gcs.upload(sysid, plan.fence, 1)
             comp_cmd = _python_module(
                 "companion",
+                str(scenario_path),
                 "--aircraft",
                 str(n),
-                "--api-port-base",
+                "--api-local-port",
                 str(api_base),
-                "--scenario",
-                str(scenario_path),
                 "--log",
                 str(files.companion_log),
                 "-q",
-                *(("--max-sim-time", str(max_sim_time_s)) if max_sim_time_s else ()),
+                *(("--max-sim-time-s", str(max_sim_time_s)) if max_sim_time_s else ()),
                 *companion_args,
                 profile_to=files.directory / "companion.prof" if profile else None,
             )
