@@ -15,11 +15,11 @@ the flight itself:
    and latched in the keep-alive; each aircraft is switched to OFFBOARD once its stream has run
    1.2 s of autopilot time;
 5. the virtual leader's target walks the mission's waypoints; at the goal (or the time limit, or
-   a signal) every aircraft is put in AUTO.LOITER (hold) and the program ends with an
-   :class:`ExitCode`. A plan that ends in a loiter item is flown as a formation loiter
-   (:mod:`companion.loiter`): the leader's target runs round the item's circle, and the goal is
-   reached when a LOITER_TIME/LOITER_TURNS item has lasted its time or turns (an unlimited loiter
-   goes on until the time limit or a signal).
+   a signal) every aircraft is put in AUTO.LOITER (hold) and the program ends with a status of
+   :class:`mavwire.exit_codes.ExitCode`. A plan that ends in a loiter item is flown as a
+   formation loiter (:mod:`companion.loiter`): the leader's target runs round the item's
+   circle, and the goal is reached when a LOITER_TIME/LOITER_TURNS item has lasted its time or
+   turns (an unlimited loiter goes on until the time limit or a signal).
 
 Every failure of the start-up raises :class:`StartupError` with a message that names the
 aircraft and what was missing; losing an autopilot's HEARTBEAT in flight, like a signal, cancels
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import json
 import logging
 import math
@@ -88,8 +87,9 @@ from companion.services.params import (
     with_airframe_fallback,
 )
 from companion.streamer import KeepAlive, Streamer
+from mavwire.exit_codes import ExitCode
 
-__all__ = ["Companion", "ExitCode", "StartupError"]
+__all__ = ["Companion", "StartupError"]
 
 log = logging.getLogger("companion")
 
@@ -97,23 +97,6 @@ _POLL_INTERVAL_S = 0.02
 _DRAIN_ROUNDS_MAX = 50
 _WAYPOINT_TURN_MARGIN = 1.1
 _STATUSTEXT_LEVELS = {0: 50, 1: 50, 2: 50, 3: 40, 4: 30, 5: 20, 6: 20, 7: 10}
-
-
-class ExitCode(enum.IntEnum):
-    """Process exit status of ``python -m companion``."""
-
-    MISSION_COMPLETE = 0
-    """The leader reached the goal (or the time limit ended the flight); aircraft on hold."""
-    INTERNAL_ERROR = 1
-    """A bug; aircraft put on hold if the flight had begun."""
-    BAD_CONFIG = 2
-    """Bad arguments or scenario file."""
-    STARTUP_FAILED = 3
-    """Aircraft missing, parameters unreadable, mission empty, OFFBOARD refused, no telemetry."""
-    LINK_LOST = 4
-    """An autopilot's HEARTBEAT, or the telemetry frames, stopped during the flight."""
-    SIGINT = 130
-    SIGTERM = 143
 
 
 class StartupError(RuntimeError):
@@ -257,7 +240,7 @@ class Companion:
             log.log(level, "%s: ending the flight", reason)
         except StartupError as exc:
             log.error("start-up failed: %s", exc)
-            code = ExitCode.STARTUP_FAILED
+            code = ExitCode.SETUP_FAILED
         except Exception:
             log.exception("internal error")
             code = ExitCode.INTERNAL_ERROR
@@ -534,19 +517,19 @@ class Companion:
                 progress, done, loiter_log = self._loiter_step(
                     loiter, progress, out.leader_pos_m, (now_ms - start_ms) / 1e3
                 )
-                ending = ExitCode.MISSION_COMPLETE if done else None
+                ending = ExitCode.OK if done else None
             self._write_log(now_ms, start_ms, out, waypoint, target, loiter_log)
             distance = float(np.linalg.norm(out.leader_pos_m - target))
             if loiter is None and distance <= plan.accept_radius_m[waypoint]:
                 if waypoint == last and orbit is None:
                     log.info("goal reached (leader %.1f m from it): mission complete", distance)
-                    ending = ExitCode.MISSION_COMPLETE
+                    ending = ExitCode.OK
                 else:
                     waypoint += 1
                     log.info("waypoint %d reached; next %d", waypoint - 1, waypoint)
             if cfg.max_sim_time_s is not None and (now_ms - start_ms) / 1e3 >= cfg.max_sim_time_s:
                 log.info("time limit of %g s reached: ending the flight", cfg.max_sim_time_s)
-                ending = ExitCode.MISSION_COMPLETE
+                ending = ExitCode.OK
             if ending is not None:
                 # Command the hold before answering the frame: a lockstep autopilot then applies
                 # it within this very period, on every aircraft alike.

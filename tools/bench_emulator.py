@@ -212,7 +212,7 @@ def role_responder(args: argparse.Namespace) -> None:
     """Answer frames (see :func:`respond`) and print the measured cycle rate as JSON."""
     _pin(args.cpu)
     ports = [int(p) for p in args.api_ports.split(",")]
-    records = respond(ports, frames=args.frames, wall_limit_s=args.wall_limit)
+    records = respond(ports, frames=args.frames, wall_limit_s=args.wall_limit_s)
     print(json.dumps({"cycles_per_s": _cycles_per_s(records), "frames": len(records)}))
 
 
@@ -352,9 +352,9 @@ def role_client(args: argparse.Namespace) -> None:
         sel.register(s, selectors.EVENT_READ)
         socks.append(s)
     encoder = mavlink.MAVLink(None, RESPONDER_SYSID, RESPONDER_COMPID)
-    period = 1.0 / args.rate
+    period = 1.0 / args.control_rate_hz
     start = time.monotonic()
-    deadline = start + args.wall_limit
+    deadline = start + args.wall_limit_s
     k = 0
     received = 0
     while time.monotonic() < deadline:
@@ -396,8 +396,8 @@ def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, f
     try:
         ports = [a["api_port"] for a in ready["aircraft"]]
         cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "client"]
-        cmd += ["--api-ports", ",".join(map(str, ports)), "--rate", str(rate_hz)]
-        client = _spawn([*cmd, "--wall-limit", str(seconds + 4.0)])
+        cmd += ["--api-ports", ",".join(map(str, ports)), "--control-rate-hz", str(rate_hz)]
+        client = _spawn([*cmd, "--wall-limit-s", str(seconds + 4.0)])
         time.sleep(2.0)  # benchmark pacing (not a test): let the streams settle
         c0, w0 = _cpu_seconds(proc.pid), time.monotonic()
         time.sleep(seconds)
@@ -502,11 +502,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="child roles: CPU to pin to (default: not pinned)",
     )
     p.add_argument(
-        "--rate", type=float, default=50.0, help="control and setpoint rate, Hz (default 50)"
+        "--control-rate-hz",
+        type=float,
+        default=50.0,
+        metavar="HZ",
+        help="control and setpoint rate (default 50)",
     )
     p.add_argument(
-        "--wall-limit",
+        "--wall-limit-s",
         type=float,
+        metavar="S",
         default=120.0,
         help="give up a measurement after this many wall seconds (default 120)",
     )
@@ -517,8 +522,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="aircraft in the real-time load rows (default 100)",
     )
     p.add_argument(
-        "--realtime-seconds",
+        "--realtime-wall-s",
         type=float,
+        metavar="S",
         default=10.0,
         help="wall seconds of the real-time load run (default 10)",
     )
@@ -533,7 +539,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         role_client(args)
         return 0
     if args.role == "inprocess":
-        load = measure_inprocess_load(args.realtime_aircraft, args.rate)
+        load = measure_inprocess_load(args.realtime_aircraft, args.control_rate_hz)
         print(f"{load:.3f} CPU s per simulated second, {args.realtime_aircraft} aircraft")
         return 0
     cpu = min(os.sched_getaffinity(0))
@@ -557,13 +563,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {r.cycles_per_s / 50:,.1f} | {r.cycles_per_s / ceiling.cycles_per_s:.0%} "
                 f"| {r.server_cpu_us_per_cycle:,.0f} |"
             )
-    load = measure_realtime_load(args.realtime_aircraft, args.realtime_seconds, args.rate)
-    inproc = measure_inprocess_load(args.realtime_aircraft, args.rate)
+    load = measure_realtime_load(args.realtime_aircraft, args.realtime_wall_s, args.control_rate_hz)
+    inproc = measure_inprocess_load(args.realtime_aircraft, args.control_rate_hz)
     print(
         f"in-process: {inproc:.2f} CPU s per simulated second for {args.realtime_aircraft} aircraft"
     )
     print(
-        f"\nrealtime, {args.realtime_aircraft} aircraft, setpoints at {args.rate:g} Hz each: "
+        f"\nrealtime, {args.realtime_aircraft} aircraft, "
+        f"setpoints at {args.control_rate_hz:g} Hz each: "
         f"emulator CPU {load['cpu_cores']:.2f} core, x_realtime {load['x_realtime']:.2f}, "
         f"client received {load['datagrams_received_by_client']} datagrams"
     )

@@ -99,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "UDP + pymavlink ping-pong ceiling, measured in the same run.",
     )
     p.add_argument(
-        "--sim-time",
+        "--max-sim-time-s",
         type=float,
         default=60.0,
         metavar="S",
@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             result = fly(
                 SCENARIO,
                 Path(tmp) / f"flight-{pinned}",
-                max_sim_time_s=args.sim_time,
+                max_sim_time_s=args.max_sim_time_s,
                 pin_cpu=pinned,
             )
             rate, sim_s, _ = offboard_rate(result.files.events)
@@ -139,7 +139,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         print(f"(each flight: {sim_s:.1f} s simulated in OFFBOARD; rates over that span)")
         if args.profile:
-            prof = fly(SCENARIO, Path(tmp) / "profiled", max_sim_time_s=args.sim_time, profile=True)
+            prof = fly(
+                SCENARIO, Path(tmp) / "profiled", max_sim_time_s=args.max_sim_time_s, profile=True
+            )
             for program in ("emulator", "companion"):
                 shares = time_shares(prof.files.directory / f"{program}.prof")
                 print(f"\n{program}: own time by component, share of busy time (cProfile)")

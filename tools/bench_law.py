@@ -171,9 +171,20 @@ def scaling_exponent(sizes: list[int], seconds: list[float]) -> float:
 def main(argv: list[str] | None = None) -> None:
     """Print the benchmark table (Markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--budget-s", type=float, default=1.5, help="CPU time per row")
+    parser.add_argument(
+        "--sizes",
+        type=int,
+        nargs="+",
+        default=list(SIZES),
+        metavar="N",
+        help=f"follower counts, one row each (default: {' '.join(map(str, SIZES))})",
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=7, help="timings per row; the median is reported (default 7)"
+    )
+    parser.add_argument(
+        "--budget-s", type=float, default=1.5, metavar="S", help="CPU seconds per row (default 1.5)"
+    )
     parser.add_argument("--baseline", metavar="REV", help="git revision to compare against")
     args = parser.parse_args(argv)
     if any(n < 1 for n in args.sizes) or args.repeats < 1 or not args.budget_s > 0.0:

@@ -1,9 +1,11 @@
-"""Benchmark of the in-process simulation: FW-3 (3 followers), physics 250 Hz, control 50 Hz.
+"""Benchmark of the in-process simulation of a scenario file (physics 250 Hz, control 50 Hz).
 
 Usage::
 
-    python -m tools.bench_sim [--repeat 3] [--scenario fw3a|fw3b|fw1] [--top 15]
+    python -m tools.bench_sim [SCENARIO] [--repeat 3] [--top 15]
 
+SCENARIO is a scenario file (default ``mission_files/fw3_tower.toml``, FW-3(a) with three
+followers); one whose plan ends in a loiter is flown as :func:`tools.sim.fly_loiter` flies it.
 Pins itself to one CPU, flies the scenario once to load (or compile) the compiled physics,
 then ``--repeat`` times without a profiler (median wall time → × real time), then once under
 cProfile and reports where the time goes: the share of the emulator's physics (one
@@ -18,22 +20,22 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import io
 import os
 import platform
 import pstats
 import statistics
+import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
-from tools import fw_scenarios as fw
-from tools.sim import SimConfig, fly_scenario
+from mavwire.exit_codes import ExitCode
+from tools.fw_scenarios import FW3_FILE
+from tools.scenario_file import LoiterScenario, ScenarioFileError, in_process_scenario
+from tools.sim import SimConfig, TrajectoryRecord, fly_loiter, fly_scenario
 
-SCENARIOS = {
-    "fw3a": lambda: fw.fw3(False),
-    "fw3b": lambda: fw.fw3(True),
-    "fw1": fw.fw1,
-}
 COMPONENTS = {
     "physics (dynamics.advance_fleet)": (("fake_autopilot/dynamics.py", "advance_fleet"),),
     "collision judging (world.CollisionScreen.clear, world.judge)": (
@@ -72,10 +74,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print a Markdown report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--scenario",
-        choices=sorted(SCENARIOS),
-        default="fw3a",
-        help="fw3a: head-on tower (default); fw3b: the leader avoids too; fw1: assembly",
+        "scenario",
+        nargs="?",
+        type=Path,
+        default=FW3_FILE,
+        metavar="SCENARIO",
+        help="scenario file (default: mission_files/fw3_tower.toml, FW-3(a) head-on tower; "
+        "fw3b_tower_formation.toml: the leader avoids too; fw1_assembly.toml: assembly)",
     )
     parser.add_argument(
         "--repeat", type=int, default=3, help="unprofiled flights; the median is reported"
@@ -93,16 +98,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be ≥ 1")
+    try:
+        scenario = in_process_scenario(args.scenario)
+    except ScenarioFileError as exc:
+        print(f"bench_sim: error: {exc}", file=sys.stderr)
+        return int(ExitCode.USAGE)
     pinned = _pin_to_one_cpu(args.cpu)
-    scenario = SCENARIOS[args.scenario]()
-    config = SimConfig(physics_rate_hz=args.physics_rate_hz)
 
-    fly_scenario(scenario, config=config)  # loads the compiled physics from numba's cache
+    config = SimConfig(physics_rate_hz=args.physics_rate_hz)
+    if isinstance(scenario, LoiterScenario):  # a loiter flies its judged laps to the end
+        config = dataclasses.replace(config, stop_after_goal_s=None)
+
+    def flight() -> TrajectoryRecord:
+        if isinstance(scenario, LoiterScenario):
+            return fly_loiter(scenario, config=config)
+        return fly_scenario(scenario, config=config)
+
+    flight()  # loads the compiled physics from numba's cache
     walls = []
     sim_s = 0.0
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        rec = fly_scenario(scenario, config=config)
+        rec = flight()
         walls.append(time.perf_counter() - t0)
         sim_s = float(rec.time_s[-1])
     wall = statistics.median(walls)
@@ -110,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     profiler = cProfile.Profile()
     profiler.enable()
-    fly_scenario(scenario, config=config)
+    flight()
     profiler.disable()
     stats = pstats.Stats(profiler)
     total = stats.total_tt  # type: ignore[attr-defined]
@@ -119,7 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(
         f"Python {platform.python_version()}, {platform.machine()}, {pinned}; "
-        f"{scenario.n_followers} followers, physics {config.physics_rate_hz:g} Hz, "
+        f"{rec.pos_m.shape[1]} followers, physics {config.physics_rate_hz:g} Hz, "
         f"control {config.control_rate_hz:g} Hz, {sim_s:.1f} s simulated ({cycles} cycles)."
     )
     print()
