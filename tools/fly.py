@@ -50,7 +50,8 @@ and both programs' stderr.
 """
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (``--help`` documents every option and exit status)."""
     p = argparse.ArgumentParser(
         prog="python -m tools.fly",
         description=(
@@ -246,7 +247,7 @@ def _offboard_losses(events_path: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (see ``--help``)."""
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     scenario_path: Path = args.scenario.resolve()
     try:
         scenario_file = load_scenario_file(scenario_path)
