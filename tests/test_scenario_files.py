@@ -120,8 +120,9 @@ def test_an_obstacle_without_its_circle_in_a_fenced_plan_is_refused(tmp_path: Pa
     text = (MISSIONS / "fw3_tower.toml").read_text()
     text += "\n[[obstacles]]\nnorth_m = 300.0\neast_m = 1000.0\nradius_m = 20.0\nheight_m = 150.0\n"
     path = _copy(tmp_path, "fw3_tower.toml", text=text)
-    with pytest.raises(ScenarioFileError, match=r"obstacles\[1\].*has no exclusion circle"):
+    with pytest.raises(ScenarioFileError, match=r"obstacles\[1\].*has no exclusion circle") as err:
         load_scenario_file(path)
+    assert str(path) in str(err.value) and str(tmp_path / "fw3_tower.plan") in str(err.value)
 
 
 def test_the_uploaded_fence_is_the_obstacles_with_their_heights() -> None:
