@@ -32,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +44,7 @@ from companion.law.params import (
     paper_scale,
 )
 from companion.services.params import ENVELOPE_PARAMS
-from mavwire.scenario_tables import unknown_table_message, unknown_tables
+from mavwire.scenario_tables import ScenarioDocumentError, read_scenario_document
 
 __all__ = ["CompanionConfig", "ConfigError", "load_scenario_tables"]
 
@@ -214,15 +213,9 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        with path.open("rb") as f:
-            doc = tomllib.load(f)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    unknown = unknown_tables(doc)
-    if unknown:
-        raise ConfigError(f"{path}: {unknown_table_message(unknown[0])}")
+        doc = read_scenario_document(path)
+    except ScenarioDocumentError as exc:
+        raise ConfigError(str(exc)) from None
     out: dict[str, Any] = {}
     companion = doc.get("companion", {})
     if not isinstance(companion, dict):

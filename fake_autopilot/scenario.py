@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,12 @@ from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.vehicle import INITIAL_MODES
 from fake_autopilot.world import Cylinder, Home, World, judge
-from mavwire.scenario_tables import unknown_table_message, unknown_tables
+from mavwire.scenario_tables import (
+    ScenarioDocumentError,
+    read_scenario_document,
+    unknown_table_message,
+    unknown_tables,
+)
 
 __all__ = [
     "DEFAULT_HOME",
@@ -59,24 +63,13 @@ MAX_AIRCRAFT = 254
 """Aircraft i has sysid i + 1; 255 belongs to ground stations."""
 
 
-class ScenarioError(ValueError):
-    """A scenario file could not be used.
+class ScenarioError(ScenarioDocumentError):
+    """A scenario file could not be used by the emulator.
 
-    Attributes
-    ----------
-    source : str
-        The file (or "<default>" / the name given to :func:`parse_scenario`).
-    where : str
-        Table and field, e.g. ``aircraft[1].airspeed_m_s``.
-    problem : str
-        What is wrong.
+    ``source`` is the file (or "<default>" / the name given to :func:`parse_scenario`),
+    ``where`` the table and field (e.g. ``aircraft[1].airspeed_m_s``), ``problem`` what is
+    wrong.
     """
-
-    def __init__(self, source: str, where: str, problem: str) -> None:
-        super().__init__(f"{source}: {where}: {problem}")
-        self.source = source
-        self.where = where
-        self.problem = problem
 
 
 @dataclass(frozen=True, slots=True)
@@ -304,15 +297,11 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a TOML scenario file; raises :class:`ScenarioError` on any problem."""
-    source = str(path)
     try:
-        with open(path, "rb") as handle:
-            data = tomllib.load(handle)
-    except OSError as exc:
-        raise ScenarioError(source, "file", f"cannot read it ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "toml", str(exc)) from None
-    return parse_scenario(data, source)
+        data = read_scenario_document(path)
+    except ScenarioDocumentError as exc:
+        raise ScenarioError(exc.source, exc.where, exc.problem) from None
+    return parse_scenario(data, str(path))
 
 
 def default_scenario(n_aircraft: int = 3) -> Scenario:

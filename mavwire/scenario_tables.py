@@ -3,12 +3,16 @@
 A scenario file (``mission_files/*.toml``) is read by three programs; each reads only its own
 tables and refuses a table that no program owns, so a misspelt ``[formaton]`` is an error
 instead of a silently ignored table. The emulator and the companion never import each other,
-so the one list of owners lives here.
+so the one list of owners, and :func:`read_scenario_document` that every program reads the file
+with, live here.
 """
 
 from __future__ import annotations
 
+import tomllib
 from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
 
 EMULATOR_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator")
 """Read by ``fake_autopilot.scenario``: the world and the aircraft start states."""
@@ -28,3 +32,47 @@ def unknown_tables(names: Iterable[str]) -> list[str]:
 def unknown_table_message(name: str) -> str:
     """The error text for an unknown top-level table, listing the known ones."""
     return f"unknown table [{name}] (known tables: {', '.join(SCENARIO_TABLES)})"
+
+
+class ScenarioDocumentError(ValueError):
+    """A scenario file that cannot be read, is not TOML, or has a table no program owns.
+
+    Attributes
+    ----------
+    source : str
+        The file.
+    where : str
+        ``"file"``, ``"toml"`` or the unknown table's name.
+    problem : str
+        What is wrong.
+    """
+
+    def __init__(self, source: str, where: str, problem: str) -> None:
+        super().__init__(f"{source}: {where}: {problem}")
+        self.source = source
+        self.where = where
+        self.problem = problem
+
+
+def read_scenario_document(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML of a scenario file whose top-level tables all have an owner.
+
+    Each program reads the file through this and then checks its own tables.
+
+    Raises
+    ------
+    ScenarioDocumentError
+        The file unreadable, not valid TOML, or a table no program owns (the first, sorted).
+    """
+    source = str(path)
+    try:
+        with open(path, "rb") as handle:
+            doc = tomllib.load(handle)
+    except OSError as exc:
+        raise ScenarioDocumentError(source, "file", f"cannot read it ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioDocumentError(source, "toml", str(exc)) from None
+    unknown = unknown_tables(doc)
+    if unknown:
+        raise ScenarioDocumentError(source, unknown[0], unknown_table_message(unknown[0]))
+    return doc

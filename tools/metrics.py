@@ -341,46 +341,32 @@ def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str
         if not ok:
             failures.append(text)
 
+    def bound(
+        limit: float | None, key: str, label: str, unit: str, digits: int, upper: bool
+    ) -> None:
+        """An upper (or lower) bound on ``summary[key]``, absent when ``limit`` is None."""
+        if limit is None:
+            return
+        value = summary[key]
+        ok = value <= limit if upper else value >= limit
+        check(ok, f"{label} {value:.{digits}f}{unit} {'>' if upper else '<'} {limit}{unit}")
+
     c = criteria
-    if c.orbit_rms_max_m is not None:
-        rms = summary["orbit_rms_m"]
-        check(rms <= c.orbit_rms_max_m, f"orbit RMS {rms:.2f} m > {c.orbit_rms_max_m} m")
-    if c.settle_time_max_s is not None:
-        settle = summary["settle_time_s"]
-        check(settle <= c.settle_time_max_s, f"settle {settle:.1f} s > {c.settle_time_max_s} s")
-    if c.separation_min_m is not None:
-        pair = summary["min_pairwise_m"]
-        check(pair >= c.separation_min_m, f"min pairwise {pair:.2f} m < {c.separation_min_m} m")
-    if c.clearance_min_m is not None:
-        gap = summary["min_clearance_m"]
-        check(gap >= c.clearance_min_m, f"min clearance {gap:.2f} m < {c.clearance_min_m} m")
-    if c.formation_rms_max_m is not None:
-        rms = summary["formation_rms_m"]
-        check(
-            rms <= c.formation_rms_max_m, f"formation RMS {rms:.2f} m > {c.formation_rms_max_m} m"
-        )
-    if c.side_spread_max is not None:
-        spread = summary["side_spread_max"]
-        check(spread <= c.side_spread_max, f"side spread {spread:.3f} > {c.side_spread_max}")
+    bound(c.orbit_rms_max_m, "orbit_rms_m", "orbit RMS", " m", 2, upper=True)
+    bound(c.settle_time_max_s, "settle_time_s", "settle", " s", 1, upper=True)
+    bound(c.separation_min_m, "min_pairwise_m", "min pairwise", " m", 2, upper=False)
+    bound(c.clearance_min_m, "min_clearance_m", "min clearance", " m", 2, upper=False)
+    bound(c.formation_rms_max_m, "formation_rms_m", "formation RMS", " m", 2, upper=True)
+    bound(c.side_spread_max, "side_spread_max", "side spread", "", 3, upper=True)
     if c.radius_error_max_fraction is not None:
         limit = c.radius_error_max_fraction * summary["formation_radius_m"]
         worst = summary["radius_error_max_m"]
         check(worst <= limit, f"max e_R {worst:.2f} m > {limit:.2f} m")
-    if c.reformation_time_max_s is not None:
-        reform = summary["reformation_time_s"]
-        check(
-            reform <= c.reformation_time_max_s,
-            f"re-formation {reform:.1f} s > {c.reformation_time_max_s} s",
-        )
+    bound(c.reformation_time_max_s, "reformation_time_s", "re-formation", " s", 1, upper=True)
     if c.goal_reached:
         reached = summary.get("goal_reached", math.isfinite(summary["time_to_goal_s"]))
         check(bool(reached), "goal not reached")
-    if c.time_to_goal_max_s is not None:
-        arrival = summary["time_to_goal_s"]
-        check(
-            arrival <= c.time_to_goal_max_s,
-            f"time to goal {arrival:.1f} s > {c.time_to_goal_max_s} s",
-        )
+    bound(c.time_to_goal_max_s, "time_to_goal_s", "time to goal", " s", 1, upper=True)
     if c.envelope_kept:
         for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
             check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +34,7 @@ from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import velocity_ned_m_s
 from fake_autopilot.scenario import Scenario, ScenarioError, parse_scenario
 from fake_autopilot.world import Cylinder, Home, lla_to_ned, ned_to_lla
-from mavwire.scenario_tables import unknown_table_message, unknown_tables
+from mavwire.scenario_tables import ScenarioDocumentError, read_scenario_document
 from tools.mission_io import (
     MAV_CMD_FENCE_CIRCLE_EXCLUSION,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -311,14 +310,9 @@ def load_scenario_file(path: str | Path) -> ScenarioFile:
     """
     path = Path(path).resolve()
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ScenarioFileError(f"{path}: cannot read it ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioFileError(f"{path}: not valid TOML: {exc}") from None
-    unknown = unknown_tables(doc)
-    if unknown:
-        raise ScenarioFileError(f"{path}: {unknown_table_message(unknown[0])}")
+        doc = read_scenario_document(path)
+    except ScenarioDocumentError as exc:
+        raise ScenarioFileError(str(exc)) from None
     try:
         emulator = parse_scenario(doc, str(path))
         companion = CompanionConfig.build(path, {"aircraft": len(doc.get("aircraft", []))})
