@@ -34,16 +34,10 @@ from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import velocity_ned_m_s
 from fake_autopilot.scenario import Scenario, ScenarioError, parse_scenario
 from fake_autopilot.world import Cylinder, Home, lla_to_ned, ned_to_lla
+from mavwire.codec import mavlink
+from mavwire.mission_items import MissionItem, MissionType, deg_e7
 from mavwire.scenario_tables import ScenarioDocumentError, read_scenario_document
-from tools.mission_io import (
-    MAV_CMD_FENCE_CIRCLE_EXCLUSION,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    MISSION_TYPE_FENCE,
-    MissionFileError,
-    MissionPlan,
-    PlanItem,
-    load_mission_file,
-)
+from tools.mission_io import MissionFileError, MissionPlan, load_mission_file
 
 Vec3 = tuple[float, float, float]
 
@@ -354,39 +348,39 @@ def load_scenario_file(path: str | Path) -> ScenarioFile:
 
 
 # --------------------------------------------------------------------------- fence
-def obstacle_fence(obstacles: tuple[Cylinder, ...], home: Home) -> tuple[PlanItem, ...]:
+def obstacle_fence(obstacles: tuple[Cylinder, ...], home: Home) -> tuple[MissionItem, ...]:
     """One exclusion circle per obstacle, its height (m above home) in the item's altitude."""
     items = []
     for seq, obstacle in enumerate(obstacles):
         lat, lon, _ = ned_to_lla(obstacle.north_m, obstacle.east_m, 0.0, home)
         items.append(
-            PlanItem(
+            MissionItem(
                 seq=seq,
-                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                command=MAV_CMD_FENCE_CIRCLE_EXCLUSION,
+                frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                command=mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
                 current=0,
                 autocontinue=1,
                 param1=obstacle.radius_m,
                 param2=0.0,
                 param3=0.0,
                 param4=0.0,
-                x=float(lat),
-                y=float(lon),
+                x=deg_e7(float(lat)),
+                y=deg_e7(float(lon)),
                 z=obstacle.height_m,
-                mission_type=MISSION_TYPE_FENCE,
+                mission_type=MissionType.FENCE,
             )
         )
     return tuple(items)
 
 
-def _circle_ned(item: PlanItem, home: Home) -> tuple[float, float, float]:
-    north, east, _ = lla_to_ned(item.x, item.y, home.alt_amsl_m, home)
+def _circle_ned(item: MissionItem, home: Home) -> tuple[float, float, float]:
+    north, east, _ = lla_to_ned(item.lat_deg, item.lon_deg, home.alt_amsl_m, home)
     return float(north), float(east), item.param1
 
 
 def check_plan_fence(
     plan: MissionPlan,
-    fence: tuple[PlanItem, ...],
+    fence: tuple[MissionItem, ...],
     scenario_path: Path,
     plan_path: Path,
     home: Home,
@@ -403,7 +397,7 @@ def check_plan_fence(
     ours = [_circle_ned(item, home) for item in fence]
     for k, item in enumerate(plan.fence):
         north, east, radius = _circle_ned(item, home)
-        if item.command != MAV_CMD_FENCE_CIRCLE_EXCLUSION:
+        if item.command != mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION:
             raise ScenarioFileError(
                 f"{plan_path}: geofence item {k} is not an exclusion circle; the fence of "
                 f"{scenario_path} is its [[obstacles]] (exclusion circles only)"
@@ -444,9 +438,9 @@ def _enu_velocity(north_m_s: float, east_m_s: float, down_m_s: float) -> Vec3:
     return tuple(0.0 if abs(v) < VELOCITY_ROUND_OFF_M_S else v for v in enu)  # type: ignore[return-value]
 
 
-def _item_enu(item: PlanItem, home: Home) -> Vec3:
+def _item_enu(item: MissionItem, home: Home) -> Vec3:
     """A positional item's place in ENU about home, rounded to the plan's resolution."""
-    north, east, _ = lla_to_ned(item.x, item.y, home.alt_amsl_m, home)
+    north, east, _ = lla_to_ned(item.lat_deg, item.lon_deg, home.alt_amsl_m, home)
     return tuple(  # type: ignore[return-value]
         round(v / PLAN_RESOLUTION_M) * PLAN_RESOLUTION_M + 0.0 for v in _enu(north, east, item.z)
     )
