@@ -12,7 +12,8 @@ reaches every task):
   mission logic is the pure navigator (:mod:`companion.navigator`).
 
 The flight ends at the goal (or the loiter flown, or the time limit, or a signal): every
-aircraft is put in AUTO.LOITER (hold) and the program ends with an :class:`ExitCode`. Losing an
+aircraft is put in AUTO.LOITER (hold) and the program ends with a status of
+:class:`mavwire.exit_codes.ExitCode`. Losing an
 autopilot's HEARTBEAT in flight, or its telemetry frames, like a signal, cancels the flight.
 Once the flight has begun, every ending puts each aircraft that can still be reached on hold; a
 start-up failure leaves the aircraft in the mode they were in.
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import logging
 import signal
 
@@ -35,27 +35,11 @@ from companion.services.heartbeat import companion_heartbeat
 from companion.startup import StartupError, start_up
 from companion.streamer import KeepAlive, Streamer
 from mavwire.codec import Codec
+from mavwire.exit_codes import ExitCode
 
-__all__ = ["Companion", "ExitCode", "StartupError"]
+__all__ = ["Companion", "StartupError"]
 
 log = logging.getLogger("companion")
-
-
-class ExitCode(enum.IntEnum):
-    """Process exit status of ``python -m companion``."""
-
-    MISSION_COMPLETE = 0
-    """The leader reached the goal (or the time limit ended the flight); aircraft on hold."""
-    INTERNAL_ERROR = 1
-    """A bug; aircraft put on hold if the flight had begun."""
-    BAD_CONFIG = 2
-    """Bad arguments or scenario file."""
-    STARTUP_FAILED = 3
-    """Aircraft missing, parameters unreadable, mission empty, OFFBOARD refused, no telemetry."""
-    LINK_LOST = 4
-    """An autopilot's HEARTBEAT, or the telemetry frames, stopped during the flight."""
-    SIGINT = 130
-    SIGTERM = 143
 
 
 class Companion:
@@ -139,7 +123,7 @@ class Companion:
         try:
             plan = await start_up(self._fleet, self.config)
             await flight.fly(plan)
-            code = ExitCode.MISSION_COMPLETE
+            code = ExitCode.OK
         except asyncio.CancelledError:
             task = asyncio.current_task()
             if self._stop is None or task is None:
@@ -150,7 +134,7 @@ class Companion:
             log.log(level, "%s: ending the flight", reason)
         except StartupError as exc:
             log.error("start-up failed: %s", exc)
-            code = ExitCode.STARTUP_FAILED
+            code = ExitCode.SETUP_FAILED
         except Exception:
             log.exception("internal error")
             code = ExitCode.INTERNAL_ERROR

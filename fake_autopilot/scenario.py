@@ -11,10 +11,11 @@ The format is described in docs/scenario_format.md. In short::
     [[obstacles]]     north_m, east_m, radius_m, height_m (vertical cylinders on the ground)
     [emulator]        collision_distance_m
 
-Other top-level tables (``[formation]``, ``[mission]``, ``[companion]``, ...) belong to other
-programs that read the same file: they are ignored here. Inside the tables above, an unknown key
-or a bad value raises :class:`ScenarioError`, whose message names the file, the table and field,
-and what is wrong.
+The other top-level tables of :data:`mavwire.scenario_tables.SCENARIO_TABLES` (``[formation]``,
+``[companion]``, ``[mission]``, ``[criteria]``, ``[sim]``) belong to the companion and the tools
+that read the same file: they are skipped here. A table that no program owns, an unknown key
+inside the tables above or a bad value raises :class:`ScenarioError`, whose message names the
+file, the table and field, and what is wrong (with the known names for an unknown one).
 
 Each aircraft starts trimmed for steady flight at its airspeed and flight-path angle: wings level,
 pitch = γ + α with α giving L = m g cos γ. It starts airborne and armed (a fixed wing cannot
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +38,12 @@ from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.vehicle import INITIAL_MODES
 from fake_autopilot.world import Cylinder, Home, World, judge
+from mavwire.scenario_tables import (
+    ScenarioDocumentError,
+    read_scenario_document,
+    unknown_table_message,
+    unknown_tables,
+)
 
 __all__ = [
     "DEFAULT_HOME",
@@ -56,27 +62,14 @@ DEFAULT_ALTITUDE_M = 100.0
 MAX_AIRCRAFT = 254
 """Aircraft i has sysid i + 1; 255 belongs to ground stations."""
 
-_OWN_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator")
 
+class ScenarioError(ScenarioDocumentError):
+    """A scenario file could not be used by the emulator.
 
-class ScenarioError(ValueError):
-    """A scenario file could not be used.
-
-    Attributes
-    ----------
-    source : str
-        The file (or "<default>" / the name given to :func:`parse_scenario`).
-    where : str
-        Table and field, e.g. ``aircraft[1].airspeed_m_s``.
-    problem : str
-        What is wrong.
+    ``source`` is the file (or "<default>" / the name given to :func:`parse_scenario`),
+    ``where`` the table and field (e.g. ``aircraft[1].airspeed_m_s``), ``problem`` what is
+    wrong.
     """
-
-    def __init__(self, source: str, where: str, problem: str) -> None:
-        super().__init__(f"{source}: {where}: {problem}")
-        self.source = source
-        self.where = where
-        self.problem = problem
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,10 +151,12 @@ class _Reader:
             raise self.error(key, f"must be a string, got {value!r}")
         return value
 
-    def finish(self) -> None:
+    def finish(self, known: tuple[str, ...] = ()) -> None:
+        """Refuse any key of the table that was not read (``known`` adds names to list)."""
         unknown = sorted(set(self.table) - self.used)
         if unknown:
-            raise self.error(unknown[0], "unknown key")
+            names = ", ".join(sorted(self.used | set(known)))
+            raise self.error(unknown[0], f"unknown key (known keys: {names})")
 
 
 def _rows(source: str, data: Mapping[str, Any], name: str) -> list[Any]:
@@ -199,9 +194,11 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
         raise r.error("preset", f"must be one of {sorted(_PRESETS)}, got {preset!r}")
     base = _PRESETS[preset]()
     changes: dict[str, float] = {}
+    known: list[str] = []
     for f in dataclasses.fields(Airframe):
         name = f.name
         deg_name = name.replace("_rad", "_deg") if "_rad" in name else None
+        known += [name] if deg_name is None else [name, deg_name]
         if deg_name and r.has(name) and r.has(deg_name):
             raise r.error(deg_name, f"give either {name} or {deg_name}, not both")
         if r.has(name):
@@ -210,7 +207,7 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
             # "per_deg" is a slope (per degree → per radian); the others are angles or rates.
             convert = math.degrees if "_per_" in name else math.radians
             changes[name] = convert(r.number(deg_name))
-    r.finish()
+    r.finish(tuple(known))
     try:
         return dataclasses.replace(base, **changes)
     except (TypeError, ValueError) as exc:
@@ -273,6 +270,9 @@ def _read_emulator(source: str, data: Mapping[str, Any]) -> float:
 # --------------------------------------------------------------------------- entry points
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
     """Build a :class:`Scenario` from parsed TOML data (``source`` names it in errors)."""
+    unknown = unknown_tables(data)
+    if unknown:
+        raise ScenarioError(source, unknown[0], unknown_table_message(unknown[0]))
     home = _read_home(source, data)
     airframe = _read_airframe(source, data)
     rows = _rows(source, data, "aircraft")
@@ -297,15 +297,11 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a TOML scenario file; raises :class:`ScenarioError` on any problem."""
-    source = str(path)
     try:
-        with open(path, "rb") as handle:
-            data = tomllib.load(handle)
-    except OSError as exc:
-        raise ScenarioError(source, "file", f"cannot read it ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "toml", str(exc)) from None
-    return parse_scenario(data, source)
+        data = read_scenario_document(path)
+    except ScenarioDocumentError as exc:
+        raise ScenarioError(exc.source, exc.where, exc.problem) from None
+    return parse_scenario(data, str(path))
 
 
 def default_scenario(n_aircraft: int = 3) -> Scenario:

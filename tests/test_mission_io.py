@@ -38,8 +38,7 @@ def test_shipped_plan_has_tower_fence():
     assert math.isnan(plan.mission[0].param4)  # JSON null is NaN (unset yaw)
     (tower,) = plan.fence
     assert tower.command == mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION and tower.param1 == 30.0
-    raised = plan.with_fence_heights({0: 200.0})
-    assert raised.fence[0].z == 200.0 and plan.fence[0].z == 0.0
+    assert tower.z == 0.0  # a QGroundControl fence has no height: the scenario gives it
 
 
 @pytest.mark.parametrize(

@@ -212,7 +212,7 @@ def role_responder(args: argparse.Namespace) -> None:
     """Answer frames (see :func:`respond`) and print the measured cycle rate as JSON."""
     _pin(args.cpu)
     ports = [int(p) for p in args.api_ports.split(",")]
-    records = respond(ports, frames=args.frames, wall_limit_s=args.wall_limit)
+    records = respond(ports, frames=args.frames, wall_limit_s=args.wall_limit_s)
     print(json.dumps({"cycles_per_s": _cycles_per_s(records), "frames": len(records)}))
 
 
@@ -299,8 +299,8 @@ def measure_ceiling(n: int, frames: int, cpu: int | None) -> Rate:
 
 
 def _emulator(args: list[str]) -> tuple[subprocess.Popen[str], dict[str, Any]]:
-    cmd = [sys.executable, "-m", "fake_autopilot", "--quiet", "--local-port-base", "0"]
-    cmd += ["--gcs-local-port-base", "0", "--api-port", "0", *args]
+    cmd = [sys.executable, "-m", "fake_autopilot", "--quiet", "--api-local-port", "0"]
+    cmd += ["--gcs-local-port", "0", "--api-remote-port", "0", *args]
     proc = _spawn(cmd)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -319,7 +319,7 @@ def measure_lockstep(n: int, frames: int, pinned: bool, physics_hz: float) -> Ra
             "lockstep",
             "--aircraft",
             str(n),
-            "--gcs-port",
+            "--gcs-remote-port",
             "0",
             flag,
             "--physics-rate-hz",
@@ -352,9 +352,9 @@ def role_client(args: argparse.Namespace) -> None:
         sel.register(s, selectors.EVENT_READ)
         socks.append(s)
     encoder = mavlink.MAVLink(None, RESPONDER_SYSID, RESPONDER_COMPID)
-    period = 1.0 / args.rate
+    period = 1.0 / args.control_rate_hz
     start = time.monotonic()
-    deadline = start + args.wall_limit
+    deadline = start + args.wall_limit_s
     k = 0
     received = 0
     while time.monotonic() < deadline:
@@ -384,13 +384,20 @@ def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, f
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind((HOST, 0))
     proc, ready = _emulator(
-        ["--clock", "realtime", "--aircraft", str(n), "--gcs-port", str(sink.getsockname()[1])]
+        [
+            "--clock",
+            "realtime",
+            "--aircraft",
+            str(n),
+            "--gcs-remote-port",
+            str(sink.getsockname()[1]),
+        ]
     )
     try:
         ports = [a["api_port"] for a in ready["aircraft"]]
         cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "client"]
-        cmd += ["--api-ports", ",".join(map(str, ports)), "--rate", str(rate_hz)]
-        client = _spawn([*cmd, "--wall-limit", str(seconds + 4.0)])
+        cmd += ["--api-ports", ",".join(map(str, ports)), "--control-rate-hz", str(rate_hz)]
+        client = _spawn([*cmd, "--wall-limit-s", str(seconds + 4.0)])
         time.sleep(2.0)  # benchmark pacing (not a test): let the streams settle
         c0, w0 = _cpu_seconds(proc.pid), time.monotonic()
         time.sleep(seconds)
@@ -495,11 +502,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="child roles: CPU to pin to (default: not pinned)",
     )
     p.add_argument(
-        "--rate", type=float, default=50.0, help="control and setpoint rate, Hz (default 50)"
+        "--control-rate-hz",
+        type=float,
+        default=50.0,
+        metavar="HZ",
+        help="control and setpoint rate (default 50)",
     )
     p.add_argument(
-        "--wall-limit",
+        "--wall-limit-s",
         type=float,
+        metavar="S",
         default=120.0,
         help="give up a measurement after this many wall seconds (default 120)",
     )
@@ -510,8 +522,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="aircraft in the real-time load rows (default 100)",
     )
     p.add_argument(
-        "--realtime-seconds",
+        "--realtime-wall-s",
         type=float,
+        metavar="S",
         default=10.0,
         help="wall seconds of the real-time load run (default 10)",
     )
@@ -526,7 +539,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         role_client(args)
         return 0
     if args.role == "inprocess":
-        load = measure_inprocess_load(args.realtime_aircraft, args.rate)
+        load = measure_inprocess_load(args.realtime_aircraft, args.control_rate_hz)
         print(f"{load:.3f} CPU s per simulated second, {args.realtime_aircraft} aircraft")
         return 0
     cpu = min(os.sched_getaffinity(0))
@@ -550,13 +563,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {r.cycles_per_s / 50:,.1f} | {r.cycles_per_s / ceiling.cycles_per_s:.0%} "
                 f"| {r.server_cpu_us_per_cycle:,.0f} |"
             )
-    load = measure_realtime_load(args.realtime_aircraft, args.realtime_seconds, args.rate)
-    inproc = measure_inprocess_load(args.realtime_aircraft, args.rate)
+    load = measure_realtime_load(args.realtime_aircraft, args.realtime_wall_s, args.control_rate_hz)
+    inproc = measure_inprocess_load(args.realtime_aircraft, args.control_rate_hz)
     print(
         f"in-process: {inproc:.2f} CPU s per simulated second for {args.realtime_aircraft} aircraft"
     )
     print(
-        f"\nrealtime, {args.realtime_aircraft} aircraft, setpoints at {args.rate:g} Hz each: "
+        f"\nrealtime, {args.realtime_aircraft} aircraft, "
+        f"setpoints at {args.control_rate_hz:g} Hz each: "
         f"emulator CPU {load['cpu_cores']:.2f} core, x_realtime {load['x_realtime']:.2f}, "
         f"client received {load['datagrams_received_by_client']} datagrams"
     )

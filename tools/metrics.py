@@ -16,7 +16,8 @@ The definitions are the project's benchmark definitions:
 - chatter index: sign changes of the heading rate (dead band 0.02 rad/s) while inside an
   influence region, summed over followers.
 
-:func:`summarize` gathers them in one dictionary used by the tests, the launcher and the docs.
+:func:`summarize` gathers them in one dictionary used by the tests, the launcher and the docs;
+:func:`failed_criteria` judges that dictionary against a scenario file's ``[criteria]``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from tools.scenario_file import PassCriteria
     from tools.sim import TrajectoryRecord
 
 FloatArray = NDArray[np.float64]
@@ -321,3 +323,55 @@ def _nan_max_deg(angle_rad: FloatArray) -> float:
     """Largest |angle| in degrees ignoring NaN; NaN when every entry is NaN."""
     finite = np.isfinite(angle_rad)
     return float(np.degrees(np.abs(angle_rad[finite]).max())) if finite.any() else math.nan
+
+
+def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str]:
+    """The ``[criteria]`` a run misses (empty = pass), each with its measured value.
+
+    ``summary`` is :func:`summarize` of the run, computed with ``settle_after_s =
+    criteria.formation_rms_after_s`` and the criteria's settle fractions when those are judged.
+    A loiter adds ``orbit_rms_m`` (the centroid's orbit-radius RMS over the judged laps); the
+    launcher adds ``goal_reached`` (the companion completed the mission), which otherwise is
+    the formation centroid reaching the goal sphere. Orbit, settle, separation, clearance,
+    formation, goal, envelope and collisions are reported in that order.
+    """
+    failures: list[str] = []
+
+    def check(ok: bool, text: str) -> None:
+        if not ok:
+            failures.append(text)
+
+    def bound(
+        limit: float | None, key: str, label: str, unit: str, digits: int, upper: bool
+    ) -> None:
+        """An upper (or lower) bound on ``summary[key]``, absent when ``limit`` is None."""
+        if limit is None:
+            return
+        value = summary[key]
+        ok = value <= limit if upper else value >= limit
+        check(ok, f"{label} {value:.{digits}f}{unit} {'>' if upper else '<'} {limit}{unit}")
+
+    c = criteria
+    bound(c.orbit_rms_max_m, "orbit_rms_m", "orbit RMS", " m", 2, upper=True)
+    bound(c.settle_time_max_s, "settle_time_s", "settle", " s", 1, upper=True)
+    bound(c.separation_min_m, "min_pairwise_m", "min pairwise", " m", 2, upper=False)
+    bound(c.clearance_min_m, "min_clearance_m", "min clearance", " m", 2, upper=False)
+    bound(c.formation_rms_max_m, "formation_rms_m", "formation RMS", " m", 2, upper=True)
+    bound(c.side_spread_max, "side_spread_max", "side spread", "", 3, upper=True)
+    if c.radius_error_max_fraction is not None:
+        limit = c.radius_error_max_fraction * summary["formation_radius_m"]
+        worst = summary["radius_error_max_m"]
+        check(worst <= limit, f"max e_R {worst:.2f} m > {limit:.2f} m")
+    bound(c.reformation_time_max_s, "reformation_time_s", "re-formation", " s", 1, upper=True)
+    if c.goal_reached:
+        reached = summary.get("goal_reached", math.isfinite(summary["time_to_goal_s"]))
+        check(bool(reached), "goal not reached")
+    bound(c.time_to_goal_max_s, "time_to_goal_s", "time to goal", " s", 1, upper=True)
+    if c.envelope_kept:
+        for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
+            check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")
+    check(
+        summary["collisions"] <= c.collisions_max,
+        f"{summary['collisions']} collision events > {c.collisions_max}",
+    )
+    return failures

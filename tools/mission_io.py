@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from mavwire.codec import mavlink
@@ -44,19 +44,6 @@ class MissionPlan:
     def by_type(self, mission_type: int) -> tuple[MissionItem, ...]:
         """Items of one MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally)."""
         return {0: self.mission, 1: self.fence, 2: self.rally}[mission_type]
-
-    def with_fence_heights(self, heights_m: dict[int, float]) -> MissionPlan:
-        """Return a copy whose fence items ``seq`` carry a top altitude (m above home) in ``z``.
-
-        QGroundControl fences have no height; the scenario knows the obstacles' heights and the
-        ground station writes them into the fence items' altitude field, where the companion
-        reads them back.
-        """
-        fence = tuple(
-            replace(item, z=heights_m[item.seq]) if item.seq in heights_m else item
-            for item in self.fence
-        )
-        return replace(self, fence=fence)
 
 
 def load_mission_file(path: str | Path) -> MissionPlan:
