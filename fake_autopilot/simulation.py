@@ -4,7 +4,8 @@ A :class:`Simulation` holds the fleet (each aircraft's airframe, true state and,
 :class:`~fake_autopilot.vehicle.Vehicle` state machine), the world (obstacles, collision
 judging) and the simulated time, and advances them in fixed physics steps with one call,
 :meth:`Simulation.step`. It reads no clock, touches no socket or file and knows no MAVLink:
-the emulator's realtime and lockstep shells and the in-process flight (``tools.sim``) drive the
+the emulator's realtime and lockstep shells and the in-process flight
+(``tools.simulation.inprocess``) drive the
 same object, and the same calls give the same floats.
 
 Two ways to say what the aircraft fly:

@@ -19,7 +19,8 @@ EMULATOR_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator")
 COMPANION_TABLES = ("formation", "companion")
 """Read by ``companion.config``: the law's gains and the companion's settings."""
 TOOLS_TABLES = ("mission", "criteria", "sim")
-"""Read by ``tools.scenario_file``: the mission, the pass criteria, in-process run settings."""
+"""Read by ``tools.simulation.scenario_file``: the mission, the pass criteria, in-process run
+settings."""
 SCENARIO_TABLES = EMULATOR_TABLES + COMPANION_TABLES + TOOLS_TABLES
 """Every top-level table a scenario file may have."""
 

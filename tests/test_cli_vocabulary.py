@@ -76,6 +76,6 @@ def test_the_docs_list_every_exit_status_and_only_real_options() -> None:
     for code in ExitCode:
         assert re.search(rf"^\| {code.value} \| `{code.name}` \|", section, re.MULTILINE), code
     known = {o for p in PARSERS.values() for a in p()._actions for o in a.option_strings}
-    bench = " ".join(f.read_text() for f in (REPO / "tools").glob("bench_*.py"))
+    bench = " ".join(f.read_text() for f in (REPO / "tools" / "bench").glob("*.py"))
     for flag in set(re.findall(r"`(--[a-z-]+)", section)):
         assert flag in known or f'"{flag}"' in bench, flag

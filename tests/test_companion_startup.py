@@ -1,7 +1,7 @@
 """The companion program end to end: against the emulator in a separate process, over UDP.
 
 The emulator runs as its own process (``tests/emulator_harness.py``) on free loopback ports; a
-ground station (``tools/gcs.py``) uploads the plan the way a user would; then ``python -m
+ground station (``tools/flight/gcs.py``) uploads the plan the way a user would; then ``python -m
 companion`` runs as a third process. Everything is judged from outside: exit status, stderr,
 the emulator's event log and tlog, and the companion's cycle log. No wall-clock assertions: every
 wait is on a condition with a generous timeout.
@@ -27,7 +27,7 @@ from companion.geo import Home, enu_to_lla
 from companion.law.params import AvoidanceMethod, Envelope, fixed_wing_scale
 from mavwire.mission_items import MissionItem, deg_e7
 from tests.emulator_harness import REPO_ROOT, running_emulator, wait_for
-from tools.gcs import GroundStation
+from tools.flight.gcs import GroundStation
 
 # The emulator's default scenario: home at PX4's default, aircraft 60 m apart along east at
 # 100 m, heading north at cruise speed.

@@ -6,7 +6,8 @@ safety level, mode switch margin 0.35) and asserts the FW-5 criteria: orbit RMS 
 formation centroid ≤ 5 m over the two judged laps, clearance to the solid tower ≥ 10 m,
 follower pairs ≥ 15 m apart, envelope kept, no collision.
 
-Only geometries the preset passes are asserted. The sweep (``python -m tools.fw5_sweep``) finds
+Only geometries the preset passes are asserted. The sweep (``python -m
+tools.simulation.fw5_sweep``) finds
 others that it fails, among them (bearing°, gap to the orbit m, tower radius m):
 (45, 40, 30) clearance 8.3 m; (0, 40, 20) clearance 9.5 m; (315, 40, 20) clearance 2.2 m;
 (270, 40, 30) orbit RMS 6.2 m; (225, 40, 30) orbit RMS 6.1 m; (315, 30, 30) a follower hits
@@ -23,9 +24,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tools import fw5_sweep as sweep
-from tools import fw_scenarios as fw
-from tools import metrics
+from tools.report import metrics
+from tools.simulation import fw5_sweep as sweep
+from tools.simulation import fw_scenarios as fw
 
 _ORBIT_M = fw.FW5_ORBIT_RADIUS_M
 

@@ -25,9 +25,14 @@ from fake_autopilot.dynamics import (
     step,
 )
 from tests.law_terms import attitude_setpoints, invert_within_envelope
-from tools import fw_scenarios as fw
-from tools import metrics
-from tools.sim import envelope_from_airframe, fly_loiter, fly_scenario, trimmed_states
+from tools.report import metrics
+from tools.simulation import fw_scenarios as fw
+from tools.simulation.inprocess import (
+    envelope_from_airframe,
+    fly_loiter,
+    fly_scenario,
+    trimmed_states,
+)
 
 PHYSICS_DT_S = 1.0 / 250.0
 CONTROL_DT_S = 1.0 / 50.0

@@ -1,6 +1,6 @@
 """Hardware-in-the-loop style flights: emulator and companion as separate processes over UDP.
 
-Each test runs both programs exactly as a user would (``tools.hil.fly`` is the launcher's
+Each test runs both programs exactly as a user would (``tools.flight.hil.fly`` is the launcher's
 runner; one test runs the README's first command itself), lockstep unless stated, and judges
 the flight by the emulator's world truth (its truth CSV and collision events), not by what the
 companion believed. Pass criteria are those of the fixed-wing benchmark suite (FW-1, FW-3).
@@ -20,11 +20,11 @@ import pytest
 from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.scenario import load_scenario
 from mavwire.exit_codes import ExitCode
-from tools import sim
-from tools.fw_scenarios import Tower
-from tools.hil import fly
-from tools.hil_record import companion_law_params, hil_record
-from tools.metrics import summarize
+from tools.flight.hil import fly
+from tools.flight.hil_record import companion_law_params, hil_record
+from tools.report.metrics import summarize
+from tools.simulation import inprocess as sim
+from tools.simulation.fw_scenarios import Tower
 
 pytestmark = pytest.mark.slow
 
@@ -100,7 +100,8 @@ def test_flight_over_udp_matches_its_in_process_replay(readme_flight):
     """The wire changes nothing but float32 round-off.
 
     From the first period where every aircraft flies OFFBOARD, the same flight is replayed in
-    process (``tools.sim.fly``: the law driving the emulator's own dynamics and inner loop, no
+    process (``tools.simulation.inprocess.fly``: the law driving the emulator's own dynamics and
+    inner loop, no
     sockets) from the emulator's true states and the companion's virtual leader at that
     moment, with telemetry and setpoints rounded to float32 as on the wire. Both runs must stay
     together to within REPLAY_POSITION_BOUND_M for the whole flight, tower avoidance included,

@@ -2,7 +2,7 @@
 realtime/lockstep drivers of ``fake_autopilot.clock``.
 
 The emulator runs as a separate process; the minimal pymavlink responder of
-``tools.bench_emulator`` answers every telemetry frame with a SET_ATTITUDE_TARGET computed only
+``tools.bench.emulator`` answers every telemetry frame with a SET_ATTITUDE_TARGET computed only
 from the frame's stamp, and switches the aircraft to OFFBOARD after 1.2 s of simulated time so
 that its setpoints are flown.
 """
@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from fake_autopilot.clock import ClockParams, GateDecision, LockstepGate, RealtimeClock
 from tests.emulator_harness import running_emulator, wait_for
-from tools.bench_emulator import FrameRecord, respond, setpoint_for
+from tools.bench.emulator import FrameRecord, respond, setpoint_for
 
 N_AIRCRAFT = 3
 FRAMES = 200  # 4 s of simulated time at 50 Hz

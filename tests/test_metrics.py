@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tools import metrics
-from tools.fw_scenarios import Tower
-from tools.sim import TrajectoryRecord, kinematic_record
+from tools.report import metrics
+from tools.simulation.fw_scenarios import Tower
+from tools.simulation.inprocess import TrajectoryRecord, kinematic_record
 
 DT = 0.25
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from mavwire.codec import mavlink
-from tools.mission_io import MissionFileError, load_mission_file
+from tools.flight.mission_io import MissionFileError, load_mission_file
 
 MISSION_FILES = Path(__file__).resolve().parents[1] / "mission_files"
 

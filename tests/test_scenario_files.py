@@ -1,6 +1,7 @@
 """Every scenario file of mission_files/ flown and judged by its own ``[criteria]``.
 
-One parametrised test per file flies it in process (:mod:`tools.sim`, the law driving the
+One parametrised test per file flies it in process (:mod:`tools.simulation.inprocess`, the law
+driving the
 emulator's dynamics without sockets, with the law's gains the companion builds from the same
 file); the slow twin flies it over UDP with both programs (``python -m tools.fly``) and reads
 the same criteria back from the launcher's summary. The other tests check that the file is the
@@ -22,15 +23,15 @@ import pytest
 from companion.__main__ import main as companion_main
 from fake_autopilot.__main__ import main as emulator_main
 from mavwire.exit_codes import ExitCode
-from tools import metrics
 from tools.fly import main as fly_main
-from tools.scenario_file import (
+from tools.report import metrics
+from tools.simulation.inprocess import envelope_from_airframe, fly_loiter, fly_scenario
+from tools.simulation.scenario_file import (
     LoiterScenario,
     ScenarioFileError,
     in_process_scenario,
     load_scenario_file,
 )
-from tools.sim import envelope_from_airframe, fly_loiter, fly_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "mission_files"

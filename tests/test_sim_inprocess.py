@@ -16,9 +16,9 @@ import pytest
 from companion.law.params import AvoidanceMethod
 from fake_autopilot.dynamics import AttitudeCommand, step
 from fake_autopilot.world import World, judge
-from tools import fw_scenarios as fw
-from tools import metrics
-from tools.sim import (
+from tools.report import metrics
+from tools.simulation import fw_scenarios as fw
+from tools.simulation.inprocess import (
     SIM_HOME,
     SimConfig,
     TrajectoryRecord,

@@ -5,7 +5,8 @@ ports, acts as the ground station (uploads the scenario's mission and exclusion 
 live progress line while the formation flies, and ends with a summary as text and JSON and PNG
 plots. The collisions in the summary are the emulator's world truth, not the companion's belief.
 
-The flight is judged by the scenario file's ``[criteria]`` (:func:`tools.metrics.failed_criteria`)
+The flight is judged by the scenario file's ``[criteria]``
+(:func:`tools.report.metrics.failed_criteria`)
 and ends with one status of :class:`mavwire.exit_codes.ExitCode` (listed in ``--help``).
 """
 
@@ -23,10 +24,10 @@ import numpy as np
 
 from companion.law.formation import equilibrium_radius_m
 from mavwire.exit_codes import ExitCode
-from tools.gcs import GroundStation
-from tools.hil import FlightResult, FlightSetupError, fly
-from tools.hil_record import companion_law_params, hil_record
-from tools.scenario_file import ScenarioFileError, load_scenario_file
+from tools.flight.gcs import GroundStation
+from tools.flight.hil import FlightResult, FlightSetupError, fly
+from tools.flight.hil_record import companion_law_params, hil_record
+from tools.simulation.scenario_file import ScenarioFileError, load_scenario_file
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = REPO_ROOT / "mission_files" / "fw3_tower.toml"
@@ -215,7 +216,7 @@ def _loiter_summary(cycles: list[dict[str, Any]], record: Any) -> dict[str, Any]
     loiter = cycles[-1].get("loiter")
     if loiter is None:
         return {}
-    from tools.metrics import orbit_radius_error_m
+    from tools.report.metrics import orbit_radius_error_m
 
     orbiting = [c for c in cycles if c.get("loiter", {}).get("captured_s") is not None]
     captured = orbiting[0]["t_s"] if orbiting else math.inf
@@ -307,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         companion_code = result.companion_returncode
         return companion_code if companion_code > 0 else int(ExitCode.SETUP_FAILED)
-    from tools.metrics import failed_criteria, summarize
+    from tools.report.metrics import failed_criteria, summarize
 
     summary = summarize(
         record,
@@ -362,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     summary["verdict"] = verdict
 
     if not args.no_plots:
-        from tools.plotting import plot_all
+        from tools.report.plotting import plot_all
 
         summary["plots"] = [
             str(p) for p in plot_all(record, files.directory / "plots", scenario_path.stem)

@@ -8,12 +8,13 @@ semi-axes are sized by the reaction distance of a fixed wing, not by the paper's
 would give a region too small to turn in).
 
 Each flying scenario is one file under ``mission_files/`` (world, aircraft, formation, mission,
-``[criteria]``), read by :func:`tools.scenario_file.in_process_scenario`: :func:`fw1`,
+``[criteria]``), read by :func:`tools.simulation.scenario_file.in_process_scenario`: :func:`fw1`,
 :func:`fw3` and :func:`fw5` read the suite's files; the families (FW-2 scales, FW-5 tower
 placements) are written as scenario files by :func:`write_fw2` and :func:`write_fw5`. FW-0 (the
 inner-loop steps) flies no formation and is data here. Nothing here runs a simulation:
-:mod:`tools.sim` flies a scenario, :mod:`tools.metrics` summarises the run and judges it
-(:func:`tools.metrics.failed_criteria`).
+:mod:`tools.simulation.inprocess` flies a scenario, :mod:`tools.report.metrics` summarises the run
+and judges it
+(:func:`tools.report.metrics.failed_criteria`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from numpy.typing import NDArray
 
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.world import Home, ned_to_lla
-from tools.scenario_file import (
+from tools.simulation.scenario_file import (
     FwScenario,
     LoiterScenario,
     PassCriteria,
@@ -71,7 +72,7 @@ SAFETY_MARGIN_M = 10.0
 
 Vec3 = tuple[float, float, float]
 
-MISSION_FILES = Path(__file__).resolve().parent.parent / "mission_files"
+MISSION_FILES = Path(__file__).resolve().parents[2] / "mission_files"
 FW1_FILE = MISSION_FILES / "fw1_assembly.toml"
 FW3_FILE = MISSION_FILES / "fw3_tower.toml"
 FW3B_FILE = MISSION_FILES / "fw3b_tower_formation.toml"

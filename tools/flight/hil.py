@@ -5,10 +5,12 @@ same way:
 
 1. start ``python -m fake_autopilot`` with the scenario on free loopback ports and wait for its
    ``READY {json}`` line;
-2. act as the ground station (:class:`tools.gcs.GroundStation`): hear every aircraft, upload the
+2. act as the ground station (:class:`tools.flight.gcs.GroundStation`): hear every aircraft, upload
+the
    scenario's mission and the exclusion fence built from its ``[[obstacles]]``, each circle with
    the obstacle's height in its altitude, where the companion reads it
-   (:func:`tools.scenario_file.load_scenario_file`: the one source of the world's obstacles);
+   (:func:`tools.simulation.scenario_file.load_scenario_file`: the one source of the world's
+   obstacles);
 3. start ``python -m companion`` on the API ports the emulator sends to, pinned to the emulator's
    CPU in lockstep (the two processes never run at once there, and one CPU saves the cross-CPU
    wake-ups);
@@ -38,8 +40,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tools.gcs import GroundStation
-from tools.scenario_file import load_scenario_file
+from tools.flight.gcs import GroundStation
+from tools.simulation.scenario_file import load_scenario_file
 
 HOST = "127.0.0.1"
 
@@ -179,7 +181,7 @@ def fly(
     ----------
     scenario_path : path
         Scenario file (docs/scenario_format.md); a bad one raises
-        :class:`tools.scenario_file.ScenarioFileError`.
+        :class:`tools.simulation.scenario_file.ScenarioFileError`.
     out_dir : path
         Directory for the tlog, events, truth, companion log and the programs' stderr.
     clock : {"lockstep", "realtime"}

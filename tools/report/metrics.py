@@ -1,6 +1,7 @@
 """Standard formation metrics of one run (pure functions of a trajectory record).
 
-Every metric reads a :class:`tools.sim.TrajectoryRecord` (ENU, the law's frame, sampled at the
+Every metric reads a :class:`tools.simulation.inprocess.TrajectoryRecord` (ENU, the law's frame,
+sampled at the
 control rate) and returns plain floats or arrays; nothing here integrates, plots or prints.
 The definitions are the project's benchmark definitions:
 
@@ -29,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from tools.scenario_file import PassCriteria
-    from tools.sim import TrajectoryRecord
+    from tools.simulation.inprocess import TrajectoryRecord
+    from tools.simulation.scenario_file import PassCriteria
 
 FloatArray = NDArray[np.float64]
 

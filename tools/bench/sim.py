@@ -2,10 +2,11 @@
 
 Usage::
 
-    python -m tools.bench_sim [SCENARIO] [--repeat 3] [--top 15]
+    python -m tools.bench.sim [SCENARIO] [--repeat 3] [--top 15]
 
 SCENARIO is a scenario file (default ``mission_files/fw3_tower.toml``, FW-3(a) with three
-followers); one whose plan ends in a loiter is flown as :func:`tools.sim.fly_loiter` flies it.
+followers); one whose plan ends in a loiter is flown as
+:func:`tools.simulation.inprocess.fly_loiter` flies it.
 Pins itself to one CPU, flies the scenario once to load (or compile) the compiled physics,
 then ``--repeat`` times without a profiler (median wall time → × real time), then once under
 cProfile and reports where the time goes: the share of the emulator's physics (one
@@ -32,9 +33,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mavwire.exit_codes import ExitCode
-from tools.fw_scenarios import FW3_FILE
-from tools.scenario_file import LoiterScenario, ScenarioFileError, in_process_scenario
-from tools.sim import SimConfig, TrajectoryRecord, fly_loiter, fly_scenario
+from tools.simulation.fw_scenarios import FW3_FILE
+from tools.simulation.inprocess import SimConfig, TrajectoryRecord, fly_loiter, fly_scenario
+from tools.simulation.scenario_file import LoiterScenario, ScenarioFileError, in_process_scenario
 
 COMPONENTS = {
     "physics (dynamics.advance_fleet)": (("fake_autopilot/dynamics.py", "advance_fleet"),),
@@ -56,7 +57,7 @@ def _pin_to_one_cpu(cpu: int | None) -> str:
     allowed = os.sched_getaffinity(0)
     chosen = max(allowed) if cpu is None else cpu
     if chosen not in allowed:
-        raise SystemExit(f"bench_sim: CPU {chosen} is not available (allowed: {sorted(allowed)})")
+        raise SystemExit(f"tools.bench.sim: CPU {chosen} is not available (allowed: {sorted(allowed)})")
     os.sched_setaffinity(0, {chosen})
     return f"pinned to CPU {chosen}"
 
@@ -101,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scenario = in_process_scenario(args.scenario)
     except ScenarioFileError as exc:
-        print(f"bench_sim: error: {exc}", file=sys.stderr)
+        print(f"tools.bench.sim: error: {exc}", file=sys.stderr)
         return int(ExitCode.USAGE)
     pinned = _pin_to_one_cpu(args.cpu)
 

@@ -1,11 +1,11 @@
 """Benchmark: a whole lockstep HIL flight over UDP against the bare transport ceiling.
 
-``python -m tools.bench_hil`` measures, in one run on one machine:
+``python -m tools.bench.hil`` measures, in one run on one machine:
 
 1. the **ceiling**: a bare UDP + pymavlink ping-pong of the same frames between two processes
-   pinned to one CPU (no physics, no law, no services; ``tools.bench_emulator``'s);
+   pinned to one CPU (no physics, no law, no services; ``tools.bench.emulator``'s);
 2. the **flight**: ``mission_files/fw3_tower.toml`` flown by the real emulator and companion
-   processes in lockstep (``tools.hil.fly``), control cycles per wall second while every
+   processes in lockstep (``tools.flight.hil.fly``), control cycles per wall second while every
    aircraft is in OFFBOARD, from the emulator's own event stamps;
 3. optionally (``--profile``) the same flight under cProfile, with each program's time split
    into codec (pymavlink and the codec modules), asyncio and sockets, law, physics and world,
@@ -24,10 +24,10 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from tools.bench_emulator import measure_ceiling
-from tools.hil import fly
+from tools.bench.emulator import measure_ceiling
+from tools.flight.hil import fly
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "mission_files" / "fw3_tower.toml"
 CONTROL_RATE_HZ = 50.0
 
@@ -94,7 +94,7 @@ def time_shares(profile_path: Path) -> dict[str, float]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m tools.bench_hil",
+        prog="python -m tools.bench.hil",
         description="Lockstep HIL flight (emulator + companion over UDP) against the bare "
         "UDP + pymavlink ping-pong ceiling, measured in the same run.",
     )

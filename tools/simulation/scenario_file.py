@@ -8,7 +8,7 @@ builds from the whole file:
 - :class:`ScenarioFile`: the emulator's :class:`~fake_autopilot.scenario.Scenario`, the
   mission plan to upload (its fence derived from ``[[obstacles]]``), the criteria;
 - :func:`in_process_scenario`: the :class:`FwScenario` or :class:`LoiterScenario` that
-  :mod:`tools.sim` flies (ENU, the law's frame).
+  :mod:`tools.simulation.inprocess` flies (ENU, the law's frame).
 
 The ``[[obstacles]]`` are the one source of the world's obstacles: the ground station uploads
 one exclusion circle per obstacle, its height in the item's altitude. A ``.plan`` may keep its
@@ -37,7 +37,7 @@ from fake_autopilot.world import Cylinder, Home, lla_to_ned, ned_to_lla
 from mavwire.codec import mavlink
 from mavwire.mission_items import MissionItem, MissionType, deg_e7
 from mavwire.scenario_tables import ScenarioDocumentError, read_scenario_document
-from tools.mission_io import MissionFileError, MissionPlan, load_mission_file
+from tools.flight.mission_io import MissionFileError, MissionPlan, load_mission_file
 
 Vec3 = tuple[float, float, float]
 
@@ -128,7 +128,8 @@ class PassCriteria:
 
 @dataclass(frozen=True, slots=True)
 class FwScenario:
-    """A scenario as :func:`tools.sim.fly_scenario` flies it (ENU, the law's frame).
+    """A scenario as :func:`tools.simulation.inprocess.fly_scenario` flies it (ENU, the law's
+    frame).
 
     Attributes
     ----------
@@ -148,7 +149,7 @@ class FwScenario:
         What the run must achieve.
     path_scale : float or None
         FW-2 only: the leader flies the §VI path shape scaled by this factor
-        (:func:`tools.fw_scenarios.curved_path_point`) instead of chasing a fixed goal.
+        (:func:`tools.simulation.fw_scenarios.curved_path_point`) instead of chasing a fixed goal.
     formation_level : bool
         The leader avoids the obstacles inflated by R* (``[formation.leader] avoid_obstacles``).
     goal_radius_m : float
@@ -176,9 +177,11 @@ class FwScenario:
 
 @dataclass(frozen=True, slots=True)
 class LoiterScenario:
-    """A plan ending in a loiter, as :func:`tools.sim.fly_loiter` flies it (counter-clockwise).
+    """A plan ending in a loiter, as :func:`tools.simulation.inprocess.fly_loiter` flies it
+    (counter-clockwise).
 
-    The virtual leader is steered onto the circle (``tools.sim.loiter_target``); the orbit is
+    The virtual leader is steered onto the circle (``tools.simulation.inprocess.loiter_target``);
+    the orbit is
     judged on the formation centroid over ``criteria.loiter_laps_judged`` laps after
     ``criteria.loiter_capture_s``.
 
@@ -450,8 +453,9 @@ def towers(
     obstacles: tuple[Cylinder, ...], companion: CompanionConfig, airframe: Airframe
 ) -> tuple[Tower, ...]:
     """The scenario's obstacles as ENU towers with the influence regions the law sizes."""
-    # tools.sim imports this module's types: its envelope rule is looked up when first used.
-    from tools.sim import envelope_from_airframe
+    # tools.simulation.inprocess imports this module's types: its envelope rule is looked up when
+    # first used.
+    from tools.simulation.inprocess import envelope_from_airframe
 
     solid = [
         Obstacle(np.array([o.east_m, o.north_m, o.height_m / 2.0]), o.radius_m, o.height_m / 2.0)
@@ -468,7 +472,8 @@ def towers(
 
 
 def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | LoiterScenario:
-    """The scenario as :mod:`tools.sim` flies it: a loiter for a plan ending in one.
+    """The scenario as :mod:`tools.simulation.inprocess` flies it: a loiter for a plan ending in
+    one.
 
     The followers are the file's aircraft (ENU); the virtual leader starts at
     ``[companion] leader_start_m`` (default: the aircraft's centroid) with their mean velocity;

@@ -2,14 +2,16 @@
 
 Usage::
 
-    python -m tools.figures [--out docs/figures]
+    python -m tools.report.figures [--out docs/figures]
 
 Paper-scale figures integrate the law's own functions on point masses
-(:func:`tools.sim.fly_single_uav`, :func:`tools.sim.fly_point_mass_formation`) with the
+(:func:`tools.simulation.inprocess.fly_single_uav`,
+:func:`tools.simulation.inprocess.fly_point_mass_formation`) with the
 set-ups of the paper-scale tests P3–P9 (their defaults: cylinder r = 3 m,
 half-height 4 m, influence 1.5 × Eq. 21, d_s = 1 m, k_w = 4, goal attraction k_t = 1,
 r_t = 5 m, |v| ≤ 10 m/s; formation gains of ``paper_scale()``). The fixed-wing pictures fly
-the emulator's dynamics in process (:func:`tools.sim.fly_scenario`). Each figure prints the
+the emulator's dynamics in process (:func:`tools.simulation.inprocess.fly_scenario`). Each figure
+prints the
 numbers it shows, so the reproduction table can quote them.
 """
 
@@ -26,11 +28,16 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from companion.law import AvoidanceMode, AvoidanceParams, Obstacle, paper_scale
-from tools import fw_scenarios as fw
-from tools import metrics, plotting
-from tools.sim import TrajectoryRecord, fly_point_mass_formation, fly_scenario, fly_single_uav
+from tools.report import metrics, plotting
+from tools.simulation import fw_scenarios as fw
+from tools.simulation.inprocess import (
+    TrajectoryRecord,
+    fly_point_mass_formation,
+    fly_scenario,
+    fly_single_uav,
+)
 
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "docs" / "figures"
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "docs" / "figures"
 
 R_CYL, H_CYL = 3.0, 4.0
 FIG8_START = np.array([0.0, 2.0, 0.0])

@@ -1,6 +1,6 @@
 """Emulator throughput: lockstep control cycles/s against a UDP ceiling, and realtime CPU load.
 
-Run ``python -m tools.bench_emulator`` (about a minute). It measures, in the same run:
+Run ``python -m tools.bench.emulator`` (about a minute). It measures, in the same run:
 
 1. **Ceiling**: a bare UDP + pymavlink ping-pong of the same messages a lockstep cycle carries
    (per aircraft one datagram with LOCAL_POSITION_NED + ATTITUDE out, one SET_ATTITUDE_TARGET
@@ -261,7 +261,7 @@ def _spawn(args: list[str]) -> subprocess.Popen[str]:
 
 
 def _responder_cmd(ports: Sequence[int], frames: int, cpu: int | None) -> list[str]:
-    cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "responder"]
+    cmd = [sys.executable, "-m", "tools.bench.emulator", "--role", "responder"]
     cmd += ["--api-ports", ",".join(map(str, ports)), "--frames", str(frames)]
     return cmd + ([] if cpu is None else ["--cpu", str(cpu)])
 
@@ -286,7 +286,7 @@ def _run_responder(ports: Sequence[int], frames: int, cpu: int | None, server_pi
 
 def measure_ceiling(n: int, frames: int, cpu: int | None) -> Rate:
     """Cycles/s of the bare UDP + pymavlink ping-pong (two processes)."""
-    cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "ceiling"]
+    cmd = [sys.executable, "-m", "tools.bench.emulator", "--role", "ceiling"]
     cmd += ["--aircraft", str(n), "--frames", str(frames)]
     server = _spawn(cmd + ([] if cpu is None else ["--cpu", str(cpu)]))
     assert server.stdout is not None
@@ -395,7 +395,7 @@ def measure_realtime_load(n: int, seconds: float, rate_hz: float) -> dict[str, f
     )
     try:
         ports = [a["api_port"] for a in ready["aircraft"]]
-        cmd = [sys.executable, "-m", "tools.bench_emulator", "--role", "client"]
+        cmd = [sys.executable, "-m", "tools.bench.emulator", "--role", "client"]
         cmd += ["--api-ports", ",".join(map(str, ports)), "--control-rate-hz", str(rate_hz)]
         client = _spawn([*cmd, "--wall-limit-s", str(seconds + 4.0)])
         time.sleep(2.0)  # benchmark pacing (not a test): let the streams settle
@@ -548,7 +548,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"command: python -m tools.bench_emulator --aircraft {n} --frames {frames}\n")
+    print(f"command: python -m tools.bench.emulator --aircraft {n} --frames {frames}\n")
     print("| run | pinned | cycles/s | × real time (50 Hz) | / ceiling | server CPU µs/cycle |")
     print("|---|---|---|---|---|---|")
     for pinned in (True, False):

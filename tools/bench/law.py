@@ -9,7 +9,7 @@ Two scenes: ``clear`` (one tower 700 m ahead, nobody in its influence region) an
 (a tower inside the formation sphere whose influence region holds every follower, so the
 rotational field, the modulation and the braking all run).
 
-Run ``python -m tools.bench_law`` (``--help`` for options). Times are medians over repeats of
+Run ``python -m tools.bench.law`` (``--help`` for options). Times are medians over repeats of
 this thread's CPU time per cycle (``time.thread_time``: on a shared host the wall clock also
 counts the time other jobs hold the CPU). A baseline, 100 element-wise NumPy operations on
 (3, 3) arrays, is timed alternately with every row, and each row also gives the median of the
@@ -46,7 +46,7 @@ import companion.law.formation  # noqa: F401  (``law.formation`` is read by the 
 SIZES = (3, 10, 100, 1000, 5000)
 LEADER = np.array([0.0, 0.0, 100.0])
 TARGET = np.array([1600.0, 0.0, 100.0])
-_ROOT = Path(__file__).resolve().parents[1]
+_ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_baseline(rev: str) -> types.ModuleType:

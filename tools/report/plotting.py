@@ -2,8 +2,9 @@
 
 Two layers:
 
-- ``draw_*(ax, record, ...)`` draw one quantity of a :class:`tools.sim.TrajectoryRecord` onto a
-  given Matplotlib axes, so that figures comparing runs (``tools.figures``) compose them;
+- ``draw_*(ax, record, ...)`` draw one quantity of a
+:class:`tools.simulation.inprocess.TrajectoryRecord` onto a
+  given Matplotlib axes, so that figures comparing runs (``tools.report.figures``) compose them;
 - ``plot_*(record, path)`` write one standard figure of one run to a PNG and return the path.
 
 Everything is in the law's ENU frame (x east, y north, z up), metres, seconds and degrees.
@@ -25,10 +26,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from tools import metrics
+from tools.report import metrics
 
 if TYPE_CHECKING:
-    from tools.sim import TrajectoryRecord
+    from tools.simulation.inprocess import TrajectoryRecord
 
 FOLLOWER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 LEADER_COLOR = "black"

@@ -6,14 +6,14 @@ loop at the physics rate, collision judging after every physics step), and the c
 control cycle (:mod:`companion.law.cycle`) at the control rate, fed the NED states through
 :mod:`companion.frames` and answering with the ``SET_ATTITUDE_TARGET`` fields (NED roll, pitch,
 thrust fraction), optionally rounded to float32 as on the wire. :func:`fly_scenario` flies a
-fixed-wing benchmark scenario of :mod:`tools.fw_scenarios`.
+fixed-wing benchmark scenario of :mod:`tools.simulation.fw_scenarios`.
 
 Paper-scale runs (no flight envelope, as in the paper) integrate the law's own functions on
 point masses: :func:`fly_point_mass_formation` (double integrators through the control cycle,
 Figs. 9/12) and :func:`fly_single_uav` (first-order kinematics, Figs. 8/10/11).
 
 Every run returns a :class:`TrajectoryRecord` (ENU, sampled at the control rate) that
-:mod:`tools.metrics` summarises and :mod:`tools.plotting` draws.
+:mod:`tools.report.metrics` summarises and :mod:`tools.report.plotting` draws.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from fake_autopilot.dynamics import (
 )
 from fake_autopilot.simulation import Simulation
 from fake_autopilot.world import CollisionEvent, CollisionKind, Cylinder, Home, World
-from tools.fw_scenarios import (
+from tools.simulation.fw_scenarios import (
     FwScenario,
     LoiterScenario,
     Tower,
@@ -675,7 +675,7 @@ def fly_scenario(
     params: LawParams | None = None,
     config: SimConfig = SimConfig(),
 ) -> TrajectoryRecord:
-    """Fly one fixed-wing benchmark scenario (``tools.fw_scenarios``) in process.
+    """Fly one fixed-wing benchmark scenario (``tools.simulation.fw_scenarios``) in process.
 
     Parameters
     ----------

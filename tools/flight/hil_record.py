@@ -1,4 +1,5 @@
-"""The records of a HIL flight as the :class:`tools.sim.TrajectoryRecord` of an in-process run.
+"""The records of a HIL flight as the :class:`tools.simulation.inprocess.TrajectoryRecord` of an
+in-process run.
 
 A flight over UDP leaves three records:
 
@@ -9,7 +10,8 @@ A flight over UDP leaves three records:
 
 Joined on simulated time (the truth row of period *k* and the companion cycle that answered the
 frame of period *k*), they give the same record type the in-process simulation returns, so one
-set of metrics (:mod:`tools.metrics`) and plots (:mod:`tools.plotting`) serves both, and the two
+set of metrics (:mod:`tools.report.metrics`) and plots (:mod:`tools.report.plotting`) serves both,
+and the two
 runs can be compared sample by sample.
 """
 
@@ -29,7 +31,7 @@ from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import Obstacle
 from companion.law.params import LawParams
 from fake_autopilot.scenario import Scenario
-from tools.sim import TrajectoryRecord, envelope_from_airframe, law_towers
+from tools.simulation.inprocess import TrajectoryRecord, envelope_from_airframe, law_towers
 
 _COLLISION_EVENTS = {"collision"}
 

@@ -2,16 +2,18 @@
 
 Usage::
 
-    python -m tools.fw5_sweep [--bearings 0,45,...] [--offsets 30,40,60,-30] [--radii 30]
+    python -m tools.simulation.fw5_sweep [--bearings 0,45,...] [--offsets 30,40,60,-30] [--radii 30]
                               [--margins 0.35] [--directional on|off|both] [--workers 1]
                               [--csv PATH] [--json PATH] [--records DIR]
 
-Each case is one :func:`tools.fw_scenarios.fw5` geometry (tower bearing, gap between orbit
-and tower surface, tower radius) flown by :func:`tools.sim.fly_loiter` with the law's
+Each case is one :func:`tools.simulation.fw_scenarios.fw5` geometry (tower bearing, gap between
+orbit
+and tower surface, tower radius) flown by :func:`tools.simulation.inprocess.fly_loiter` with the
+law's
 fixed-wing preset, in which two avoidance options are replaced: ``mode_switch_margin`` (``inf``
 never switches a latched side) and ``directional_safety``. A case passes when the FW-5
 criteria hold (the ``[criteria]`` of ``mission_files/fw5_loiter.toml``, judged by
-:func:`tools.metrics.failed_criteria`): orbit RMS of the formation
+:func:`tools.report.metrics.failed_criteria`): orbit RMS of the formation
 centroid over the judged laps, clearance to the solid tower, follower pair distance, envelope,
 no collision. The table lists the numbers and, for a failing case, which criteria failed.
 
@@ -38,9 +40,9 @@ from typing import Any
 import numpy as np
 
 from companion.law.params import AvoidanceMode, LawParams, fixed_wing_scale
-from tools import fw_scenarios as fw
-from tools import metrics
-from tools.sim import TrajectoryRecord, envelope_from_airframe, fly_loiter
+from tools.report import metrics
+from tools.simulation import fw_scenarios as fw
+from tools.simulation.inprocess import TrajectoryRecord, envelope_from_airframe, fly_loiter
 
 DEFAULT_BEARINGS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 DEFAULT_OFFSETS_M = (30.0, 40.0, 60.0, -30.0)
@@ -55,7 +57,7 @@ class Fw5Case:
     Attributes
     ----------
     bearing_deg, offset_m, radius_m : float
-        Tower geometry, as the arguments of :func:`tools.fw_scenarios.fw5`.
+        Tower geometry, as the arguments of :func:`tools.simulation.fw_scenarios.fw5`.
     mode_switch_margin : float
         ``AvoidanceParams.mode_switch_margin`` (inf: a latched side never switches).
     directional_safety : bool
@@ -186,7 +188,7 @@ def run_case(case: Fw5Case, records_dir: Path | None = None) -> Fw5Result:
 
 
 def buildable(case: Fw5Case) -> bool:
-    """Whether :func:`tools.fw_scenarios.fw5` accepts the case's geometry."""
+    """Whether :func:`tools.simulation.fw_scenarios.fw5` accepts the case's geometry."""
     try:
         case.scenario()
     except ValueError:
@@ -330,7 +332,7 @@ _DIRECTIONAL = {"on": (True,), "off": (False,), "both": (True, False)}
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Command-line options (see the module docstring)."""
     parser = argparse.ArgumentParser(
-        prog="python -m tools.fw5_sweep",
+        prog="python -m tools.simulation.fw5_sweep",
         description="Fly the FW-5 loiter-next-to-a-tower case over a grid of tower geometries "
         "and avoidance options and tabulate orbit RMS, clearance, min pair distance and verdict.",
     )

@@ -23,7 +23,7 @@ left (warm).
 
 Usage::
 
-    python -m tools.bench_physics [--sizes 1 3 10 30 100 1000] [--judge-sizes 3 100]
+    python -m tools.bench.physics [--sizes 1 3 10 30 100 1000] [--judge-sizes 3 100]
                                   [--seconds 0.5] [--repeats 5] [--baseline REV]
                                   [--compile-times]
 """
@@ -53,7 +53,7 @@ from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT
 
 DT_S = 0.004  # the emulator's default 250 Hz physics rate
 SUBSTEPS = 5  # physics steps per 50 Hz control period
-_ROOT = Path(__file__).resolve().parents[1]
+_ROOT = Path(__file__).resolve().parents[2]
 
 
 class Impl:
@@ -194,14 +194,14 @@ def physics_runs(impl: Impl, n: int) -> dict[str, Run]:
 class InterpretedWorker:
     """The current code's physics workloads in a child process with ``NUMBA_DISABLE_JIT=1``.
 
-    The child (``python -m tools.bench_physics --worker``) reads one JSON request per line,
+    The child (``python -m tools.bench.physics --worker``) reads one JSON request per line,
     ``[name, n, k]``, runs that workload of :func:`physics_runs` k times and answers with the
     seconds it took, so its runs can be timed alternately with in-process ones.
     """
 
     def __init__(self) -> None:
         self._child = subprocess.Popen(
-            [sys.executable, "-m", "tools.bench_physics", "--worker"],
+            [sys.executable, "-m", "tools.bench.physics", "--worker"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,

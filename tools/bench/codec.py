@@ -1,6 +1,6 @@
 """Codec micro-benchmark: the hot-message fast path against pymavlink, in the same run.
 
-Run ``python -m tools.bench_codec [--repeats 7] [--number 20000]``. For every hot message of a
+Run ``python -m tools.bench.codec [--repeats 7] [--number 20000]``. For every hot message of a
 lockstep cycle it times :class:`mavwire.codec.Codec` in the direction each program uses it (the
 emulator encodes telemetry and decodes the setpoint, the companion the reverse):
 
@@ -147,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"command: python -m tools.bench_codec --repeats {args.repeats} --number {args.number}\n")
+    print(f"command: python -m tools.bench.codec --repeats {args.repeats} --number {args.number}\n")
     print("| program | operation | fast µs | pymavlink µs | speed-up |")
     print("|---|---|---:|---:|---:|")
     for case in cases():

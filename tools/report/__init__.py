@@ -1,0 +1,1 @@
+"""Metrics, plots and figures of a flown record."""
