@@ -18,9 +18,15 @@ from companion.__main__ import build_parser as companion_parser
 from fake_autopilot.__main__ import build_parser as emulator_parser
 from mavwire.exit_codes import ExitCode
 from tools.fly import build_parser as fly_parser
+from tools.sim import build_parser as sim_parser
 
 REPO = Path(__file__).resolve().parents[1]
-PARSERS = {"companion": companion_parser, "fake_autopilot": emulator_parser, "fly": fly_parser}
+PARSERS = {
+    "companion": companion_parser,
+    "fake_autopilot": emulator_parser,
+    "fly": fly_parser,
+    "sim": sim_parser,
+}
 UNIT_OF_METAVAR = {"S": "-s", "M": "-m", "HZ": "-hz"}
 """An option's value placeholder names its unit, and the option's name ends with it."""
 DIMENSIONLESS = {"--speedup"}

@@ -262,7 +262,7 @@ def _orbit_rms_m(rec, scenario: fw.LoiterScenario) -> float:
 def test_fw5_loiter_capture_without_the_tower() -> None:
     """FW-5 guidance alone: the formation centroid flies the 80 m circle within 5 m RMS.
 
-    Assumed: the leader pursues ``loiter_target`` (carrot 0.6 rad ahead); start 400 m short of
+    Assumed: the leader pursues ``loiter_navigator`` (carrot 0.6 rad ahead); start 400 m short of
     the circle heading +x; 40 s capture, then two laps judged. Without this the tower case
     below would not say anything about the obstacle term.
     """

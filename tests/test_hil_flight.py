@@ -87,6 +87,36 @@ def test_readme_first_command_flies_fw3_tower(readme_flight):
     assert len(plots) == 6 and all(p.stat().st_size > 10_000 for p in plots)
 
 
+# How far the in-process flight of the same file may differ from the one over UDP on clearance
+# and separation: measured 1 cm on FW-3 (the in-process flight starts in the file's states, the
+# UDP one a second later, once every aircraft flies OFFBOARD); the bound of the docs' promise.
+SIM_AGREEMENT_M = 1.0
+
+
+def test_tools_sim_writes_the_summary_of_tools_fly_for_the_same_file(readme_flight, tmp_path):
+    """`python -m tools.sim` flies the default file in process through the companion's own
+    navigator: the same summary keys, the same verdict, clearance and separation within 1 m."""
+    proc, out = readme_flight
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    sim_out = tmp_path / "sim"
+    run = subprocess.run(
+        [sys.executable, "-m", "tools.sim", "--out", str(sim_out), "--quiet"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    udp = json.loads((out / "summary.json").read_text())
+    local = json.loads((sim_out / "summary.json").read_text())
+    assert set(local) == set(udp)
+    assert (udp["transport"], local["transport"]) == ("udp", "in-process")
+    assert local["verdict"] == udp["verdict"] and local["success"] and udp["success"]
+    for key in ("min_clearance_m", "min_pairwise_m"):
+        assert abs(local[key] - udp[key]) <= SIM_AGREEMENT_M, key
+    assert local["rejected_setpoints"] == 0 and local["companion_exit"] is None
+
+
 # Largest position difference between the flight over UDP and its in-process replay: measured
 # 3.2 mm over the 86 s FW-3 flight (docs/benchmarks.md, "Hardware-in-the-loop flight"). The
 # bound leaves room for float32 round-off to grow differently through the avoidance manoeuvre
@@ -140,7 +170,7 @@ def test_flight_over_udp_matches_its_in_process_replay(readme_flight):
                 strict=True,
             )
         ],
-        sim.fixed_target(cycle["target_m"]),
+        sim.goal_navigator(cycle["target_m"], hil.goal_radius_m),
         params,
         scenario.airframe,
         duration_s=hil.time_s[-1] - hil.time_s[0],

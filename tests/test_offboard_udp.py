@@ -259,7 +259,8 @@ def test_offboard_accepted_after_a_stream_then_fails_safe_to_loiter(emu, link):
     # The emulator's event log agrees, in simulated time.
     entered, left = failsafe_events(emu)
     assert (entered["new"], left["old"], left["new"]) == ("OFFBOARD", "OFFBOARD", "AUTO_LOITER")
-    assert left["t_sim_s"] - entered["t_sim_s"] > COM_OF_LOSS_T_S
+    # Not before the timeout (a starved real-time clock can stamp both at step boundaries).
+    assert left["t_sim_s"] - entered["t_sim_s"] >= COM_OF_LOSS_T_S
 
 
 def test_loss_timeout_and_action_follow_the_parameters(emu, link):
@@ -278,7 +279,7 @@ def test_loss_timeout_and_action_follow_the_parameters(emu, link):
     assert "Return" in seen["text"].text
     entered, left = failsafe_events(emu)
     assert (left["old"], left["new"]) == ("OFFBOARD", "AUTO_RTL")
-    assert left["t_sim_s"] - entered["t_sim_s"] > loss_s
+    assert left["t_sim_s"] - entered["t_sim_s"] >= loss_s
 
 
 def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):

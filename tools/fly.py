@@ -27,6 +27,7 @@ from mavwire.exit_codes import ExitCode
 from tools.flight.gcs import GroundStation
 from tools.flight.hil import FlightResult, FlightSetupError, fly
 from tools.flight.hil_record import companion_law_params, hil_record
+from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.scenario_file import ScenarioFileError, load_scenario_file
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -158,80 +159,50 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def _summary_text(name: str, summary: dict[str, Any]) -> str:
-    def num(key: str, unit: str, fmt: str = ".1f") -> str:
-        value = summary.get(key)
-        if value is None or (isinstance(value, float) and not math.isfinite(value)):
-            return "never" if key.startswith("time") else "-"
-        return f"{value:{fmt}} {unit}".rstrip()
-
-    lines = [
-        f"Formation flight: {name}",
-        f"  result                 {'SUCCESS' if summary['success'] else 'FAILED'}"
-        f" ({summary['verdict']})",
-        f"  time to goal           {num('leader_at_goal_s', 's')} (leader),"
-        f" {num('time_to_goal_s', 's')} (formation centroid)",
-        f"  formation RMS (e_R)    {num('formation_rms_m', 'm', '.2f')}"
-        f"   max {num('radius_error_max_m', 'm')}   final {num('radius_error_final_m', 'm', '.2f')}"
-        f"   (R* {summary['formation_radius_m']:.1f} m)",
-        f"  re-formation time      {num('reformation_time_s', 's')}",
-        f"  min separation         {num('min_pairwise_m', 'm')}",
-        f"  min obstacle clearance {num('min_clearance_m', 'm')}",
-        f"  collisions (world)     {summary['collisions']}",
-        f"  criteria failed        {'; '.join(summary['criteria_failed']) or 'none'}",
-        f"  envelope violations    V<Vmin {summary['airspeed_below_min_s']:.1f} s, "
-        f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {summary['load_over_max_s']:.1f} s",
-        f"  airspeed               {num('airspeed_min_m_s', 'm/s')} .. "
-        f"{num('airspeed_max_m_s', 'm/s')}   max bank {num('bank_abs_max_deg', 'deg')}",
-        f"  setpoints rejected     {summary['rejected_setpoints']}"
-        f"   lockstep timeouts {summary['lockstep_timeouts']}"
-        f"   offboard losses {summary['offboard_losses']}",
-        f"  simulated / wall time  {summary['sim_time_s']:.1f} s / {summary['wall_time_s']:.1f} s"
-        f"   (x{summary['x_realtime']:.1f} real time)",
-    ]
-    if "loiter_turns" in summary:
-        lines.insert(
-            3,
-            f"  loiter                 {summary['loiter_turns']:.2f} turns after capture at "
-            f"{num('loiter_captured_s', 's')}; centroid orbit RMS "
-            f"{num('orbit_rms_m', 'm', '.2f')} from the second turn on",
-        )
-    return "\n".join(lines)
-
-
 def _cycles(log_path: Path) -> list[dict[str, Any]]:
     """The companion's complete cycle records, in order."""
     with log_path.open() as f:
         return [json.loads(line) for line in f if line.endswith("\n")]
 
 
-def _loiter_summary(cycles: list[dict[str, Any]], record: Any) -> dict[str, Any]:
-    """How the formation loiter went, for a plan that ends in one (else empty).
+def _outcome(
+    cycles: list[dict[str, Any]], record: Any, companion_code: int, goal_radius_m: float
+) -> MissionOutcome:
+    """How the companion's mission ended, read back from its log (its own end condition).
 
-    Times are the autopilot's (``t_s``), as the record's. The loiter is captured when the leader
-    first comes within the goal radius of the circle; the first turn after that lets the
-    formation settle, and the centroid's orbit RMS is judged from the second turn on (NaN if the
-    flight ended before it).
+    Times are the autopilot's (``t_s``), as the record's. A loiter is captured when the leader
+    first comes within the goal radius of the circle; the plan is complete once the companion
+    has flown it (its turns or time; an unlimited loiter once captured). Without a loiter the
+    mission is complete when the leader is within the goal radius of the last waypoint; the
+    formation centroid's arrival ("time_to_goal_s") can trail it by a fraction of a second.
     """
-    loiter = cycles[-1].get("loiter")
-    if loiter is None:
-        return {}
-    from tools.report.metrics import orbit_radius_error_m
-
-    orbiting = [c for c in cycles if c.get("loiter", {}).get("captured_s") is not None]
-    captured = orbiting[0]["t_s"] if orbiting else math.inf
-    second = next((c["t_s"] for c in orbiting if c["loiter"]["turns"] >= 1.0), None)
-    rms = math.nan
-    if second is not None:
-        err = orbit_radius_error_m(record, np.asarray(loiter["center_m"]), loiter["radius_m"])
-        judged = err[record.time_s >= second]
-        rms = float(np.sqrt(np.mean(judged**2))) if judged.size else math.nan
-    return {
-        "loiter_captured_s": captured,
-        "loiter_turns": loiter["turns"],
-        "loiter_done": bool(loiter["done"]),
-        "orbit_rms_m": rms,
-    }
+    final = cycles[-1]
+    loiter = final.get("loiter")
+    if loiter is not None:
+        orbiting = [c for c in cycles if c.get("loiter", {}).get("captured_s") is not None]
+        captured = orbiting[0]["t_s"] if orbiting else None
+        second = next((c["t_s"] for c in orbiting if c["loiter"]["turns"] >= 1.0), None)
+        summary = loiter_summary(
+            record,
+            loiter["center_m"],
+            loiter["radius_m"],
+            captured,
+            second,
+            loiter["turns"],
+            loiter["done"],
+        )
+        unlimited = loiter["end"] == "unlimited"
+        reached = companion_code == 0 and (
+            bool(loiter["done"]) or (unlimited and captured is not None)
+        )
+        return MissionOutcome(
+            reached, summary["loiter_captured_s"], None, summary, companion_exit=companion_code
+        )
+    distance_m = float(np.linalg.norm(np.subtract(final["leader"]["pos_m"], final["target_m"])))
+    reached = companion_code == 0 and distance_m <= goal_radius_m + 1e-6
+    return MissionOutcome(
+        reached, final["t_s"] if reached else math.inf, distance_m, companion_exit=companion_code
+    )
 
 
 def _offboard_losses(events_path: Path) -> int:
@@ -308,95 +279,31 @@ def main(argv: list[str] | None = None) -> int:
         )
         companion_code = result.companion_returncode
         return companion_code if companion_code > 0 else int(ExitCode.SETUP_FAILED)
-    from tools.report.metrics import failed_criteria, summarize
-
-    summary = summarize(
-        record,
-        settle_after_s=criteria.formation_rms_after_s,
-        settle_radius_fraction=criteria.settle_radius_fraction,
-        settle_spread=criteria.settle_spread_max,
-    )
     emu = result.emulator_summary
     sim_time = float(emu.get("sim_time_s", record.time_s[-1]))
-    summary.update(
+    outcome = _outcome(
+        _cycles(files.companion_log), record, result.companion_returncode, config.goal_radius_m
+    )
+    summary = flight_summary(
+        record,
+        criteria,
+        outcome,
+        transport="udp",
         scenario=str(scenario_path),
         companion_exit=result.companion_returncode,
         emulator_exit=result.emulator_returncode,
         rejected_setpoints=int(emu.get("rejected_setpoints", 0)),
         lockstep_timeouts=int(emu.get("lockstep_timeouts", 0)),
         offboard_losses=_offboard_losses(files.events),
-        collisions=max(summary["collisions"], int(emu.get("collisions", 0))),
+        collisions=int(emu.get("collisions", 0)),
         sim_time_s=sim_time,
         wall_time_s=result.wall_time_s,
         x_realtime=sim_time / result.wall_time_s,
     )
-    # The mission is complete when the companion's virtual leader reaches the goal sphere (its
-    # own end condition, read back from its log); the formation centroid's arrival, the metric
-    # "time_to_goal_s", can trail it by a fraction of a second when the flight ends there.
-    # A plan ending in a loiter is complete when the companion has flown it (its turns or time;
-    # an unlimited loiter once it is captured).
-    cycles = _cycles(files.companion_log)
-    final = cycles[-1]
-    loiter = _loiter_summary(cycles, record)
-    summary.update(loiter)
-    if loiter:
-        captured = math.isfinite(loiter["loiter_captured_s"])
-        unlimited = final["loiter"]["end"] == "unlimited"
-        reached = result.companion_returncode == 0 and (
-            loiter["loiter_done"] or (unlimited and captured)
-        )
-        summary["leader_at_goal_s"] = loiter["loiter_captured_s"]
-    else:
-        goal_distance_m = float(
-            np.linalg.norm(np.subtract(final["leader"]["pos_m"], final["target_m"]))
-        )
-        summary["leader_goal_distance_m"] = goal_distance_m
-        reached = (
-            result.companion_returncode == 0 and goal_distance_m <= config.goal_radius_m + 1e-6
-        )
-        summary["leader_at_goal_s"] = final["t_s"] if reached else math.inf
-    summary["goal_reached"] = reached
-    failures = failed_criteria(summary, criteria)
-    summary["criteria_failed"] = failures
-    code, verdict = _verdict(summary, failures, result.companion_returncode, bool(loiter))
-    summary["success"] = code == ExitCode.OK
-    summary["verdict"] = verdict
-
-    if not args.no_plots:
-        from tools.report.plotting import plot_all
-
-        summary["plots"] = [
-            str(p) for p in plot_all(record, files.directory / "plots", scenario_path.stem)
-        ]
-    text = _summary_text(scenario_file.name, summary)
-    (files.directory / "summary.txt").write_text(text + "\n")
-    (files.directory / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    text = write_summary(files.directory, scenario_file.name, record, summary, not args.no_plots)
     print(text)
     print(f"  records and plots in   {files.directory}")
-    return int(code)
-
-
-def _verdict(
-    summary: dict[str, Any], failures: list[str], companion_code: int, loiter: bool
-) -> tuple[ExitCode, str]:
-    """The exit status and one-phrase verdict of a flown scenario.
-
-    A collision wins; then a companion that stopped on a set-up failure or a lost link; then
-    the criteria (the goal first: "goal not reached"); a companion that failed otherwise is an
-    internal error.
-    """
-    if summary["collisions"]:
-        return ExitCode.COLLISION, "collision"
-    if companion_code in (ExitCode.SETUP_FAILED, ExitCode.LINK_LOST):
-        return ExitCode(companion_code), ExitCode(companion_code).name.lower().replace("_", " ")
-    if failures:
-        verdict = "goal not reached" if "goal not reached" in failures else failures[0]
-        return ExitCode.CRITERIA_FAILED, verdict
-    if companion_code != 0:
-        return ExitCode.INTERNAL_ERROR, f"companion exited with {companion_code}"
-    if loiter:
-        return ExitCode.OK, "loiter flown"
-    return ExitCode.OK, "goal reached" if summary["goal_reached"] else "criteria met"
+    return int(summary["exit_status"])
 
 
 if __name__ == "__main__":

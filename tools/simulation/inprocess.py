@@ -23,7 +23,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,8 @@ from companion.law.leader import conic_attraction
 from companion.law.obstacles import Obstacle, avoid, influence_field
 from companion.law.params import AvoidanceParams, Envelope, LawParams, fixed_wing_scale
 from companion.loiter import DEFAULT_LEAD_RAD, LoiterEnd, LoiterOrbit
+from companion.navigator import Navigator, NavigatorParams, NavStep
+from companion.services.mission import TargetPath
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import (
     COMMAND_COLUMNS,
@@ -295,12 +297,16 @@ class SimConfig:
     stop_after_goal_s : float or None
         End the run this long after the formation centroid reached the goal sphere
         (None: always run the full duration).
+    end_with_mission : bool
+        End the run in the cycle where the mission is over (goal, loiter flown, time limit),
+        as the companion ends its flight there.
     """
 
     control_rate_hz: float = 50.0
     physics_rate_hz: float = 250.0
     wire_float32: bool = False
     stop_after_goal_s: float | None = 20.0
+    end_with_mission: bool = False
 
     def substeps(self) -> int:
         """Physics steps per control period."""
@@ -313,33 +319,60 @@ class SimConfig:
         return round(ratio)
 
 
-TargetFn = Callable[[float, FloatArray], FloatArray]
-"""Target of the virtual leader as a function of (t_s, leader_pos_m), ENU."""
+class Mission(Protocol):
+    """What the virtual leader flies to: the companion's :class:`~companion.navigator.Navigator`
+    (every plan the companion flies), or :class:`CurvedPathCarrot` (the FW-2 reference path)."""
+
+    def target_m(self, leader_pos_m: FloatArray) -> FloatArray:
+        """The target of the first cycle, with the leader at ``leader_pos_m``."""
+        ...
+
+    def update(self, leader_pos_m: FloatArray, flight_s: float) -> NavStep:
+        """Judge the cycle that brought the leader to ``leader_pos_m``; the next target."""
+        ...
 
 
-def fixed_target(target_m: Sequence[float]) -> TargetFn:
-    """A target that never moves."""
-    target = np.asarray(target_m, dtype=float)
-    return lambda _t, _leader: target
+def goal_navigator(goal_m: Sequence[float], goal_radius_m: float) -> Navigator:
+    """The companion's navigator for a plan of one waypoint, the goal (its target never moves)."""
+    path = TargetPath(np.array([goal_m], dtype=float), np.array([math.nan]))
+    return Navigator(path, NavigatorParams(goal_radius_m=goal_radius_m))
 
 
-def path_target(scale: float, lookahead_m: float = 60.0) -> TargetFn:
-    """A carrot on the FW-2 path, ``lookahead_m`` ahead of the leader along x."""
-    return lambda _t, leader: curved_path_point(float(leader[0]) + lookahead_m, scale)
-
-
-def loiter_target(
+def loiter_navigator(
     center_m: Sequence[float], radius_m: float, lead_rad: float = DEFAULT_LEAD_RAD
-) -> TargetFn:
-    """A carrot that makes a pursuing leader orbit ``center_m`` counter-clockwise at ``radius_m``.
+) -> Navigator:
+    """The companion's navigator for a plan of one unlimited loiter, counter-clockwise.
 
-    The companion's own formation-loiter carrot (:meth:`companion.loiter.LoiterOrbit.carrot_m`,
-    ``lead_rad`` ahead of the leader on a circle of radius R / cos(lead)), so the in-process
-    FW-5 flies exactly what the companion flies for a plan's final loiter item.
+    The leader pursues the companion's formation-loiter carrot
+    (:meth:`companion.loiter.LoiterOrbit.carrot_m`, ``lead_rad`` ahead of the leader on a
+    circle of radius R / cos(lead)), as the companion flies a plan's final loiter item.
     """
     cx, cy, cz = (float(c) for c in center_m)
     orbit = LoiterOrbit((cx, cy, cz), radius_m, False, LoiterEnd.UNLIMITED, lead_rad=lead_rad)
-    return lambda _t, leader: orbit.carrot_m(leader)
+    path = TargetPath(np.array([[cx, cy, cz]]), np.array([math.nan]), orbit)
+    return Navigator(path, NavigatorParams(goal_radius_m=radius_m))
+
+
+@dataclass(frozen=True, slots=True)
+class CurvedPathCarrot:
+    """FW-2: a carrot on the §VI path shape, ``lookahead_m`` ahead of the leader along x.
+
+    A reference path rather than a plan (the companion flies plans through its navigator);
+    the mission never ends by itself.
+    """
+
+    scale: float
+    lookahead_m: float = 60.0
+
+    def target_m(self, leader_pos_m: FloatArray) -> FloatArray:
+        """The path point ``lookahead_m`` ahead of the leader's x."""
+        return curved_path_point(float(leader_pos_m[0]) + self.lookahead_m, self.scale)
+
+    def update(self, leader_pos_m: FloatArray, flight_s: float) -> NavStep:
+        """The next carrot; never done."""
+        target = self.target_m(leader_pos_m)
+        distance = float(np.linalg.norm(np.asarray(leader_pos_m) - target))
+        return NavStep(target, 0, None, distance, False, None, None)
 
 
 def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
@@ -415,7 +448,7 @@ def fly(
     leader_pos_m: Sequence[float],
     leader_vel_m_s: Sequence[float],
     towers: Sequence[Tower],
-    target: TargetFn,
+    mission: Mission,
     params: LawParams,
     airframe: Airframe,
     duration_s: float,
@@ -423,6 +456,7 @@ def fly(
     goal_radius_m: float,
     config: SimConfig = SimConfig(),
     initial_states: Sequence[PlaneState] | None = None,
+    on_step: Callable[[float, NavStep], None] | None = None,
 ) -> TrajectoryRecord:
     """Fly the law against the emulator's dynamics in process and record the run.
 
@@ -445,8 +479,10 @@ def fly(
         Initial virtual leader, ENU.
     towers : sequence of Tower
         Obstacles (the law sizes its own influence regions; the record keeps those).
-    target : TargetFn
-        Target of the virtual leader.
+    mission : Mission
+        What the virtual leader flies to: each cycle's target is the one the mission gave after
+        the previous cycle (:meth:`companion.navigator.Navigator.update`, as the companion's
+        flight loop does).
     params : LawParams
         Law parameters; the envelope should come from :func:`envelope_from_airframe`.
     airframe : Airframe
@@ -460,6 +496,8 @@ def fly(
         The aircraft's full initial states (inner-loop attitude included), e.g. taken from a
         HIL flight's truth to replay it in process; ``follower_pos_m``/``follower_vel_m_s``
         must then describe the same states. Default: trimmed wings-level states built from them.
+    on_step : callable, optional
+        Called with (flight time, the mission's judgement) after every cycle.
 
     Returns
     -------
@@ -495,6 +533,7 @@ def fly(
     modes = np.empty((n_cycles, n), dtype=np.int64)
     events: list[tuple[float, str, int, int]] = []
     stop_at = math.inf
+    target = mission.target_m(memory.leader.pos_m)
     k = 0
     for k in range(n_cycles):
         t = time_s[k] = sim.t_s
@@ -503,7 +542,7 @@ def fly(
         out = control_cycle(
             memory,
             followers,
-            target(t, memory.leader.pos_m),
+            target,
             obstacles,
             params,
             0.0 if k == 0 else dt_control,
@@ -517,6 +556,12 @@ def fly(
         leader[k, 0] = out.leader_pos_m
         leader[k, 1] = out.leader_vel_m_s
         modes[k] = out.modes
+        step = mission.update(out.leader_pos_m, t)
+        target = step.target_m
+        if on_step is not None:
+            on_step(t, step)
+        if config.end_with_mission and step.done:
+            break
         if (
             config.stop_after_goal_s is not None
             and math.isinf(stop_at)
@@ -659,7 +704,7 @@ def fly_loiter(
         scenario.start_m,
         scenario.start_vel_m_s,
         (scenario.tower,) if with_tower else (),
-        loiter_target(scenario.center_m, scenario.radius_m),
+        loiter_navigator(scenario.center_m, scenario.radius_m),
         law,
         af,
         scenario.duration_s,
@@ -692,10 +737,10 @@ def fly_scenario(
     """
     af = fw_airframe() if airframe is None else airframe
     law = scenario_params(scenario, af) if params is None else params
-    target = (
-        fixed_target(scenario.goal_m)
+    mission: Mission = (
+        goal_navigator(scenario.goal_m, scenario.goal_radius_m)
         if scenario.path_scale is None
-        else path_target(scenario.path_scale)
+        else CurvedPathCarrot(scenario.path_scale)
     )
     return fly(
         np.array(scenario.follower_pos_m, dtype=float),
@@ -703,7 +748,7 @@ def fly_scenario(
         scenario.leader_pos_m,
         scenario.leader_vel_m_s,
         scenario.towers,
-        target,
+        mission,
         law,
         af,
         scenario.duration_s,

@@ -180,7 +180,7 @@ class LoiterScenario:
     """A plan ending in a loiter, as :func:`tools.simulation.inprocess.fly_loiter` flies it
     (counter-clockwise).
 
-    The virtual leader is steered onto the circle (``tools.simulation.inprocess.loiter_target``);
+    The virtual leader is steered onto the circle (``tools.simulation.inprocess.loiter_navigator``);
     the orbit is
     judged on the formation centroid over ``criteria.loiter_laps_judged`` laps after
     ``criteria.loiter_capture_s``.
@@ -471,6 +471,20 @@ def towers(
     )
 
 
+def start_states(sf: ScenarioFile) -> tuple[tuple[Vec3, ...], tuple[Vec3, ...], Vec3, Vec3]:
+    """The followers' start positions and velocities and the virtual leader's, ENU.
+
+    The leader starts at ``[companion] leader_start_m`` (default: the aircraft's centroid) with
+    their mean velocity, as the companion starts it.
+    """
+    aircraft = sf.emulator.aircraft
+    pos = tuple(_enu(a.state.north_m, a.state.east_m, -a.state.down_m) for a in aircraft)
+    vel = tuple(_enu_velocity(*velocity_ned_m_s(a.state)) for a in aircraft)
+    leader = sf.companion.leader_start_m or tuple(float(v) for v in np.mean(pos, axis=0))
+    leader_vel = tuple(float(v) for v in np.mean(vel, axis=0))
+    return pos, vel, leader, leader_vel  # type: ignore[return-value]
+
+
 def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | LoiterScenario:
     """The scenario as :mod:`tools.simulation.inprocess` flies it: a loiter for a plan ending in
     one.
@@ -482,10 +496,7 @@ def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | Loite
     """
     sf = source if isinstance(source, ScenarioFile) else load_scenario_file(source)
     emu = sf.emulator
-    pos = tuple(_enu(a.state.north_m, a.state.east_m, -a.state.down_m) for a in emu.aircraft)
-    vel = tuple(_enu_velocity(*velocity_ned_m_s(a.state)) for a in emu.aircraft)
-    leader = sf.companion.leader_start_m or tuple(float(v) for v in np.mean(pos, axis=0))
-    leader_vel = tuple(float(v) for v in np.mean(vel, axis=0))
+    pos, vel, leader, leader_vel = start_states(sf)
     last = sf.plan.mission[-1]
     goal = _item_enu(last, emu.home)
     obstacles = towers(emu.world.obstacles, sf.companion, emu.airframe)
