@@ -1,10 +1,9 @@
 """Every scenario file of mission_files/ flown and judged by its own ``[criteria]``.
 
-One parametrised test per file flies it in process (:mod:`tools.simulation.inprocess`, the law
-driving the
-emulator's dynamics without sockets, with the law's gains the companion builds from the same
-file); the slow twin flies it over UDP with both programs (``python -m tools.fly``) and reads
-the same criteria back from the launcher's summary. The other tests check that the file is the
+One parametrised test per file flies it in process (``python -m tools.sim``: the companion's law
+and navigator driving the emulator's simulation core without sockets); the slow twin flies it
+over UDP with both programs (``python -m tools.fly``); both read the criteria back from the same
+summary. The other tests check that the file is the
 one source of its world: a fence that disagrees with ``[[obstacles]]`` and a table no program
 owns are refused with exit status 2 by every program.
 """
@@ -17,17 +16,14 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from companion.__main__ import main as companion_main
 from fake_autopilot.__main__ import main as emulator_main
 from mavwire.exit_codes import ExitCode
 from tools.fly import main as fly_main
-from tools.report import metrics
-from tools.simulation.inprocess import envelope_from_airframe, fly_loiter, fly_scenario
+from tools.sim import main as sim_main
 from tools.simulation.scenario_file import (
-    LoiterScenario,
     ScenarioFileError,
     in_process_scenario,
     load_scenario_file,
@@ -51,28 +47,13 @@ def test_every_scenario_file_but_the_emulator_default_has_a_mission() -> None:
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=_ids)
-def test_scenario_file_flown_in_process_meets_its_criteria(path: Path) -> None:
-    """The file's aircraft, obstacles, goal (or final loiter) and gains, its criteria."""
-    scenario_file = load_scenario_file(path)
-    scenario = in_process_scenario(scenario_file)
-    airframe = scenario_file.emulator.airframe
-    params = scenario_file.companion.law_params(envelope_from_airframe(airframe))
-    criteria = scenario_file.criteria
-    if isinstance(scenario, LoiterScenario):
-        record = fly_loiter(scenario, airframe=airframe, params=params)
-        err = metrics.orbit_radius_error_m(record, np.array(scenario.center_m), scenario.radius_m)
-        judged = err[record.time_s >= criteria.loiter_capture_s]
-        orbit = {"orbit_rms_m": float(np.sqrt(np.mean(judged**2)))}
-    else:
-        record = fly_scenario(scenario, airframe=airframe, params=params)
-        orbit = {}
-    summary = metrics.summarize(
-        record,
-        settle_after_s=criteria.formation_rms_after_s,
-        settle_radius_fraction=criteria.settle_radius_fraction,
-        settle_spread=criteria.settle_spread_max,
-    )
-    assert metrics.failed_criteria(summary | orbit, criteria) == []
+def test_scenario_file_flown_in_process_meets_its_criteria(path: Path, tmp_path: Path) -> None:
+    """``python -m tools.sim``: the file's aircraft, obstacles, plan and gains, flown through the
+    companion's law and navigator without sockets, judged by its criteria as the launcher is."""
+    code = sim_main([str(path), "--out", str(tmp_path), "--quiet", "--no-plots"])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["criteria_failed"] == [] and summary["success"]
+    assert code == ExitCode.OK
 
 
 @pytest.mark.slow
