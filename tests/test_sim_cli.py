@@ -12,6 +12,10 @@ from tools.simulation.file_flight import fly_scenario_file
 MISSIONS = Path(__file__).resolve().parents[1] / "mission_files"
 
 
+def _no_constant(name: str) -> float:
+    raise AssertionError(f"summary.json holds {name}, which strict JSON parsers refuse")
+
+
 def test_the_default_file_flies_to_the_goal_and_writes_the_summary(tmp_path: Path) -> None:
     code = sim.main([str(MISSIONS / "fw3_tower.toml"), "--out", str(tmp_path), "--no-plots",
                      "--quiet"])  # fmt: skip
@@ -36,9 +40,10 @@ def test_a_loiter_plan_ends_when_its_turns_are_flown(tmp_path: Path) -> None:
 def test_the_time_limit_ends_the_flight_as_a_failed_goal(tmp_path: Path) -> None:
     code = sim.main([str(MISSIONS / "fw3_tower.toml"), "--max-sim-time-s", "20", "--out",
                      str(tmp_path), "--no-plots", "--quiet"])  # fmt: skip
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads((tmp_path / "summary.json").read_text(), parse_constant=_no_constant)
     assert code == ExitCode.CRITERIA_FAILED and summary["verdict"] == "goal not reached"
     assert abs(summary["duration_s"] - 20.0) < 0.05
+    assert summary["leader_at_goal_s"] is None  # never: strict JSON has no Infinity
 
 
 def test_a_bad_scenario_file_exits_2_with_one_line(tmp_path: Path, capsys) -> None:

@@ -4,8 +4,9 @@
 the flight's :class:`~tools.simulation.inprocess.TrajectoryRecord` and how the mission ended
 (:class:`MissionOutcome`) into one dictionary with the same keys and meanings, judged by the
 scenario's ``[criteria]``; :func:`write_summary` writes it as ``summary.txt``, ``summary.json``
-and the plots. The transport-only fields (rejected setpoints, lockstep timeouts, OFFBOARD
-losses, the programs' exit statuses) are 0 or null in process, where there is no wire.
+(strict JSON: a time never reached, or a metric with nothing to measure, is null) and the plots.
+The transport-only fields (rejected setpoints, lockstep timeouts, OFFBOARD losses, the programs'
+exit statuses) are 0 or null in process, where there is no wire.
 """
 
 from __future__ import annotations
@@ -207,5 +208,18 @@ def write_summary(
         summary["plots"] = [str(p) for p in plot_all(record, directory / "plots", stem)]
     text = summary_text(name, summary)
     (directory / "summary.txt").write_text(text + "\n")
-    (directory / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    strict = json.dumps(_finite_or_null(summary), indent=2, allow_nan=False, default=float)
+    (directory / "summary.json").write_text(strict + "\n")
     return text
+
+
+def _finite_or_null(value: Any) -> Any:
+    """``value`` with every NaN or infinite float as None: ``summary.json`` is strict JSON (a
+    time never reached, or a metric with nothing to measure, is null)."""
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_null(v) for v in value]
+    if isinstance(value, float | np.floating) and not math.isfinite(value):
+        return None
+    return value
