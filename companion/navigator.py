@@ -229,6 +229,7 @@ class Navigator:
             raise ValueError("the plan has no waypoint to fly")
         self.params = params
         self.points_m = np.asarray(path.points_m, dtype=float)
+        self._points = [tuple(p) for p in self.points_m.tolist()]  # for cheap distances
         self.accept_radius_m = acceptance_radii(path, params)
         self.orbit: LoiterOrbit | None = path.loiter
         self.waypoint = 0
@@ -270,7 +271,7 @@ class Navigator:
         reached = None
         captured = False
         loiter = None
-        distance = float(np.linalg.norm(pos - self.points_m[flown]))
+        distance = math.dist(pos.tolist(), self._points[flown])
         orbit = self.loiter_now
         if orbit is not None:
             was_captured = self.progress.captured_s is not None
