@@ -142,6 +142,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the virtual leader starts, metres about home (default: the aircraft's "
         "centroid)",
     )
+    p.add_argument(
+        "--plan-path",
+        dest="plan_path",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="plan the virtual leader's route round the fence's obstacles at start-up "
+        "(default: off; [companion] plan_path)",
+    )
     p.add_argument("--log", dest="log_path", metavar="PATH", help="JSON-lines log of every cycle")
     p.add_argument(
         "scenario",

@@ -20,6 +20,7 @@ table that no program owns is an error::
     obstacle_height_m = 150.0
     goal_radius_m = 30.0
     leader_start_m = [200.0, 100.0, 200.0]
+    plan_path = true             # plan the leader's route round the fence's obstacles
 
 Command-line options win over the ``[companion]`` table, which wins over the defaults. Every
 error (:class:`ConfigError`) names the file and the field. The airframe envelope is never taken
@@ -88,6 +89,12 @@ class CompanionConfig:
         End the flight after this much autopilot time (None: fly until the goal or a signal).
     leader_start_m : tuple of 3 float or None
         Where the virtual leader starts, ENU metres about home (None: the aircraft's centroid).
+    plan_path : bool
+        Plan the virtual leader's route round the fence's obstacles at start-up
+        (:mod:`companion.planner`), inflated by the formation's radius, the safety distance and
+        a margin, in file where only one aircraft fits; off by default (the leader flies
+        straight at each waypoint and the followers avoid on their own, as the benchmark
+        scenarios are defined). A plan with no safe route ends the start-up.
     log_path : str or None
         JSON-lines cycle log.
     preset : str
@@ -115,6 +122,7 @@ class CompanionConfig:
     accept_radius_m: float | None = None
     max_sim_time_s: float | None = None
     leader_start_m: tuple[float, float, float] | None = None
+    plan_path: bool = False
     log_path: str | None = None
     preset: str = "fixed_wing"
     formation: Mapping[str, Any] = field(default_factory=dict)
@@ -153,6 +161,8 @@ class CompanionConfig:
             ):
                 raise ConfigError(f"leader_start_m must be 3 finite numbers, got {start!r}")
             object.__setattr__(self, "leader_start_m", tuple(float(v) for v in start))
+        if not isinstance(self.plan_path, bool):
+            raise ConfigError(f"plan_path must be true or false, got {self.plan_path!r}")
         if not isinstance(self.bind_address, str) or not self.bind_address:
             raise ConfigError(f"bind_address must be a host address, got {self.bind_address!r}")
         if self.log_path is not None and (not isinstance(self.log_path, str) or not self.log_path):

@@ -6,7 +6,10 @@
 3. download mission and geofence of aircraft 0 (the formation flies one plan) and convert them to
    the navigator's path (:mod:`companion.navigator`) and the obstacle cylinders, ENU about
    aircraft 0's home;
-4. wait for every aircraft's first LOCAL_POSITION_NED.
+4. wait for every aircraft's first LOCAL_POSITION_NED; with ``plan_path``, plan the virtual
+   leader's route round the obstacles from where it starts (:mod:`companion.planner`): a plan
+   with no safe route (a waypoint inside an inflated obstacle, no passage even for one
+   aircraft) is a :class:`StartupError` saying ``no safe path`` and why.
 
 Each exchange runs with its own retries and deadline (:mod:`companion.exchanges`); each wait for
 the autopilots ends after ``connect_timeout_s``. Every failure raises :class:`StartupError` with
@@ -22,14 +25,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from companion.config import CompanionConfig
 from companion.fleet import Aircraft, Fleet
+from companion.frames import vec_enu_from_ned
 from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import Obstacle
 from companion.law.params import Envelope, LawParams, LeaderModel
 from companion.loiter import LoiterEnd, LoiterOrbit
 from companion.navigator import Navigator, NavigatorParams
+from companion.planner import NoSafePath, plan_inflations_m
 from companion.services.command import CommandRetry, CommandSender, result_name
 from companion.services.mission import fence_obstacles, mission_path
 from companion.services.params import (
@@ -102,20 +108,6 @@ async def start_up(fleet: Fleet, config: CompanionConfig) -> Plan:
         obstacles = fence_obstacles(fence, home, cfg.obstacle_height_m)
     except ValueError as exc:
         raise StartupError(f"{lead.name}: bad geofence: {exc}") from exc
-    default_accept = values[0].get("NAV_ACC_RAD")
-    try:
-        navigator = Navigator(
-            path,
-            NavigatorParams.for_law(
-                params,
-                goal_radius_m=cfg.goal_radius_m,
-                accept_radius_m=cfg.accept_radius_m,
-                default_accept_radius_m=None if default_accept is None else float(default_accept),
-                time_limit_s=cfg.max_sim_time_s,
-            ),
-        )
-    except ValueError as exc:
-        raise StartupError(f"{lead.name}: {exc}") from exc
     log.info(
         "plan: %d waypoint(s), %d obstacle(s); goal at %s m ENU",
         len(path),
@@ -127,7 +119,54 @@ async def start_up(fleet: Fleet, config: CompanionConfig) -> Plan:
     await _wait_all(
         fleet, lambda ac: ac.tracked, cfg.connect_timeout_s, lambda ac: "no LOCAL_POSITION_NED"
     )
+    default_accept = values[0].get("NAV_ACC_RAD")
+    inflation_m = split_m = start_m = None
+    if cfg.plan_path:
+        inflation_m, split_m = plan_inflations_m(params, len(fleet.aircraft))
+        start_m = _leader_start_m(fleet, cfg)
+    try:
+        navigator = Navigator(
+            path,
+            NavigatorParams.for_law(
+                params,
+                goal_radius_m=cfg.goal_radius_m,
+                accept_radius_m=cfg.accept_radius_m,
+                default_accept_radius_m=None if default_accept is None else float(default_accept),
+                time_limit_s=cfg.max_sim_time_s,
+                plan_inflation_m=inflation_m,
+                plan_split_inflation_m=split_m,
+            ),
+            obstacles,
+            start_m,
+        )
+    except NoSafePath as exc:
+        raise StartupError(f"{lead.name}: no safe path: {exc}") from exc
+    except ValueError as exc:
+        raise StartupError(f"{lead.name}: {exc}") from exc
+    route = navigator.route
+    if route is not None:
+        log.info(
+            "route planned from %s m round %d obstacle(s), %.0f m clear of them: %d point(s), "
+            "%.0f m%s",
+            np.round(route.start_m, 1).tolist(),
+            len(route.obstacles),
+            route.inflation_m,
+            len(route.points_m),
+            route.length_m,
+            "; split: no passage for the formation, the aircraft pass in file"
+            if route.split
+            else "",
+        )
     return Plan(params=params, navigator=navigator, obstacles=obstacles)
+
+
+def _leader_start_m(fleet: Fleet, cfg: CompanionConfig) -> NDArray[np.float64]:
+    """Where the virtual leader starts (as the flight starts it): configured, else the centroid
+    of the aircraft's latest positions, ENU."""
+    if cfg.leader_start_m is not None:
+        return np.array(cfg.leader_start_m, dtype=float)
+    pos_ned = [ac.telemetry.pos_ned_m for ac in fleet.aircraft if ac.telemetry is not None]
+    return vec_enu_from_ned(np.array(pos_ned, dtype=float)).mean(axis=0)
 
 
 async def _wait_all(
