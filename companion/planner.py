@@ -289,17 +289,28 @@ def _with_altitudes(
 
 
 class _VisibilityGraph:
-    """Polygon vertices about discs, and A* over the segments that miss every disc."""
+    """Polygon vertices about discs, and A* over the segments that miss every disc.
+
+    Only edges that support the polygons at their ends are searched (the line through a vertex
+    leaves both of its polygon neighbours on one side): a shortest path round convex obstacles
+    turns only where it wraps one, so no other edge is ever on it, and the search stays small.
+    """
 
     def __init__(self, centres: FloatArray, radii: FloatArray, sides: int) -> None:
         self.centres = centres
         self.radii = radii
+        self._rel_sq = np.einsum("mi,mi->m", centres, centres)
         angles = 2.0 * math.pi * np.arange(sides) / sides
         ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
         scale = radii / math.cos(math.pi / sides) * (1.0 + _REL_TOL)
-        vertices = (centres[:, None, :] + scale[:, None, None] * ring[None]).reshape(-1, 2)
-        keep = [self.inside(v) is None for v in vertices]
-        self.vertices = vertices[np.array(keep, dtype=bool)].reshape(-1, 2)
+        polygons = centres[:, None, :] + scale[:, None, None] * ring[None]  # [M, S, 2]
+        vertices = polygons.reshape(-1, 2)
+        before = np.roll(polygons, 1, axis=1).reshape(-1, 2)
+        after = np.roll(polygons, -1, axis=1).reshape(-1, 2)
+        keep = np.array([self.inside(v) is None for v in vertices], dtype=bool)
+        self.vertices = vertices[keep].reshape(-1, 2)
+        self._before = before[keep].reshape(-1, 2)
+        self._after = after[keep].reshape(-1, 2)
 
     def inside(self, point: FloatArray) -> int | None:
         """Index of the first disc strictly containing ``point``, or None."""
@@ -310,12 +321,13 @@ class _VisibilityGraph:
     def _hits(self, a: FloatArray, bs: FloatArray) -> NDArray[np.bool_]:
         """[B, M] True where the segment a → bs[i] enters disc m."""
         d = bs - a  # [B, 2]
-        length2 = np.einsum("bi,bi->b", d, d)
+        length_sq = np.maximum(np.einsum("bi,bi->b", d, d), 1e-300)[:, None]
         rel = self.centres - a  # [M, 2]
-        t = np.clip((d @ rel.T) / np.maximum(length2, 1e-300)[:, None], 0.0, 1.0)  # [B, M]
-        closest = a + t[..., None] * d[:, None, :]  # [B, M, 2]
-        dist = np.linalg.norm(self.centres[None] - closest, axis=2)
-        return dist < self.radii * (1.0 - _REL_TOL)
+        along = d @ rel.T  # [B, M]
+        t = np.clip(along / length_sq, 0.0, 1.0)
+        rel_sq = np.einsum("mi,mi->m", rel, rel)
+        dist_sq = rel_sq - 2.0 * t * along + t * t * length_sq
+        return dist_sq < (self.radii * (1.0 - _REL_TOL)) ** 2
 
     def visible(self, a: FloatArray, bs: FloatArray) -> NDArray[np.bool_]:
         """[B] True where the segment a → bs[i] misses every disc."""
@@ -329,10 +341,23 @@ class _VisibilityGraph:
             return []
         return [int(m) for m in np.nonzero(self._hits(a, b[None])[0])[0]]
 
+    def _useful(self, u: int, here: FloatArray) -> NDArray[np.bool_]:
+        """[V] Vertices v whose edge from node u supports v's polygon (and u's, if u is one):
+        the line u → v leaves each end's polygon neighbours on one side."""
+        d = self.vertices - here
+        length = np.linalg.norm(d, axis=1, keepdims=True)
+        d = np.divide(d, length, out=np.zeros_like(d), where=length > 0.0)
+        useful = _one_side(d, self._before - self.vertices, self._after - self.vertices)
+        if u < len(self.vertices):
+            useful &= _one_side(d, self._before[u] - here, self._after[u] - here)
+            useful[u] = False
+        return useful
+
     def shortest(self, start: FloatArray, goal: FloatArray) -> list[FloatArray] | None:
         """The corners of the shortest path start → goal (without either), None if cut off."""
+        n_vertices = len(self.vertices)
         nodes = np.vstack([self.vertices, start, goal])
-        s, g = len(nodes) - 2, len(nodes) - 1
+        s, g = n_vertices, n_vertices + 1
         heuristic = np.linalg.norm(nodes - goal, axis=1)
         cost = {s: 0.0}
         previous: dict[int, int] = {}
@@ -349,18 +374,29 @@ class _VisibilityGraph:
                     corners.append(nodes[u])
                 return corners[::-1][1:]
             closed.add(u)
-            seen = self.visible(nodes[u], nodes)
-            seen[u] = False
-            for v in np.nonzero(seen)[0]:
-                v = int(v)
-                if v in closed:
-                    continue
-                total = so_far + float(np.linalg.norm(nodes[v] - nodes[u]))
+            here = nodes[u]
+            useful = self._useful(u, here)
+            candidates = np.append(np.nonzero(useful)[0], g)
+            candidates = candidates[[int(v) not in closed for v in candidates]]
+            if len(candidates) == 0:
+                continue
+            candidates = candidates[self.visible(here, nodes[candidates])]
+            steps = np.linalg.norm(nodes[candidates] - here, axis=1)
+            for v, step in zip(candidates.tolist(), steps.tolist(), strict=True):
+                total = so_far + step
                 if total < cost.get(v, math.inf):
                     cost[v] = total
                     previous[v] = u
                     heapq.heappush(queue, (total + heuristic[v], total, v))
         return None
+
+
+def _one_side(d: FloatArray, before: FloatArray, after: FloatArray) -> NDArray[np.bool_]:
+    """[V] True where ``before`` and ``after`` (offsets from a point of a line) lie on one side
+    of the line of unit direction ``d`` (or within a micrometre of it)."""
+    side_before = d[:, 0] * before[..., 1] - d[:, 1] * before[..., 0]
+    side_after = d[:, 0] * after[..., 1] - d[:, 1] * after[..., 0]
+    return side_before * side_after >= -1e-12
 
 
 def _fmt(point: ArrayLike) -> str:
