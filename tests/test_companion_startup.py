@@ -123,6 +123,21 @@ def test_loiter_too_tight_for_the_formation_is_refused_with_exit_3() -> None:
     assert not any(e["new"] == "OFFBOARD" for e in modes)
 
 
+def test_a_goal_inside_a_fence_obstacle_is_no_safe_path_with_exit_3() -> None:
+    """With --plan-path, a goal in the fence's tower is refused in one line naming it, before
+    anything is flown."""
+    path = (_item(0, 16, WAYPOINT_ENU_M, 0), _item(1, 16, (*TOWER_ENU_M, 100.0), 0))
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="lockstep") as emu:
+        _upload_plan(emu, path=path)
+        code, err = _finish(_companion(emu, "--aircraft", str(N_AIRCRAFT), "--plan-path"))
+        modes = _mode_events(emu)
+    assert code == 3, err
+    (failure,) = [line for line in err.splitlines() if "start-up failed" in line]
+    assert "no safe path" in failure and "waypoint 1" in failure
+    assert "inside obstacle 0" in failure
+    assert not any(e["new"] == "OFFBOARD" for e in modes)
+
+
 def test_bad_arguments_and_scenarios_exit_2(tmp_path: Path, capsys) -> None:
     assert main(["--aircraft", "0"]) == 2
     assert "aircraft" in capsys.readouterr().err
