@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from companion.planner import NoSafePath
 from mavwire.exit_codes import ExitCode
 from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.file_flight import FileFlight, fly_scenario_file
@@ -29,6 +30,7 @@ exit status:
   0    every [criteria] of the scenario met, no collision
   1    internal error (a traceback on stderr)
   2    bad arguments or scenario file (one line names the file and the table, key or obstacle)
+  3    no safe path: with [companion] plan_path, no route round the obstacles reaches the goal
   5    a collision (aircraft-obstacle, aircraft-aircraft or ground)
   6    no collision, but a criterion failed (the goal not reached, envelope, a bound missed)
   130  interrupted (Ctrl-C)
@@ -114,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioFileError as exc:
         print(f"sim: {exc}", file=sys.stderr)
         return int(ExitCode.USAGE)
+    except NoSafePath as exc:
+        print(f"sim: no safe path: {exc}", file=sys.stderr)
+        return int(ExitCode.SETUP_FAILED)
     except KeyboardInterrupt:
         return int(ExitCode.SIGINT)
     wall_s = time.perf_counter() - start

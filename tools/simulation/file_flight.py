@@ -3,10 +3,11 @@
 The same file gives the same flight as ``python -m tools.fly`` except the transport: the
 followers start in the file's states, the law's parameters are the companion's
 (:func:`tools.flight.hil_record.companion_law_params`), and the virtual leader flies the plan's
-mission items through the companion's own navigator (:func:`companion.navigator.
-navigator_from_items`, with the emulator's default ``NAV_ACC_RAD`` / ``NAV_LOITER_RAD`` of the
-airframe, as the companion reads them), ending in the cycle where the navigator ends the mission
-(goal, loiter flown, time limit).
+mission items through the navigator the companion builds (:func:`companion.startup.
+build_navigator`: its configuration, the emulator's default ``NAV_ACC_RAD`` / ``NAV_LOITER_RAD``
+of the airframe as the companion reads them, and with ``[companion] plan_path`` the route
+planned round the obstacles), ending in the cycle where the navigator ends the mission (goal,
+loiter flown, time limit).
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ import numpy as np
 
 from companion.geo import Home
 from companion.loiter import LoiterEnd
-from companion.navigator import Navigator, NavigatorParams, NavStep, navigator_from_items
+from companion.navigator import Navigator, NavStep
+from companion.services.mission import mission_path
+from companion.startup import build_navigator
 from fake_autopilot.param_table import ParamStore
 from tools.flight.hil_record import companion_law_params
-from tools.simulation.inprocess import SimConfig, TrajectoryRecord, fly
+from tools.simulation.inprocess import SimConfig, TrajectoryRecord, fly, law_obstacles
 from tools.simulation.scenario_file import (
     ScenarioFile,
     load_scenario_file,
@@ -92,6 +95,13 @@ def fly_scenario_file(
     max_sim_time_s : float, optional
         End the flight after this much simulated time (the launcher's ``--max-sim-time-s``);
         default the file's ``[mission] time_limit_s``.
+
+    Raises
+    ------
+    ScenarioFileError
+        A bad scenario file.
+    companion.planner.NoSafePath
+        ``[companion] plan_path`` is on and no route reaches the goal.
     """
     sf = load_scenario_file(path)
     emu = sf.emulator
@@ -99,17 +109,21 @@ def fly_scenario_file(
     limit_s = max_sim_time_s if max_sim_time_s is not None else sf.time_limit_s
     if limit_s is not None:
         sf = replace(sf, time_limit_s=limit_s)
+        companion = replace(companion, max_sim_time_s=limit_s)
     store = ParamStore.from_airframe(emu.airframe, 1)
-    params = NavigatorParams.for_law(
-        law,
-        goal_radius_m=companion.goal_radius_m,
-        accept_radius_m=companion.accept_radius_m,
-        default_accept_radius_m=float(store.get("NAV_ACC_RAD")),
-        time_limit_s=limit_s,
-    )
     home = Home(emu.home.lat_deg, emu.home.lon_deg, emu.home.alt_amsl_m)
-    nav = navigator_from_items(sf.plan.mission, home, params, float(store.get("NAV_LOITER_RAD")))
     pos, vel, leader, leader_vel = start_states(sf)
+    solid = towers(emu.world.obstacles, companion, emu.airframe)
+    path = mission_path(list(sf.plan.mission), home, float(store.get("NAV_LOITER_RAD")))
+    nav = build_navigator(
+        path,
+        law_obstacles(solid),
+        law,
+        companion,
+        float(store.get("NAV_ACC_RAD")),
+        leader,
+        len(pos),
+    )
     if nav.orbit is not None:
         goal_m, goal_radius_m = np.asarray(nav.orbit.center_m), nav.orbit.radius_m
     else:
@@ -130,7 +144,7 @@ def fly_scenario_file(
         np.array(vel, dtype=float),
         leader,
         leader_vel,
-        towers(emu.world.obstacles, companion, emu.airframe),
+        solid,
         nav,
         law,
         emu.airframe,
