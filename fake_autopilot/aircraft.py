@@ -266,6 +266,8 @@ class Aircraft:
         if self._pending_airframe:
             self._pending_airframe = False
             self.sim.set_airframe(self.index, self.bank.airframe)
+            self.sim.set_wind(self.index, self.bank.wind)
+            self.sim.set_gps_noise(self.index, self.bank.gps_noise)
             self.vehicle.configure(vehicle_config(self.bank, self.vehicle.config))
 
     def on_vehicle_event(self, ev: VehicleEvent, t: float) -> None:
@@ -312,7 +314,13 @@ class Aircraft:
             i = self.index
             sim = self.sim
             self._sample = vehicle_sample(
-                sim.state(i), sim.command(i), sim.airframe(i), self.vehicle, sim.world.home
+                sim.state(i),
+                sim.command(i),
+                sim.airframe(i),
+                self.vehicle,
+                sim.world.home,
+                sim.reported_position_ned_m(i),
+                sim.reported_velocity_ned_m_s(i),
             )
             self._sample_key = key
         return self._sample

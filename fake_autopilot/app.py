@@ -113,7 +113,10 @@ class Emulator:
         scale = cfg.clock.speedup if cfg.clock_mode == "realtime" else 1.0
         banks, vehicles = [], []
         for i, spec in enumerate(scenario.aircraft[: cfg.n_aircraft]):
-            bank = ParamBank(ParamStore.from_airframe(scenario.airframe, i + 1), scenario.airframe)
+            store = ParamStore.from_airframe(
+                scenario.airframe, i + 1, scenario.wind, scenario.gps_noise
+            )
+            bank = ParamBank(store, scenario.airframe, scenario.wind, scenario.gps_noise)
             vehicle = Vehicle.initial(spec.mode, config=VehicleConfig(link_time_scale=scale))
             vehicle.configure(vehicle_config(bank, vehicle.config))
             banks.append(bank)
@@ -125,6 +128,8 @@ class Emulator:
             cfg.clock.physics_dt_s,
             vehicles=vehicles,
             steps_per_period=cfg.clock.steps_per_period,
+            winds=[bank.wind for bank in banks],
+            gps_noise=[bank.gps_noise for bank in banks],
         )
         aircraft = [
             Aircraft(

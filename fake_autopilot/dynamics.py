@@ -9,7 +9,13 @@ clockwise; roll positive right wing down)::
     ψ̇ = L sin φ/(m V cos γ)
     ṅ = V cos γ cos ψ,   ė = V cos γ sin ψ,   ḋ = −V sin γ
 
-Lift is produced through the angle of attack α = θ − γ (no wind): C_L = C_L0 + C_Lα α, clipped to
+V, γ and ψ are relative to the air mass. In wind w (NED, m/s, held over each step) the ground
+position moves by the air-relative velocity plus the wind, ṅ = V cos γ cos ψ + w_n and so on;
+the air-relative equations are those of still air (the wind's own acceleration, which a gust
+would add, is not modelled: a gust carries the aircraft with the air it flies in). A zero wind
+adds nothing to the floats.
+
+Lift is produced through the angle of attack α = θ − γ: C_L = C_L0 + C_Lα α, clipped to
 ±C_Lmax (stall), L = q̄ S C_L with q̄ = ½ ρ V², then clamped to |L| ≤ n_max m g (the load-factor
 limit acts like an α limiter, so drag uses the C_L the wing actually flies). Drag follows the polar
 D = q̄ S (C_D0 + k C_L²); thrust T = thrust_frac · T_max with thrust_frac clipped to [0, 1].
@@ -24,8 +30,8 @@ ground contact (down_m ≥ 0) marks the aircraft crashed, puts it on the ground 
 crashed state never changes again. Outside the flight envelope the model is singular (1/V and
 1/cos γ); two numeric guards keep the numbers finite there without touching normal flight: the
 1/V and 1/cos γ denominators are floored (at 1 m/s and 0.05), γ is kept within ±1.5 rad and V ≥ 0.
-This is a model for debugging guidance and control logic, not an aerodynamic simulation: no wind,
-no sideslip, no altitude-dependent air.
+This is a model for debugging guidance and control logic, not an aerodynamic simulation: no
+sideslip, no wind gradient, no altitude-dependent air.
 
 The compiled model lives in :mod:`fake_autopilot.point_mass` (plain numba functions of a
 named-constants record); this module holds the value types and the Python entry points:
@@ -94,11 +100,12 @@ class PlaneState:
     north_m, east_m, down_m : float
         Position in local NED about home (down_m < 0 above home).
     airspeed_m_s : float
-        True airspeed V (no wind: equals ground speed).
+        True airspeed V (in still air also the ground speed).
     gamma_rad : float
-        Flight-path angle γ, positive climbing.
+        Flight-path angle γ relative to the air mass, positive climbing.
     heading_rad : float
-        Course ψ from north, clockwise, in [−π, π).
+        Course ψ relative to the air mass (where the nose points: no sideslip), from north,
+        clockwise, in [−π, π).
     roll_rad : float
         Bank φ, positive right wing down.
     pitch_rad : float
@@ -275,7 +282,13 @@ def wrap_angle_rad(angle_rad: float) -> float:
 
 
 # --------------------------------------------------------------------------- public API
-def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: float) -> PlaneState:
+def step(
+    state: PlaneState,
+    cmd: AttitudeCommand,
+    airframe: Airframe,
+    dt_s: float,
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> PlaneState:
     """Advance one aircraft by one fixed RK4 step of ``dt_s`` seconds.
 
     Parameters
@@ -288,6 +301,8 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
         Airframe constants and inner-loop parameters.
     dt_s : float
         Step length, > 0 (the physics rate is 250 Hz by default: 0.004 s).
+    wind_ned_m_s : (float, float, float)
+        Wind held over the step (NED, m/s): the air mass the state is relative to moves at it.
 
     Returns
     -------
@@ -297,6 +312,7 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
     dt = _check_dt(dt_s)
     if state.crashed:
         return state
+    wind_n, wind_e, wind_d = wind_ned_m_s
     try:
         new = _integrated_state(
             *advance_state(
@@ -314,6 +330,9 @@ def step(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe, dt_s: floa
                 cmd.thrust_frac,
                 False,
                 dt,
+                wind_n,
+                wind_e,
+                wind_d,
             )
         )
     except (ValueError, OverflowError):  # math.sin/math.floor of an infinite or NaN value
@@ -333,6 +352,7 @@ STATE_COLUMNS: tuple[str, ...] = (*_FLOAT_STATE_FIELDS, "crashed")
 COMMAND_COLUMNS = ("roll_rad", "pitch_rad", "thrust_frac")
 _NO_TRACK = np.empty((0, 0, 3))
 _NO_VELOCITY = np.empty((0, 3))
+_STILL_AIR = np.empty((0, 0, 3))
 _LEFT_RANGE = (
     "advance_fleet left the finite range{where} (airspeed or position far outside the model's "
     "domain): {cmd}dt_s {dt_s}"
@@ -382,7 +402,7 @@ def _fleet_rows(name: str, array: Any, columns: int, rows: int | None = None) ->
 
 
 def _check_fleet_arguments(
-    states: Any, cmds: Any, substeps: Any, out: Any, track: Any, velocity: Any
+    states: Any, cmds: Any, substeps: Any, out: Any, track: Any, velocity: Any, wind: Any
 ) -> None:
     """Raise a ValueError saying which argument of :func:`advance_fleet` is wrong, if any."""
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -398,6 +418,12 @@ def _check_fleet_arguments(
         raise ValueError(f"track must be a float64 array of shape ({substeps}, {n}, 3)")
     if velocity is not _NO_VELOCITY:
         _fleet_rows("velocity", velocity, 3, n)
+    if not (
+        type(wind) is np.ndarray
+        and wind.dtype == np.float64
+        and (wind is _STILL_AIR or wind.shape == (substeps, n, 3))
+    ):
+        raise ValueError(f"wind must be a float64 array of shape ({substeps}, {n}, 3)")
 
 
 def advance_fleet(
@@ -410,6 +436,7 @@ def advance_fleet(
     out: FloatArray | None = None,
     track: FloatArray | None = None,
     velocity: FloatArray | None = None,
+    wind: FloatArray | None = None,
 ) -> FloatArray:
     """Advance N aircraft by ``substeps`` RK4 steps of ``dt_s``, each holding its command.
 
@@ -436,8 +463,11 @@ def advance_fleet(
         Filled with the NED position of every aircraft after every step, e.g. for judging
         collisions at each physics step.
     velocity : ndarray, shape (N, 3), optional
-        Filled with every aircraft's inertial NED velocity after the last step, the same
-        floats as :func:`velocity_ned_m_s` of the new state.
+        Filled with every aircraft's air-relative NED velocity after the last step, the same
+        floats as :func:`velocity_ned_m_s` of the new state (the ground velocity is it plus the
+        wind).
+    wind : ndarray, shape (substeps, N, 3), optional
+        The wind (NED, m/s) each aircraft flies in during each step; omitted: still air.
 
     Returns
     -------
@@ -456,6 +486,8 @@ def advance_fleet(
         track = _NO_TRACK
     if velocity is None:
         velocity = _NO_VELOCITY
+    if wind is None:
+        wind = _STILL_AIR
     try:  # the shapes, which the compiled loop trusts; the types are its own check
         n = states.shape[0]
         if out is None:
@@ -466,19 +498,20 @@ def advance_fleet(
             and out.shape == states.shape
             and (track is _NO_TRACK or track.shape == (substeps, n, 3))
             and (velocity is _NO_VELOCITY or velocity.shape == (n, 3))
+            and (wind is _STILL_AIR or wind.shape == (substeps, n, 3))
             and type(substeps) is int
             and substeps >= 1
         )
     except (AttributeError, IndexError, TypeError):
         shapes_ok = False
     if not shapes_ok:
-        _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
+        _check_fleet_arguments(states, cmds, substeps, out, track, velocity, wind)
     try:
         status = advance_rows(
-            constants_of(airframe), states, cmds, dt, substeps, out, track, velocity
+            constants_of(airframe), states, cmds, dt, substeps, out, track, velocity, wind
         )
     except TypeError:  # no compiled signature matches: an argument of the wrong type
-        _check_fleet_arguments(states, cmds, substeps, out, track, velocity)
+        _check_fleet_arguments(states, cmds, substeps, out, track, velocity, wind)
         raise
     except (ValueError, OverflowError):  # interpreted (NUMBA_DISABLE_JIT): math of inf or NaN
         raise ValueError(_LEFT_RANGE.format(where="", cmd="", dt_s=dt_s)) from None
@@ -519,7 +552,10 @@ def derivatives(state: PlaneState, cmd: AttitudeCommand, airframe: Airframe) -> 
 
 
 def velocity_ned_m_s(state: PlaneState | PlaneStates) -> tuple[Any, Any, Any]:
-    """Inertial velocity (north, east, down) in m/s; floats or (N,) arrays."""
+    """Air-relative velocity (north, east, down) in m/s; floats or (N,) arrays.
+
+    In still air it is the ground velocity; in wind the ground velocity is it plus the wind.
+    """
     xp: Any = np if isinstance(state.airspeed_m_s, np.ndarray) else math
     horizontal = state.airspeed_m_s * xp.cos(state.gamma_rad)
     return (
@@ -530,7 +566,7 @@ def velocity_ned_m_s(state: PlaneState | PlaneStates) -> tuple[Any, Any, Any]:
 
 
 def angle_of_attack_rad(state: PlaneState | PlaneStates) -> Any:
-    """Angle of attack α = θ − γ (no wind)."""
+    """Angle of attack α = θ − γ (γ relative to the air mass, so it holds in wind too)."""
     return state.pitch_rad - state.gamma_rad
 
 

@@ -3,7 +3,9 @@
 Every parameter the emulated PX4 fixed wing reports is declared exactly once, in
 :data:`PARAMETERS`: its name (at most 16 characters, the width of MAVLink's ``param_id``), its
 MAVLink type (PX4 uses only INT32 and REAL32), default, unit, inclusive range, a description and,
-where it has one, the :class:`~fake_autopilot.airframe.Airframe` field it drives. The table order
+where it has one, the field it drives of one of the simulation's records: the
+:class:`~fake_autopilot.airframe.Airframe`, the :class:`~fake_autopilot.wind.WindParams` or the
+:class:`~fake_autopilot.gps_noise.GpsNoiseParams` of the aircraft. The table order
 fixes each parameter's MAVLink ``param_index``; indices never change and the count is constant,
 as the parameter protocol requires of a vehicle once a client has synchronised.
 
@@ -16,9 +18,16 @@ envelope is symmetric (|γ| ≤ ``gamma_max_rad``), takes the tighter of the two
 :class:`ParamStore` is a frozen snapshot of all values. ``store.set(name, value)`` validates type,
 finiteness and range and returns ``(new_store, accepted, message)``; on rejection ``new_store``
 is the unchanged store, so callers can always report ``new_store.get(name)`` as the value held.
-``ParamStore.from_airframe(airframe, sysid)`` turns a scenario's airframe into parameter values,
-and ``store.to_airframe(base)`` turns the values back into an airframe with
-``dataclasses.replace`` (fields without a parameter, such as ``g_m_s2``, come from ``base``).
+``ParamStore.from_airframe(airframe, sysid, wind, gps_noise)`` turns a scenario's records into
+parameter values, and ``store.to_airframe(base)`` (``to_wind``, ``to_gps_noise``) turns the values
+back into a record with ``dataclasses.replace`` (fields without a parameter, such as ``g_m_s2`` or
+the seeds, come from ``base``).
+
+The wind and GPS-error parameters (``SIM_WIND_*``, ``SIM_GPS1_*``) follow ArduPilot SITL's names
+and meanings (``SIM_WIND_DIR`` is the direction the wind comes from); PX4's SITL has no such
+parameters (its wind lives in the simulator's world), and ``SIM_WIND_TURB_L``, ``SIM_GPS1_VNOISE``,
+``SIM_GPS1_BIAS`` and ``SIM_GPS1_BIAS_TC`` are extensions in the same style. Each aircraft's
+parameters drive its own wind, as with one SITL instance per vehicle.
 
 INT32 values are restricted to ranges that exclude the bit patterns of signalling NaNs, because
 PX4's bytewise encoding carries an int32 in a float32 field and a signalling NaN does not survive
@@ -31,7 +40,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from fake_autopilot.gps_noise import GpsNoiseParams
+from fake_autopilot.wind import WindParams
 
 if TYPE_CHECKING:
     from fake_autopilot.airframe import Airframe
@@ -39,6 +51,7 @@ if TYPE_CHECKING:
 __all__ = [
     "PARAMETERS",
     "PARAM_COUNT",
+    "RECORDS",
     "ParamSpec",
     "ParamStore",
     "ParamType",
@@ -52,6 +65,9 @@ INT32_SAFE_MAX = 0x7F800000
 _DEG = math.pi / 180.0
 
 ParamValue = int | float
+
+RECORDS = ("airframe", "wind", "gps_noise")
+"""The records a parameter may drive a field of (see :attr:`ParamSpec.record`)."""
 
 
 class ParamType(IntEnum):
@@ -79,11 +95,14 @@ class ParamSpec:
         Inclusive range accepted by :meth:`ParamStore.set`.
     description : str
         What the parameter means and, for emulator extensions, how the emulator uses it.
-    airframe_field : str or None
-        The :class:`Airframe` field this parameter drives, if any.
+    field : str or None
+        The field of :attr:`record` this parameter drives, if any.
     si_per_unit : float
-        Factor from the parameter's unit to the airframe field's SI unit (π/180 for degrees;
+        Factor from the parameter's unit to the field's SI unit (π/180 for degrees;
         −π/180 for ``FW_P_LIM_MIN``, whose negative limit bounds a positive |γ|).
+    record : str
+        Which record ``field`` belongs to: ``"airframe"`` (:class:`Airframe`), ``"wind"``
+        (:class:`WindParams`) or ``"gps_noise"`` (:class:`GpsNoiseParams`).
     """
 
     name: str
@@ -93,10 +112,13 @@ class ParamSpec:
     min_value: float
     max_value: float
     description: str
-    airframe_field: str | None = None
+    field: str | None = None
     si_per_unit: float = 1.0
+    record: str = "airframe"
 
     def __post_init__(self) -> None:
+        if self.record not in RECORDS:
+            raise ValueError(f"{self.name}: record {self.record!r} is not one of {RECORDS}")
         if not (1 <= len(self.name) <= PARAM_ID_LEN and self.name.isascii()):
             raise ValueError(f"parameter name {self.name!r} must be 1..16 ASCII characters")
         if not self.min_value <= self.max_value:
@@ -156,12 +178,26 @@ def _real(
     lo: float,
     hi: float,
     description: str,
-    airframe_field: str | None = None,
+    field: str | None = None,
     si_per_unit: float = 1.0,
+    record: str = "airframe",
 ) -> ParamSpec:
     return ParamSpec(
-        name, ParamType.REAL32, default, unit, lo, hi, description, airframe_field, si_per_unit
+        name, ParamType.REAL32, default, unit, lo, hi, description, field, si_per_unit, record
     )
+
+
+def _wind(
+    name: str, default: float, unit: str, lo: float, hi: float, description: str, field: str
+) -> ParamSpec:
+    si = _DEG if unit == "deg" else 1.0
+    return _real(name, default, unit, lo, hi, description, field, si, "wind")
+
+
+def _gps(
+    name: str, default: float, unit: str, lo: float, hi: float, description: str, field: str
+) -> ParamSpec:
+    return _real(name, default, unit, lo, hi, description, field, 1.0, "gps_noise")
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -252,6 +288,80 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "pitch_rate_max_rad_s",
         _DEG,
     ),
+    # Wind and GPS errors (ArduPilot SITL names and meanings; see the module docstring).
+    _wind("SIM_WIND_SPD", 0.0, "m/s", 0.0, 50.0, "Mean wind speed", "speed_m_s"),
+    _wind(
+        "SIM_WIND_DIR",
+        180.0,
+        "deg",
+        -360.0,
+        360.0,
+        "Direction the wind comes from, clockwise from true north",
+        "from_rad",
+    ),
+    _wind(
+        "SIM_WIND_DIR_Z",
+        0.0,
+        "deg",
+        -90.0,
+        90.0,
+        "Elevation of the wind vector, positive when the air rises",
+        "dir_z_rad",
+    ),
+    _wind(
+        "SIM_WIND_TURB",
+        0.0,
+        "m/s",
+        0.0,
+        20.0,
+        "Gust standard deviation per axis (first-order Dryden-like filters)",
+        "turbulence_m_s",
+    ),
+    _wind(
+        "SIM_WIND_TURB_L",
+        100.0,
+        "m",
+        1.0,
+        10000.0,
+        "Gust length scale: correlation time L / cruise airspeed",
+        "turbulence_length_m",
+    ),
+    _gps(
+        "SIM_GPS1_NOISE",
+        0.0,
+        "m",
+        0.0,
+        100.0,
+        "Reported-position white noise, standard deviation per axis",
+        "position_sigma_m",
+    ),
+    _gps(
+        "SIM_GPS1_VNOISE",
+        0.0,
+        "m/s",
+        0.0,
+        20.0,
+        "Reported-velocity white noise, standard deviation per axis",
+        "velocity_sigma_m_s",
+    ),
+    _gps(
+        "SIM_GPS1_BIAS",
+        0.0,
+        "m",
+        0.0,
+        100.0,
+        "Reported-position slow bias (Gauss-Markov), standard deviation per axis",
+        "bias_sigma_m",
+    ),
+    _gps(
+        "SIM_GPS1_BIAS_TC",
+        60.0,
+        "s",
+        0.1,
+        100000.0,
+        "Correlation time of the reported-position bias",
+        "bias_tau_s",
+    ),
 )
 
 PARAM_COUNT = len(PARAMETERS)
@@ -301,21 +411,33 @@ class ParamStore:
         return store._must_set("MAV_SYS_ID", sysid)
 
     @classmethod
-    def from_airframe(cls, airframe: Airframe, sysid: int) -> ParamStore:
-        """Table defaults overridden by the values of ``airframe`` and ``sysid``.
+    def from_airframe(
+        cls,
+        airframe: Airframe,
+        sysid: int,
+        wind: WindParams | None = None,
+        gps_noise: GpsNoiseParams | None = None,
+    ) -> ParamStore:
+        """Table defaults overridden by the values of ``airframe``, ``wind``, ``gps_noise``
+        (None: still air, no GPS errors) and ``sysid``.
 
-        Each parameter that drives an airframe field reports that field converted into the
-        parameter's unit, so a scenario's airframe overrides are visible to clients.
+        Each parameter that drives a field reports that field converted into the parameter's
+        unit, so a scenario's overrides are visible to clients.
 
         Raises
         ------
         ValueError
-            If an airframe value falls outside the range of its parameter.
+            If a value falls outside the range of its parameter.
         """
+        records: dict[str, Any] = {
+            "airframe": airframe,
+            "wind": WindParams() if wind is None else wind,
+            "gps_noise": GpsNoiseParams() if gps_noise is None else gps_noise,
+        }
         store = cls.defaults(sysid)
         for spec in PARAMETERS:
-            if spec.airframe_field is not None:
-                si_value = getattr(airframe, spec.airframe_field)
+            if spec.field is not None:
+                si_value = getattr(records[spec.record], spec.field)
                 store = store._must_set(spec.name, si_value / spec.si_per_unit)
         return store
 
@@ -372,11 +494,24 @@ class ParamStore:
             If the combination is not a valid airframe (e.g. FW_AIRSPD_MIN above FW_AIRSPD_MAX);
             the message is the airframe's own validation message.
         """
+        return dataclasses.replace(base, **self._fields("airframe"))
+
+    def to_wind(self, base: WindParams) -> WindParams:
+        """``base`` (for its seed) with every ``SIM_WIND_*`` parameter's value in SI."""
+        return dataclasses.replace(base, **self._fields("wind"))
+
+    def to_gps_noise(self, base: GpsNoiseParams) -> GpsNoiseParams:
+        """``base`` (for its seed) with every ``SIM_GPS1_*`` parameter's value in SI."""
+        return dataclasses.replace(base, **self._fields("gps_noise"))
+
+    def _fields(self, record: str) -> dict[str, float]:
+        """The SI values of the fields of ``record`` the parameters drive; the smallest value
+        where several parameters drive one field."""
         fields: dict[str, float] = {}
         for spec, value in zip(PARAMETERS, self.values, strict=True):
-            if spec.airframe_field is None:
+            if spec.field is None or spec.record != record:
                 continue
             si_value = value * spec.si_per_unit
-            previous = fields.get(spec.airframe_field)
-            fields[spec.airframe_field] = si_value if previous is None else min(previous, si_value)
-        return dataclasses.replace(base, **fields)
+            previous = fields.get(spec.field)
+            fields[spec.field] = si_value if previous is None else min(previous, si_value)
+        return fields

@@ -223,7 +223,7 @@ def _rates(
 _STATE_TUPLE = types.Tuple((_F, _F, _F, _F, _F, _F, _F, _F, types.boolean))
 
 
-@_entry(_STATE_TUPLE(_C, *([_F] * 11), types.boolean, _F))
+@_entry(_STATE_TUPLE(_C, *([_F] * 11), types.boolean, _F, _F, _F, _F))
 def advance_state(
     c: ModelConstants,
     n: float,
@@ -239,8 +239,18 @@ def advance_state(
     cmd_thrust: float,
     crashed: bool,
     dt: float,
+    wind_n: float,
+    wind_e: float,
+    wind_d: float,
 ) -> tuple[float, float, float, float, float, float, float, float, bool]:
-    """One RK4 step plus the post-step rules; returns (n, e, d, V, γ, ψ, φ, θ, crashed)."""
+    """One RK4 step plus the post-step rules; returns (n, e, d, V, γ, ψ, φ, θ, crashed).
+
+    V, γ and ψ are relative to the air mass, which moves at the wind (``wind_n``, ``wind_e``,
+    ``wind_d``, NED, m/s) held over the step: the position moves by the air-relative velocity
+    integrated by RK4 plus ``dt`` times the wind (exact for a wind constant over the step, since
+    the position rates are linear in it). A zero wind adds nothing, so still air gives the
+    floats of the air-relative model alone.
+    """
     if crashed:  # a state that was already crashed does not move at all
         return n, e, d, v, gamma, heading, roll, pitch, crashed
     roll0, pitch0, roll_cmd, pitch_cmd, thrust = _prepare(
@@ -266,6 +276,10 @@ def advance_state(
     new_n = n + sixth * (n1 + 2.0 * n2 + 2.0 * n3 + n4)
     new_e = e + sixth * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
     new_d = d + sixth * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    if wind_n != 0.0 or wind_e != 0.0 or wind_d != 0.0:
+        new_n = new_n + dt * wind_n
+        new_e = new_e + dt * wind_e
+        new_d = new_d + dt * wind_d
     new_v = _maximum(v + sixth * (v1 + 2.0 * v2 + 2.0 * v3 + v4), 0.0)
     new_gamma = _clip(
         gamma + sixth * (g1 + 2.0 * g2 + 2.0 * g3 + g4), -GAMMA_GUARD_RAD, GAMMA_GUARD_RAD
@@ -299,9 +313,12 @@ def state_rates(
     return _rates(c, v, gamma, heading, roll0, pitch0, roll_cmd, pitch_cmd, thrust)
 
 
+_ARRAY_3D = types.float64[:, :, :]
+
+
 @_entry(
     types.int64(
-        _C, _ARRAY_2D, _ARRAY_2D, _F, types.int64, _ARRAY_2D, types.float64[:, :, :], _ARRAY_2D
+        _C, _ARRAY_2D, _ARRAY_2D, _F, types.int64, _ARRAY_2D, _ARRAY_3D, _ARRAY_2D, _ARRAY_3D
     )
 )
 def advance_rows(
@@ -313,13 +330,16 @@ def advance_rows(
     out: NDArray[np.float64],
     track: NDArray[np.float64],
     velocity: NDArray[np.float64],
+    wind: NDArray[np.float64],
 ) -> int:
     """Advance each row of ``states`` (N, 9) by ``substeps`` steps into ``out``.
 
-    The rows of ``cmds`` (N, 3) are held over the steps; the position after each step goes to
-    ``track[step, aircraft]`` unless ``track`` is empty, the inertial velocity after the last
-    (the kinematic rows of the right-hand side) to ``velocity[aircraft]`` unless ``velocity`` is
-    empty. A row is read whole before its output is written, so ``out`` may be ``states``.
+    The rows of ``cmds`` (N, 3) are held over the steps; ``wind[step, aircraft]`` (NED, m/s) is
+    the wind of each step unless ``wind`` is empty (still air). The position after each step
+    goes to ``track[step, aircraft]`` unless ``track`` is empty, the air-relative velocity after
+    the last (the kinematic rows of the right-hand side) to ``velocity[aircraft]`` unless
+    ``velocity`` is empty. A row is read whole before its output is written, so ``out`` may be
+    ``states``.
     Returns 0, or i + 1 when row i of the input is invalid (not finite, V < 0, crashed flag
     other than 0 or 1), or −(i + 1) when its result left the finite range; the rows before i
     are done then. ``x − x`` is 0 for a finite float and NaN otherwise, so one sum tests them
@@ -327,6 +347,8 @@ def advance_rows(
     """
     record = track.shape[0] != 0
     kinematics = velocity.shape[0] != 0
+    windy = wind.shape[0] != 0
+    wind_n = wind_e = wind_d = 0.0
     for i in range(states.shape[0]):
         n, e, d, v = states[i, 0], states[i, 1], states[i, 2], states[i, 3]
         gamma, heading, roll, pitch = states[i, 4], states[i, 5], states[i, 6], states[i, 7]
@@ -342,9 +364,11 @@ def advance_rows(
             return i + 1
         crashed = flag == 1.0
         for k in range(substeps):
+            if windy:
+                wind_n, wind_e, wind_d = wind[k, i, 0], wind[k, i, 1], wind[k, i, 2]
             n, e, d, v, gamma, heading, roll, pitch, crashed = advance_state(
                 c, n, e, d, v, gamma, heading, roll, pitch, cmd_roll, cmd_pitch,
-                cmd_thrust, crashed, dt,
+                cmd_thrust, crashed, dt, wind_n, wind_e, wind_d,
             )  # fmt: skip
             if record:
                 track[k, i, 0] = n

@@ -1,9 +1,12 @@
 """What telemetry reports of one aircraft: its true state and vehicle status as a sample (pure).
 
-:func:`vehicle_sample` turns the simulation's true state of an aircraft (NED), the command it
-flies, its airframe and its vehicle logic into the
+:func:`vehicle_sample` turns the simulation's true state of an aircraft (NED), the position and
+ground velocity it reports (the truth plus its GPS errors, see
+:meth:`~fake_autopilot.simulation.Simulation.reported_position_ned_m`), the command it flies, its
+airframe and its vehicle logic into the
 :class:`~fake_autopilot.services.telemetry.VehicleSample` every telemetry message is built from:
-position also as WGS-84 about the world's origin, body rates from the Euler angle rates of the
+the reported position also as WGS-84 about the world's origin, attitude and airspeed relative to
+the air mass, body rates from the Euler angle rates of the
 model's right-hand side, MISSION_CURRENT fields and the ATTITUDE_TARGET echo of the last
 accepted setpoint.
 """
@@ -13,7 +16,7 @@ from __future__ import annotations
 import math
 
 from fake_autopilot.airframe import Airframe
-from fake_autopilot.dynamics import AttitudeCommand, PlaneState, derivatives, velocity_ned_m_s
+from fake_autopilot.dynamics import AttitudeCommand, PlaneState, derivatives
 from fake_autopilot.persona import FlightMode
 from fake_autopilot.services.telemetry import AttitudeTarget, VehicleSample, euler_to_quaternion
 from fake_autopilot.vehicle import Vehicle
@@ -24,12 +27,19 @@ __all__ = ["body_rates", "mission_state", "vehicle_sample"]
 
 
 def vehicle_sample(
-    state: PlaneState, command: AttitudeCommand, airframe: Airframe, vehicle: Vehicle, origin: Home
+    state: PlaneState,
+    command: AttitudeCommand,
+    airframe: Airframe,
+    vehicle: Vehicle,
+    origin: Home,
+    position_ned_m: tuple[float, float, float],
+    velocity_ned_m_s: tuple[float, float, float],
 ) -> VehicleSample:
-    """The sample of an aircraft in ``state`` flying ``command`` (``origin``: NED origin)."""
+    """The sample of an aircraft in ``state`` flying ``command`` (``origin``: NED origin) that
+    reports ``position_ned_m`` and the ground velocity ``velocity_ned_m_s``."""
     s, v = state, vehicle
-    vn, ve, vd = velocity_ned_m_s(s)
-    lat, lon, alt = ned_to_lla(s.north_m, s.east_m, s.down_m, origin)
+    vn, ve, vd = velocity_ned_m_s
+    lat, lon, alt = ned_to_lla(*position_ned_m, origin)
     rates = derivatives(s, command, airframe)
     target = None
     if v.last_setpoint is not None:
@@ -37,7 +47,7 @@ def vehicle_sample(
         target = AttitudeTarget(7, q, (0.0, 0.0, 0.0), v.last_setpoint.thrust_frac)
     seq = v.mission_current_seq
     return VehicleSample(
-        pos_ned_m=(s.north_m, s.east_m, s.down_m),
+        pos_ned_m=position_ned_m,
         vel_ned_m_s=(float(vn), float(ve), float(vd)),
         lat_deg=lat,
         lon_deg=lon,

@@ -10,6 +10,10 @@ The format is described in docs/scenario_format.md. In short::
                       mode (one per aircraft; aircraft i gets sysid i + 1)
     [[obstacles]]     north_m, east_m, radius_m, height_m (vertical cylinders on the ground)
     [emulator]        collision_distance_m
+    [wind]            any WindParams field (speed_m_s, from_deg, dir_z_deg, turbulence_m_s,
+                      turbulence_length_m, seed): the SIM_WIND_* parameters of every aircraft
+    [gps]             any GpsNoiseParams field (position_sigma_m, velocity_sigma_m_s,
+                      bias_sigma_m, bias_tau_s, seed): the SIM_GPS1_* parameters
 
 The other top-level tables of :data:`mavwire.scenario_tables.SCENARIO_TABLES` (``[formation]``,
 ``[companion]``, ``[mission]``, ``[criteria]``, ``[sim]``) belong to the companion and the tools
@@ -35,8 +39,10 @@ import numpy as np
 
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import PlaneState
+from fake_autopilot.gps_noise import GpsNoiseParams
 from fake_autopilot.persona import PX4, FlightMode
 from fake_autopilot.vehicle import INITIAL_MODES
+from fake_autopilot.wind import WindParams
 from fake_autopilot.world import Cylinder, Home, World, judge
 from mavwire.scenario_tables import (
     ScenarioDocumentError,
@@ -55,6 +61,8 @@ __all__ = [
     "parse_scenario",
 ]
 
+STILL_AIR = WindParams()
+NO_GPS_NOISE = GpsNoiseParams()
 DEFAULT_HOME = Home(47.397742, 8.545594, 488.0)
 """PX4 SITL's default home (Zurich area)."""
 DEFAULT_SPACING_M = 60.0
@@ -94,12 +102,19 @@ class Scenario:
         One entry per aircraft, in sysid order.
     world : World
         Home, obstacles and the collision distance.
+    wind : WindParams
+        The wind every aircraft starts in (``[wind]``; default still air).
+    gps_noise : GpsNoiseParams
+        The errors of every aircraft's reported position and velocity (``[gps]``; default
+        none).
     """
 
     source: str
     airframe: Airframe
     aircraft: tuple[AircraftStart, ...]
     world: World
+    wind: WindParams = STILL_AIR
+    gps_noise: GpsNoiseParams = NO_GPS_NOISE
 
     @property
     def home(self) -> Home:
@@ -142,6 +157,13 @@ class _Reader:
         value = self.number(key, default)
         if value <= 0.0:
             raise self.error(key, f"must be > 0, got {value!r}")
+        return value
+
+    def integer(self, key: str) -> int:
+        self.used.add(key)
+        value = self.table[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise self.error(key, f"must be an integer >= 0, got {value!r}")
         return value
 
     def text(self, key: str, default: str) -> str:
@@ -192,17 +214,23 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
     preset = r.text("preset", "default")
     if preset not in _PRESETS:
         raise r.error("preset", f"must be one of {sorted(_PRESETS)}, got {preset!r}")
-    base = _PRESETS[preset]()
-    changes: dict[str, float] = {}
+    return _read_record(r, _PRESETS[preset](), "preset")
+
+
+def _read_record(r: _Reader, base: Any, fallback_key: str) -> Any:
+    """``base`` (a frozen dataclass) with the fields the table gives; a field whose name has
+    _rad may be given in degrees with _deg instead, an int field (a seed) takes an integer."""
+    changes: dict[str, float | int] = {}
     known: list[str] = []
-    for f in dataclasses.fields(Airframe):
+    for f in dataclasses.fields(base):
         name = f.name
         deg_name = name.replace("_rad", "_deg") if "_rad" in name else None
         known += [name] if deg_name is None else [name, deg_name]
         if deg_name and r.has(name) and r.has(deg_name):
             raise r.error(deg_name, f"give either {name} or {deg_name}, not both")
         if r.has(name):
-            changes[name] = r.number(name)
+            is_int = isinstance(getattr(base, name), int)
+            changes[name] = r.integer(name) if is_int else r.number(name)
         elif deg_name and r.has(deg_name):
             # "per_deg" is a slope (per degree → per radian); the others are angles or rates.
             convert = math.degrees if "_per_" in name else math.radians
@@ -211,8 +239,17 @@ def _read_airframe(source: str, data: Mapping[str, Any]) -> Airframe:
     try:
         return dataclasses.replace(base, **changes)
     except (TypeError, ValueError) as exc:
-        field = next((n for n in changes if n in str(exc)), "preset")
+        field = next((n for n in changes if n in str(exc)), fallback_key)
+        if field.endswith("_rad") and not r.has(field):
+            field = field.replace("_rad", "_deg")
         raise r.error(field, str(exc)) from None
+
+
+def _read_optional_record(source: str, data: Mapping[str, Any], name: str, base: Any) -> Any:
+    if name not in data:
+        return base
+    r = _Reader(source, name, data[name])
+    return _read_record(r, base, next(iter(r.table), "table"))
 
 
 def _read_aircraft(source: str, index: int, row: Any, airframe: Airframe) -> AircraftStart:
@@ -285,6 +322,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         _read_obstacle(source, i, row) for i, row in enumerate(_rows(source, data, "obstacles"))
     )
     world = World(home, obstacles, _read_emulator(source, data))
+    wind = _read_optional_record(source, data, "wind", WindParams())
+    gps_noise = _read_optional_record(source, data, "gps", GpsNoiseParams())
     positions = np.array([[a.state.north_m, a.state.east_m, a.state.down_m] for a in aircraft])
     clash = judge(positions, world, 0.0).events
     if clash:
@@ -292,7 +331,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scena
         raise ScenarioError(
             source, f"aircraft[{first.aircraft[0]}]", f"starts in collision: {first.statustext}"
         )
-    return Scenario(source, airframe, aircraft, world)
+    return Scenario(source, airframe, aircraft, world, wind, gps_noise)
 
 
 def load_scenario(path: str | Path) -> Scenario:

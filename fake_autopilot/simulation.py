@@ -24,6 +24,18 @@ aircraft otherwise. After each physics step the world is judged: a
 :class:`~fake_autopilot.world.CollisionScreen` pass over the positions first, :func:`judge` per
 step only when someone is near the ground, a tower or another aircraft; an ongoing collision is
 reported once, when it starts, stamped with the time of the step that found it.
+
+Wind and reported-state errors: each aircraft flies in its own
+:class:`~fake_autopilot.wind.WindParams` (mean wind plus gusts, a
+:class:`~fake_autopilot.wind.WindField` for the fleet) and reports its position and velocity
+with its own :class:`~fake_autopilot.gps_noise.GpsNoiseParams` errors. The states are relative
+to the air mass (airspeed, flight-path angle and course through the air); the positions are
+ground positions, moved by the air-relative velocity plus the wind; the velocities the
+simulation gives (:attr:`StepResult.velocity_ned_m_s`, :meth:`Simulation.ground_velocity_ned_m_s`)
+are ground velocities. In still air the kernel is called without a wind array, so the floats are
+those of the air-relative model alone. The errors touch only what
+:meth:`Simulation.reported_position_ned_m` and :meth:`Simulation.reported_velocity_ned_m_s`
+give (what telemetry reports), never the truth.
 """
 
 from __future__ import annotations
@@ -42,8 +54,11 @@ from fake_autopilot.dynamics import (
     advance_fleet,
     state_array,
     states_from_array,
+    velocity_ned_m_s,
 )
+from fake_autopilot.gps_noise import GpsNoise, GpsNoiseParams
 from fake_autopilot.vehicle import Vehicle, VehicleEvent
+from fake_autopilot.wind import WindField, WindParams
 from fake_autopilot.world import (
     PAIR_TREE_MIN_AIRCRAFT,
     CollisionEvent,
@@ -78,7 +93,8 @@ class StepResult:
     states : ndarray, shape (N, 9)
         True states after the call (columns ``STATE_COLUMNS``, NED); a copy.
     velocity_ned_m_s : ndarray, shape (N, 3)
-        Inertial NED velocities of those states (the floats of ``velocity_ned_m_s``).
+        Ground NED velocities of those states: their air-relative velocities (the floats of
+        ``dynamics.velocity_ned_m_s``) plus the wind at that time (nothing added in still air).
     vehicle_events : tuple of AircraftEvent
         Vehicle reports, in order, stamped with the time the vehicle logic ran.
     collisions : tuple of CollisionEvent
@@ -110,6 +126,11 @@ class Simulation:
     steps_per_period : int
         Physics steps per control period: the vehicle logic runs when the step count is a
         multiple of it.
+    winds : sequence of WindParams, optional
+        The wind of each aircraft (default: still air); its gusts' reference airspeed is the
+        aircraft's cruise airspeed.
+    gps_noise : sequence of GpsNoiseParams, optional
+        The errors of each aircraft's reported position and velocity (default: none).
     """
 
     def __init__(
@@ -121,10 +142,16 @@ class Simulation:
         *,
         vehicles: Sequence[Vehicle] | None = None,
         steps_per_period: int = 1,
+        winds: Sequence[WindParams] | None = None,
+        gps_noise: Sequence[GpsNoiseParams] | None = None,
     ) -> None:
         n = len(states)
-        if len(airframes) != n or (vehicles is not None and len(vehicles) != n):
-            raise ValueError(f"{n} states need as many airframes (and vehicles, if any)")
+        if len(airframes) != n or any(
+            extra is not None and len(extra) != n for extra in (vehicles, winds, gps_noise)
+        ):
+            raise ValueError(
+                f"{n} states need as many airframes (and vehicles, winds, GPS noises, if any)"
+            )
         if not (isinstance(steps_per_period, int) and steps_per_period >= 1):
             raise ValueError(f"steps_per_period must be an int >= 1, got {steps_per_period!r}")
         self.world = world
@@ -136,6 +163,15 @@ class Simulation:
         self._airframes = list(airframes)
         self._shared: Airframe | None = None
         self._airframes_changed()
+        self._wind = WindField(
+            [WindParams()] * n if winds is None else winds,
+            [af.airspeed_cruise_m_s for af in self._airframes],
+            self.physics_dt_s,
+        )
+        self._wind_steps: dict[int, FloatArray] = {}
+        self._gps = GpsNoise(
+            [GpsNoiseParams()] * n if gps_noise is None else gps_noise, self.physics_dt_s
+        )
         self._array = state_array(states)
         self._next = self._array.copy()
         self._velocity = np.zeros((n, 3))
@@ -172,11 +208,59 @@ class Simulation:
         """The airframe aircraft ``index`` flies."""
         return self._airframes[index]
 
+    def wind(self, index: int) -> WindParams:
+        """The wind parameters of aircraft ``index``."""
+        return self._wind.params(index)
+
+    def gps_noise(self, index: int) -> GpsNoiseParams:
+        """The reported-state error parameters of aircraft ``index``."""
+        return self._gps.params(index)
+
+    def wind_ned_m_s(self, index: int) -> tuple[float, float, float]:
+        """The wind (NED, m/s) aircraft ``index`` is in now (the one its next step flies in)."""
+        wn, we, wd = self._wind.now_ned_m_s[index].tolist()
+        return wn, we, wd
+
+    def ground_velocity_ned_m_s(self, index: int) -> tuple[float, float, float]:
+        """True ground velocity (NED, m/s) of aircraft ``index`` now: air-relative plus wind
+        (in still air exactly ``dynamics.velocity_ned_m_s`` of its state)."""
+        vn, ve, vd = velocity_ned_m_s(self.state(index))
+        if self._wind.still:
+            return vn, ve, vd
+        wn, we, wd = self.wind_ned_m_s(index)
+        return vn + wn, ve + we, vd + wd
+
+    def reported_position_ned_m(self, index: int) -> tuple[float, float, float]:
+        """Position (NED, m) of aircraft ``index`` as telemetry reports it: the truth plus its
+        GPS error (exactly the truth without noise)."""
+        s = self.state(index)
+        if self._gps.quiet:
+            return s.north_m, s.east_m, s.down_m
+        en, ee, ed = self._gps.position_error_ned_m[index].tolist()
+        return s.north_m + en, s.east_m + ee, s.down_m + ed
+
+    def reported_velocity_ned_m_s(self, index: int) -> tuple[float, float, float]:
+        """Ground velocity (NED, m/s) of aircraft ``index`` as telemetry reports it."""
+        vn, ve, vd = self.ground_velocity_ned_m_s(index)
+        if self._gps.quiet:
+            return vn, ve, vd
+        en, ee, ed = self._gps.velocity_error_ned_m_s[index].tolist()
+        return vn + en, ve + ee, vd + ed
+
     # -- changing -----------------------------------------------------------------------------
     def set_airframe(self, index: int, airframe: Airframe) -> None:
         """Fly ``airframe`` for aircraft ``index`` from the next step on."""
         self._airframes[index] = airframe
         self._airframes_changed()
+        self._wind.set(index, self._wind.params(index), airframe.airspeed_cruise_m_s)
+
+    def set_wind(self, index: int, wind: WindParams) -> None:
+        """Fly aircraft ``index`` in ``wind`` from the next step on."""
+        self._wind.set(index, wind, self._airframes[index].airspeed_cruise_m_s)
+
+    def set_gps_noise(self, index: int, noise: GpsNoiseParams) -> None:
+        """Report aircraft ``index``'s position and velocity with ``noise`` from now on."""
+        self._gps.set(index, noise)
 
     def wake(self, index: int) -> None:
         """Run the vehicle logic of aircraft ``index`` at the next step (something reached it)."""
@@ -238,6 +322,12 @@ class Simulation:
         if track is None:
             track = self._tracks[n_steps] = np.empty((n_steps, self.n_aircraft, 3))
         dt = self.physics_dt_s
+        wind = None
+        if not self._wind.still:
+            wind = self._wind_steps.get(n_steps)
+            if wind is None:
+                wind = self._wind_steps[n_steps] = np.empty((n_steps, self.n_aircraft, 3))
+            self._wind.advance(wind)
         if self._shared is not None:
             advance_fleet(
                 self._array,
@@ -248,6 +338,7 @@ class Simulation:
                 out=self._next,
                 track=track,
                 velocity=self._velocity,
+                wind=wind,
             )
         else:
             for i, airframe in enumerate(self._airframes):
@@ -261,7 +352,12 @@ class Simulation:
                     out=self._next[row],
                     track=track[:, row],
                     velocity=self._velocity[row],
+                    wind=None if wind is None else wind[:, row],
                 )
+        if wind is not None:
+            self._velocity += self._wind.now_ned_m_s
+        if not self._gps.quiet:
+            self._gps.advance(n_steps)
         self._array, self._next = self._next, self._array
         self._states = None
         t0 = self.t_s

@@ -14,8 +14,9 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-EMULATOR_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator")
-"""Read by ``fake_autopilot.scenario``: the world and the aircraft start states."""
+EMULATOR_TABLES = ("home", "airframe", "aircraft", "obstacles", "emulator", "wind", "gps")
+"""Read by ``fake_autopilot.scenario``: the world, the aircraft start states, the wind and the
+errors of the reported positions."""
 COMPANION_TABLES = ("formation", "companion")
 """Read by ``companion.config``: the law's gains and the companion's settings."""
 TOOLS_TABLES = ("mission", "criteria", "sim")

@@ -7,10 +7,11 @@ it decoded pymavlink messages with the sender's ``(sysid, compid)`` and the wall
 
 API
 ---
-``bank = ParamBank(store, base_airframe)``
+``bank = ParamBank(store, base_airframe, base_wind, base_gps_noise)``
     One per aircraft: the current :class:`~fake_autopilot.param_table.ParamStore` and the
-    :class:`~fake_autopilot.airframe.Airframe` it implies (``bank.airframe``), shared by the
-    aircraft's links.
+    :class:`~fake_autopilot.airframe.Airframe`, :class:`~fake_autopilot.wind.WindParams` and
+    :class:`~fake_autopilot.gps_noise.GpsNoiseParams` it implies (``bank.airframe``,
+    ``bank.wind``, ``bank.gps_noise``), shared by the aircraft's links.
 ``svc = ParamService(bank, sysid, compid=1, burst=16, rate_hz=500.0)``
     One per link (like PX4, whose parameter manager is per MAVLink instance), so that every
     message it returns belongs on the link whose traffic it handles.
@@ -55,6 +56,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from fake_autopilot.airframe import Airframe
+from fake_autopilot.gps_noise import GpsNoiseParams
 from fake_autopilot.param_table import (
     PARAM_COUNT,
     PARAMETERS,
@@ -63,6 +65,7 @@ from fake_autopilot.param_table import (
     ParamValue,
     param_index,
 )
+from fake_autopilot.wind import WindParams
 
 __all__ = [
     "ParamBank",
@@ -144,7 +147,7 @@ ParamEvent = ParamChanged | ParamRejected | ParamUnknown
 
 
 class ParamBank:
-    """The current parameter values of one aircraft and the airframe they imply.
+    """The current parameter values of one aircraft and the records they imply.
 
     Parameters
     ----------
@@ -152,6 +155,8 @@ class ParamBank:
         Initial values (e.g. ``ParamStore.from_airframe(scenario_airframe, sysid)``).
     base_airframe : Airframe
         Supplies the airframe fields that have no parameter.
+    base_wind, base_gps_noise : WindParams, GpsNoiseParams, optional
+        Supply the fields of the wind and GPS-error records that have no parameter (the seeds).
 
     Notes
     -----
@@ -159,10 +164,20 @@ class ParamBank:
     the version it has already announced, so a change made on one link reaches all of them.
     """
 
-    def __init__(self, store: ParamStore, base_airframe: Airframe) -> None:
+    def __init__(
+        self,
+        store: ParamStore,
+        base_airframe: Airframe,
+        base_wind: WindParams | None = None,
+        base_gps_noise: GpsNoiseParams | None = None,
+    ) -> None:
         self._store = store
         self._base = base_airframe
+        self._base_wind = WindParams() if base_wind is None else base_wind
+        self._base_gps = GpsNoiseParams() if base_gps_noise is None else base_gps_noise
         self._airframe = store.to_airframe(base_airframe)
+        self._wind = store.to_wind(self._base_wind)
+        self._gps = store.to_gps_noise(self._base_gps)
         self._changed_indices: list[int] = []
 
     @property
@@ -176,6 +191,16 @@ class ParamBank:
         return self._airframe
 
     @property
+    def wind(self) -> WindParams:
+        """The wind the current values imply."""
+        return self._wind
+
+    @property
+    def gps_noise(self) -> GpsNoiseParams:
+        """The reported-state errors the current values imply."""
+        return self._gps
+
+    @property
     def version(self) -> int:
         """Number of accepted changes so far."""
         return len(self._changed_indices)
@@ -185,7 +210,7 @@ class ParamBank:
         return sorted(set(self._changed_indices[version:]))
 
     def set(self, name: str, value: ParamValue) -> tuple[bool, str]:
-        """Store ``value`` if the parameter accepts it and the airframe stays valid.
+        """Store ``value`` if the parameter accepts it and the records stay valid.
 
         Returns
         -------
@@ -197,10 +222,14 @@ class ParamBank:
             return False, message
         try:
             airframe = store.to_airframe(self._base)
+            wind = store.to_wind(self._base_wind)
+            gps = store.to_gps_noise(self._base_gps)
         except (TypeError, ValueError) as exc:
             return False, f"{name}: {exc}"
         self._store = store
         self._airframe = airframe
+        self._wind = wind
+        self._gps = gps
         index = param_index(name)
         assert index is not None  # store.set accepted the name
         self._changed_indices.append(index)

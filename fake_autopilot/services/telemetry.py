@@ -116,12 +116,13 @@ class AttitudeTarget:
 
 @dataclass(frozen=True, slots=True)
 class VehicleSample:
-    """The true vehicle state telemetry reports at one instant (the emulator has no noise).
+    """The vehicle state telemetry reports at one instant.
 
     Attributes
     ----------
     pos_ned_m, vel_ned_m_s : (float, float, float)
-        Position relative to home and velocity, local NED.
+        Position relative to home and ground velocity, local NED, as the aircraft's GPS reports
+        them (the truth plus its errors, if any).
     lat_deg, lon_deg, alt_amsl_m : float
         The same position in WGS-84 (from the scenario's home).
     roll_rad, pitch_rad, yaw_rad : float
@@ -129,7 +130,7 @@ class VehicleSample:
     body_rates_rad_s : (float, float, float)
         Roll, pitch, yaw rates (body FRD).
     airspeed_m_s : float
-        True airspeed (no wind: equal to the speed along the flight path).
+        True airspeed, relative to the air mass (in still air the speed along the path).
     throttle_frac : float
         Thrust fraction in [0, 1].
     in_air : bool
