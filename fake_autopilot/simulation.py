@@ -223,9 +223,10 @@ class Simulation:
 
     def ground_velocity_ned_m_s(self, index: int) -> tuple[float, float, float]:
         """True ground velocity (NED, m/s) of aircraft ``index`` now: air-relative plus wind
-        (in still air exactly ``dynamics.velocity_ned_m_s`` of its state)."""
-        vn, ve, vd = velocity_ned_m_s(self.state(index))
-        if self._wind.still:
+        (in still air, or crashed, exactly ``dynamics.velocity_ned_m_s`` of its state)."""
+        state = self.state(index)
+        vn, ve, vd = velocity_ned_m_s(state)
+        if self._wind.still or state.crashed:
             return vn, ve, vd
         wn, we, wd = self.wind_ned_m_s(index)
         return vn + wn, ve + we, vd + wd
@@ -354,8 +355,8 @@ class Simulation:
                     velocity=self._velocity[row],
                     wind=None if wind is None else wind[:, row],
                 )
-        if wind is not None:
-            self._velocity += self._wind.now_ned_m_s
+        if wind is not None:  # the ground velocity; an aircraft on the ground stays still
+            self._velocity += self._wind.now_ned_m_s * (self._next[:, 8:9] == 0.0)
         if not self._gps.quiet:
             self._gps.advance(n_steps)
         self._array, self._next = self._next, self._array

@@ -44,9 +44,9 @@ from fake_autopilot.dynamics import (
     PlaneStates,
     load_factor,
     state_array,
-    velocity_ned_m_s,
 )
 from fake_autopilot.simulation import Simulation
+from fake_autopilot.wind import WindParams
 from fake_autopilot.world import CollisionEvent, CollisionKind, Cylinder, Home, World
 from tools.simulation.fw_scenarios import (
     FwScenario,
@@ -295,12 +295,17 @@ class SimConfig:
     stop_after_goal_s : float or None
         End the run this long after the formation centroid reached the goal sphere
         (None: always run the full duration).
+    wind : WindParams or None
+        The wind every aircraft flies in (each its own gust stream); None: the scenario's
+        (:func:`fly_scenario`, :func:`fly_loiter`), still air for :func:`fly`. The law is fed
+        the ground-relative positions and velocities, as telemetry reports them.
     """
 
     control_rate_hz: float = 50.0
     physics_rate_hz: float = 250.0
     wire_float32: bool = False
     stop_after_goal_s: float | None = 20.0
+    wind: WindParams | None = None
 
     def substeps(self) -> int:
         """Physics steps per control period."""
@@ -477,7 +482,11 @@ def fly(
         raise ValueError(f"{len(initial)} initial states for {n} followers")
     obstacles = law_obstacles(towers)
     sim = Simulation(
-        World(SIM_HOME, world_cylinders(towers)), [airframe] * n, initial, dt_control / substeps
+        World(SIM_HOME, world_cylinders(towers)),
+        [airframe] * n,
+        initial,
+        dt_control / substeps,
+        winds=None if config.wind is None else [config.wind] * n,
     )
     memory = initial_memory(leader_pos_m, leader_vel_m_s, n, len(obstacles), params)
     goal = np.asarray(goal_m, dtype=float)
@@ -489,7 +498,7 @@ def fly(
     states = np.empty((n_cycles, n, len(STATE_COLUMNS)))
     states[0] = state_array(initial)
     vel_ned = np.empty((n_cycles, n, 3))
-    vel_ned[0] = [velocity_ned_m_s(s) for s in initial]
+    vel_ned[0] = [sim.ground_velocity_ned_m_s(i) for i in range(n)]
     setpoints = np.empty((n_cycles, n, len(COMMAND_COLUMNS)))
     leader = np.empty((n_cycles, 2, 3))
     modes = np.empty((n_cycles, n), dtype=np.int64)
@@ -652,6 +661,8 @@ def fly_loiter(
     """
     af = fw_airframe() if airframe is None else airframe
     law = fixed_wing_scale(envelope_from_airframe(af)) if params is None else params
+    if config.wind is None:
+        config = dataclasses.replace(config, wind=scenario.wind)
     pos, vel = circle_followers(scenario.start_m, scenario.start_vel_m_s)
     return fly(
         np.array(pos, dtype=float),
@@ -692,6 +703,8 @@ def fly_scenario(
     """
     af = fw_airframe() if airframe is None else airframe
     law = scenario_params(scenario, af) if params is None else params
+    if config.wind is None:
+        config = dataclasses.replace(config, wind=scenario.wind)
     target = (
         fixed_target(scenario.goal_m)
         if scenario.path_scale is None

@@ -32,7 +32,8 @@ from companion.config import CompanionConfig, ConfigError
 from companion.law.obstacles import Obstacle, influence_field
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import velocity_ned_m_s
-from fake_autopilot.scenario import Scenario, ScenarioError, parse_scenario
+from fake_autopilot.scenario import STILL_AIR, Scenario, ScenarioError, parse_scenario
+from fake_autopilot.wind import WindParams
 from fake_autopilot.world import Cylinder, Home, lla_to_ned, ned_to_lla
 from mavwire.codec import mavlink
 from mavwire.mission_items import MissionItem, MissionType, deg_e7
@@ -154,6 +155,9 @@ class FwScenario:
         The leader avoids the obstacles inflated by R* (``[formation.leader] avoid_obstacles``).
     goal_radius_m : float
         Radius of the goal sphere of the formation centroid.
+    wind : WindParams
+        The wind the followers fly in (the file's ``[wind]``); their start velocities are
+        relative to the air.
     """
 
     name: str
@@ -168,6 +172,7 @@ class FwScenario:
     path_scale: float | None = None
     formation_level: bool = False
     goal_radius_m: float = 30.0
+    wind: WindParams = STILL_AIR
 
     @property
     def n_followers(self) -> int:
@@ -196,6 +201,8 @@ class LoiterScenario:
     start_m, start_vel_m_s : (x, y, z)
         Initial leader state; the followers start on the formation circle around it.
     criteria : PassCriteria
+    wind : WindParams
+        The wind the followers fly in (the file's ``[wind]``).
     """
 
     name: str
@@ -205,6 +212,7 @@ class LoiterScenario:
     start_m: Vec3
     start_vel_m_s: Vec3
     criteria: PassCriteria
+    wind: WindParams = STILL_AIR
 
     @property
     def lap_s(self) -> float:
@@ -475,7 +483,8 @@ def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | Loite
     """The scenario as :mod:`tools.simulation.inprocess` flies it: a loiter for a plan ending in
     one.
 
-    The followers are the file's aircraft (ENU); the virtual leader starts at
+    The followers are the file's aircraft (ENU), flying in its ``[wind]``; the virtual leader
+    starts at
     ``[companion] leader_start_m`` (default: the aircraft's centroid) with their mean velocity;
     the goal is the plan's last item. Without ``[mission] time_limit_s`` a run lasts twice the
     straight distance to the goal at the airframe's cruise speed (the suite's timeout rule).
@@ -496,7 +505,7 @@ def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | Loite
                 "exactly one obstacle"
             )
         return LoiterScenario(
-            sf.name, goal, abs(last.param3), obstacles[0], leader, leader_vel, sf.criteria
+            sf.name, goal, abs(last.param3), obstacles[0], leader, leader_vel, sf.criteria, emu.wind
         )
     if sf.time_limit_s is not None:
         duration = sf.time_limit_s
@@ -515,6 +524,7 @@ def in_process_scenario(source: str | Path | ScenarioFile) -> FwScenario | Loite
         path_scale=sf.curved_path_scale,
         formation_level=bool(sf.companion.leader.get("avoid_obstacles", False)),
         goal_radius_m=sf.companion.goal_radius_m,
+        wind=emu.wind,
     )
 
 
