@@ -10,11 +10,13 @@ followers); one whose plan ends in a loiter is flown as
 Pins itself to one CPU, flies the scenario once to load (or compile) the compiled physics,
 then ``--repeat`` times without a profiler (median wall time → × real time), then once under
 cProfile and reports where the time goes: the share of the emulator's physics (one
-``fake_autopilot.dynamics.advance_fleet`` call per control period), its collision judging
-(``fake_autopilot.world.CollisionScreen.clear`` per period, ``judge`` per physics step only
-when the screen sees someone near), the law (``companion.law.cycle.control_cycle``) and the
-rest (the simulation loop: frame conversion, setpoint packing, recording), plus the top entries
-by own time. A benchmark, not a test: nothing is asserted.
+``fake_autopilot.dynamics.advance_fleet`` call per control period), the wind's gust filters
+(``fake_autopilot.wind.WindField.advance``, only in a scenario with a ``[wind]``), its
+collision judging (``fake_autopilot.world.CollisionScreen.clear`` per period, ``judge`` per
+physics step only when the screen sees someone near), the law
+(``companion.law.cycle.control_cycle``) and the rest (the simulation loop: frame conversion,
+setpoint packing, recording), plus the top entries by own time. A benchmark, not a test:
+nothing is asserted.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from tools.simulation.scenario_file import LoiterScenario, ScenarioFileError, in
 
 COMPONENTS = {
     "physics (dynamics.advance_fleet)": (("fake_autopilot/dynamics.py", "advance_fleet"),),
+    "wind (wind.WindField.advance)": (("fake_autopilot/wind.py", "advance"),),
     "collision judging (world.CollisionScreen.clear, world.judge)": (
         ("fake_autopilot/world.py", "clear"),
         ("fake_autopilot/world.py", "judge"),
