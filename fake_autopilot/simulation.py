@@ -279,7 +279,8 @@ class Simulation:
         ------
         ValueError
             Commands given to a simulation with vehicles, a bad ``n_steps``, or a state or
-            command the dynamics reject (the simulation is then left as it was).
+            command the dynamics reject (the fleet's states are then left as they were; the
+            gust filters have moved on by the steps).
         """
         if not (isinstance(n_steps, int) and n_steps >= 1):
             raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
