@@ -24,6 +24,7 @@ from companion.navigator import Navigator, NavStep
 from companion.services.mission import mission_path
 from companion.startup import build_navigator
 from fake_autopilot.param_table import ParamStore
+from fake_autopilot.wind import WindParams
 from tools.flight.hil_record import companion_law_params
 from tools.simulation.inprocess import SimConfig, TrajectoryRecord, fly, law_obstacles
 from tools.simulation.scenario_file import (
@@ -79,6 +80,18 @@ def _duration_s(sf: ScenarioFile, nav: Navigator, leader_m: np.ndarray) -> float
         else:
             length_m += lap_m
     return 2.0 * length_m / cruise_m_s + _DURATION_MARGIN_S
+
+
+def _flight_config(config: SimConfig | None, wind: WindParams) -> SimConfig:
+    """The rates and rounding asked for (default float32, as on the wire), the file's wind unless
+    one is given, and the end with the mission."""
+    chosen = config or SimConfig(wire_float32=True)
+    return replace(
+        chosen,
+        stop_after_goal_s=None,
+        end_with_mission=True,
+        wind=wind if chosen.wind is None else chosen.wind,
+    )
 
 
 def fly_scenario_file(
@@ -151,9 +164,7 @@ def fly_scenario_file(
         _duration_s(sf, nav, np.asarray(leader)),
         goal_m,
         goal_radius_m,
-        replace(
-            config or SimConfig(wire_float32=True), stop_after_goal_s=None, end_with_mission=True
-        ),
+        _flight_config(config, emu.wind),
         initial_states=[a.state for a in emu.aircraft],
         on_step=on_step,
     )
