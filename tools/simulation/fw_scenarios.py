@@ -56,8 +56,11 @@ __all__ = [
     "fw3",
     "fw5",
     "fw_airframe",
+    "suite_document",
+    "waypoint_plan",
     "write_fw2",
     "write_fw5",
+    "write_scenario_files",
 ]
 
 CRUISE_M_S = 18.0
@@ -187,7 +190,7 @@ def write_fw2(scale: float, directory: Path) -> Path:
     heading_deg = math.degrees(math.atan2(vel[0], vel[1]))
     gamma_deg = math.degrees(math.asin(vel[2] / math.hypot(*vel)))
     stem = f"fw2_s{scale:g}"
-    doc = _suite_doc(
+    doc = suite_document(
         FW3_FILE,
         mission={"name": f"FW-2 s={scale:g}", "plan": f"{stem}.plan"},
         criteria={
@@ -211,16 +214,7 @@ def write_fw2(scale: float, directory: Path) -> Path:
     ]
     doc["obstacles"] = []
     doc["companion"]["leader_start_m"] = list(start)
-    home = doc["home"]
-    lat, lon, _ = ned_to_lla(goal[1], goal[0], 0.0, Home(**home))
-    plan = json.loads((MISSION_FILES / "fw3_tower.plan").read_text())
-    plan["geoFence"]["circles"] = []
-    plan["mission"]["items"][0]["params"][4:7] = [
-        round(float(lat), 7),
-        round(float(lon), 7),
-        goal[2],
-    ]
-    return _write(directory, stem, doc, plan)
+    return write_scenario_files(directory, stem, doc, waypoint_plan(goal, Home(**doc["home"])))
 
 
 def fw2(scale: float) -> FwScenario:
@@ -248,17 +242,41 @@ def fw3(formation_level: bool) -> FwScenario:
     return _fw(in_process_scenario(FW3B_FILE if formation_level else FW3_FILE))
 
 
-def _suite_doc(base: Path, **tables: dict[str, Any]) -> dict[str, Any]:
-    """The TOML document of ``base`` with the given tools tables replaced."""
+def suite_document(base: Path, **tables: dict[str, Any]) -> dict[str, Any]:
+    """The TOML document of the suite file ``base`` with the given tables replaced."""
     doc = tomllib.loads(base.read_text(encoding="utf-8"))
     doc.update(tables)
     return doc
 
 
-def _write(directory: Path, stem: str, doc: dict[str, Any], plan: dict[str, Any]) -> Path:
+def waypoint_plan(goal_m: Vec3, home: Home) -> dict[str, Any]:
+    """A QGroundControl plan whose one item is a waypoint at ``goal_m`` (ENU about ``home``).
+
+    The plan is FW-3's (acceptance radius 30 m, relative altitude) without geofence circles, so
+    the uploaded fence is the scenario's ``[[obstacles]]``.
+    """
+    lat, lon, _ = ned_to_lla(goal_m[1], goal_m[0], 0.0, home)
+    plan = json.loads((MISSION_FILES / "fw3_tower.plan").read_text())
+    plan["geoFence"]["circles"] = []
+    plan["mission"]["items"][0]["params"][4:7] = [
+        round(float(lat), 7),
+        round(float(lon), 7),
+        goal_m[2],
+    ]
+    return plan
+
+
+def write_scenario_files(
+    directory: Path, stem: str, doc: dict[str, Any], plan: dict[str, Any], header: str = ""
+) -> Path:
+    """Write ``stem.toml`` (the document, after the ``header`` comment lines) and ``stem.plan``.
+
+    Returns the path of the scenario file.
+    """
     (directory / f"{stem}.plan").write_text(json.dumps(plan, indent=2) + "\n")
     path = directory / f"{stem}.toml"
-    path.write_text(scenario_text(doc))
+    comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
+    path.write_text(comment + ("\n" if comment else "") + scenario_text(doc))
     return path
 
 
@@ -314,7 +332,7 @@ def write_fw5(
             )
     bearing = math.radians(tower_bearing_deg)
     stem = f"fw5_b{tower_bearing_deg:g}_o{tower_offset_m:g}_r{tower_radius_m:g}"
-    doc = _suite_doc(FW5_FILE)
+    doc = suite_document(FW5_FILE)
     doc["mission"] = dict(doc["mission"], plan=f"{stem}.plan")
     height_m = doc["obstacles"][0]["height_m"]
     doc["obstacles"] = [
@@ -327,7 +345,7 @@ def write_fw5(
     ]
     plan = json.loads((MISSION_FILES / "fw5_loiter.plan").read_text())
     plan["geoFence"]["circles"] = []
-    return _write(directory, stem, doc, plan)
+    return write_scenario_files(directory, stem, doc, plan)
 
 
 def fw5(
