@@ -55,6 +55,7 @@ __all__ = [
     "fw2",
     "fw3",
     "fw5",
+    "fw5_document",
     "fw_airframe",
     "suite_document",
     "waypoint_plan",
@@ -192,7 +193,7 @@ def write_fw2(scale: float, directory: Path) -> Path:
     stem = f"fw2_s{scale:g}"
     doc = suite_document(
         FW3_FILE,
-        mission={"name": f"FW-2 s={scale:g}", "plan": f"{stem}.plan"},
+        mission={"name": f"FW-2 s={scale:g}"},
         criteria={
             "formation_rms_max_m": 3.0,
             "side_spread_max": 0.10,
@@ -271,8 +272,10 @@ def write_scenario_files(
 ) -> Path:
     """Write ``stem.toml`` (the document, after the ``header`` comment lines) and ``stem.plan``.
 
-    Returns the path of the scenario file.
+    The document's ``[mission] plan`` is set to the written plan. Returns the path of the
+    scenario file.
     """
+    doc = dict(doc, mission=dict(doc.get("mission", {}), plan=f"{stem}.plan"))
     (directory / f"{stem}.plan").write_text(json.dumps(plan, indent=2) + "\n")
     path = directory / f"{stem}.toml"
     comment = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
@@ -286,7 +289,19 @@ def write_fw5(
     tower_offset_m: float = 40.0,
     tower_radius_m: float = 30.0,
 ) -> Path:
-    """Write a member of the FW-5 family (loiter r = 80 m next to a tower) into ``directory``.
+    """Write a member of the FW-5 family (:func:`fw5_document`) into ``directory``."""
+    stem = f"fw5_b{tower_bearing_deg:g}_o{tower_offset_m:g}_r{tower_radius_m:g}"
+    doc, plan = fw5_document(tower_bearing_deg, tower_offset_m, tower_radius_m)
+    return write_scenario_files(directory, stem, doc, plan)
+
+
+def fw5_document(
+    tower_bearing_deg: float = 0.0,
+    tower_offset_m: float = 40.0,
+    tower_radius_m: float = 30.0,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The scenario document and plan of a member of the FW-5 family (loiter r = 80 m next to a
+    tower).
 
     The defaults give ``mission_files/fw5_loiter.toml`` itself: tower of radius 30 m due east of
     the loiter centre, its surface 40 m outside the orbit. The other values move the tower (the
@@ -297,7 +312,6 @@ def write_fw5(
 
     Parameters
     ----------
-    directory : Path
     tower_bearing_deg : float
         Direction of the tower's axis seen from the loiter centre, ENU (from +x, east,
         counter-clockwise).
@@ -331,9 +345,7 @@ def write_fw5(
                 f"inside an orbit of radius {FW5_ORBIT_RADIUS_M} m"
             )
     bearing = math.radians(tower_bearing_deg)
-    stem = f"fw5_b{tower_bearing_deg:g}_o{tower_offset_m:g}_r{tower_radius_m:g}"
     doc = suite_document(FW5_FILE)
-    doc["mission"] = dict(doc["mission"], plan=f"{stem}.plan")
     height_m = doc["obstacles"][0]["height_m"]
     doc["obstacles"] = [
         {
@@ -345,7 +357,7 @@ def write_fw5(
     ]
     plan = json.loads((MISSION_FILES / "fw5_loiter.plan").read_text())
     plan["geoFence"]["circles"] = []
-    return write_scenario_files(directory, stem, doc, plan)
+    return doc, plan
 
 
 def fw5(
