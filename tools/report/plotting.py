@@ -5,7 +5,8 @@ Two layers:
 - ``draw_*(ax, record, ...)`` draw one quantity of a
 :class:`tools.simulation.inprocess.TrajectoryRecord` onto a
   given Matplotlib axes, so that figures comparing runs (``tools.report.figures``) compose them;
-- ``plot_*(record, path)`` write one standard figure of one run to a PNG and return the path.
+- ``plot_*(record, path)`` write one standard figure of one run to a PNG and return the path;
+  :func:`plot_campaign` draws the per-run outcomes of a campaign (``tools.campaign``).
 
 Everything is in the law's ENU frame (x east, y north, z up), metres, seconds and degrees.
 """
@@ -13,7 +14,7 @@ Everything is in the law's ENU frame (x east, y north, z up), metres, seconds an
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -332,3 +333,55 @@ def plot_all(record: TrajectoryRecord, directory: str | Path, stem: str) -> list
         plot_heading_bank(record, d / f"{stem}_heading_bank.png"),
         plot_airspeed(record, d / f"{stem}_airspeed.png"),
     ]
+
+
+CAMPAIGN_PANELS = (
+    ("collisions", "collision events", None),
+    ("min_clearance_m", "min clearance to obstacles [m]", 10.0),
+    ("min_separation_m", "min follower separation [m]", 15.0),
+    ("time_to_goal_s", "time to goal [s] (reached only)", None),
+    ("formation_rms_m", "formation RMS e_R [m]", None),
+)
+"""Per-run quantities of the campaign figure: key, axis label, criterion line (or None)."""
+
+
+def plot_campaign(
+    runs: Sequence[Mapping[str, Any]], modes: Sequence[str], path: str | Path, title: str = ""
+) -> Path:
+    """The campaign figure: success rate per mode, then every run's value of each
+    :data:`CAMPAIGN_PANELS` quantity by mode (spread sideways), the median as a bar.
+
+    ``runs`` hold ``mode``, ``success`` and the panels' keys (numbers, or their text as in the
+    campaign's CSV; inf times are left out of their panel).
+    """
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
+    flat = axes.ravel()
+    by_mode = {m: [r for r in runs if r["mode"] == m] for m in modes}
+    x = np.arange(len(modes))
+    rates = [
+        100.0 * np.mean([str(r["success"]).lower() == "true" for r in rs]) if rs else 0.0
+        for rs in by_mode.values()
+    ]
+    bars = flat[0].bar(x, rates, color="tab:green", width=0.5)
+    flat[0].bar_label(bars, labels=[f"{v:.0f} %" for v in rates])
+    flat[0].set_ylim(0, 100)
+    flat[0].set_ylabel("success [%]")
+    for ax, (key, label, line) in zip(flat[1:], CAMPAIGN_PANELS, strict=True):
+        for i, rs in enumerate(by_mode.values()):
+            values = np.array([float(r[key]) for r in rs])
+            values = values[np.isfinite(values)]
+            if values.size == 0:
+                continue
+            spread = np.linspace(-0.2, 0.2, values.size) if values.size > 1 else np.zeros(1)
+            ax.plot(i + spread, values, "o", ms=3.5, alpha=0.6, color=follower_color(i))
+            ax.hlines(np.median(values), i - 0.3, i + 0.3, colors="black", lw=2)
+        if line is not None:
+            ax.axhline(line, color="tab:red", ls="--", lw=1)
+        ax.set_ylabel(label)
+    for ax in flat:
+        ax.set_xticks(x, modes)
+        ax.set_xlim(-0.6, len(modes) - 0.4)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
