@@ -10,15 +10,14 @@ judged by the file's ``[criteria]``, and ends with the same exit statuses.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
 
 from companion.planner import NoSafePath
 from mavwire.exit_codes import ExitCode
-from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
-from tools.simulation.file_flight import FileFlight, fly_scenario_file
+from tools.report.summary import write_summary
+from tools.simulation.file_flight import file_flight_summary, fly_scenario_file
 from tools.simulation.inprocess import SimConfig
 from tools.simulation.scenario_file import ScenarioFileError
 
@@ -79,32 +78,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _outcome(flight: FileFlight) -> MissionOutcome:
-    """How the navigator ended the mission (the companion's own judgement)."""
-    nav, record = flight.navigator, flight.record
-    reason = None if nav.reason is None else nav.reason.name
-    if nav.orbit is not None:
-        orbit = nav.orbit
-        done = reason == "LOITER_FLOWN"
-        loiter = loiter_summary(
-            record,
-            orbit.center_m,
-            orbit.radius_m,
-            flight.loiter_captured_s,
-            flight.loiter_second_turn_s,
-            nav.progress.turns,
-            done,
-        )
-        unlimited = orbit.end.name == "UNLIMITED"
-        reached = done or (unlimited and flight.loiter_captured_s is not None)
-        return MissionOutcome(reached, loiter["loiter_captured_s"], None, loiter)
-    reached = reason == "GOAL"
-    distance_m = math.dist(record.leader_pos_m[-1], nav.points_m[-1])
-    return MissionOutcome(
-        reached, float(record.time_s[-1]) if reached else float("inf"), distance_m
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (see ``--help``)."""
     args = build_parser().parse_args(argv)
@@ -121,18 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(ExitCode.SETUP_FAILED)
     except KeyboardInterrupt:
         return int(ExitCode.SIGINT)
-    wall_s = time.perf_counter() - start
-    sim_s = float(flight.record.time_s[-1] - flight.record.time_s[0])
-    summary = flight_summary(
-        flight.record,
-        flight.scenario.criteria,
-        _outcome(flight),
-        transport="in-process",
-        scenario=str(path),
-        sim_time_s=sim_s,
-        wall_time_s=wall_s,
-        x_realtime=sim_s / wall_s if wall_s > 0.0 else math.inf,
-    )
+    summary = file_flight_summary(flight, time.perf_counter() - start)
     text = write_summary(out, flight.scenario.name, flight.record, summary, not args.no_plots)
     if not args.quiet:
         print(text)

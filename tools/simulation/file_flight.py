@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from companion.startup import build_navigator
 from fake_autopilot.param_table import ParamStore
 from fake_autopilot.wind import WindParams
 from tools.flight.hil_record import companion_law_params
+from tools.report.summary import MissionOutcome, flight_summary, loiter_summary
 from tools.simulation.inprocess import SimConfig, TrajectoryRecord, fly, law_obstacles
 from tools.simulation.scenario_file import (
     ScenarioFile,
@@ -34,7 +36,7 @@ from tools.simulation.scenario_file import (
     towers,
 )
 
-__all__ = ["FileFlight", "fly_scenario_file"]
+__all__ = ["FileFlight", "file_flight_summary", "fly_scenario_file", "mission_outcome"]
 
 _DURATION_MARGIN_S = 60.0
 """Added to twice the plan's flying time when the file sets no time limit."""
@@ -174,4 +176,47 @@ def fly_scenario_file(
         nav,
         captured[0] if captured else None,
         second_turn[0] if second_turn else None,
+    )
+
+
+def mission_outcome(flight: FileFlight) -> MissionOutcome:
+    """How the navigator ended the mission (the companion's own judgement)."""
+    nav, record = flight.navigator, flight.record
+    reason = None if nav.reason is None else nav.reason.name
+    if nav.orbit is not None:
+        orbit = nav.orbit
+        done = reason == "LOITER_FLOWN"
+        loiter = loiter_summary(
+            record,
+            orbit.center_m,
+            orbit.radius_m,
+            flight.loiter_captured_s,
+            flight.loiter_second_turn_s,
+            nav.progress.turns,
+            done,
+        )
+        unlimited = orbit.end.name == "UNLIMITED"
+        reached = done or (unlimited and flight.loiter_captured_s is not None)
+        return MissionOutcome(reached, loiter["loiter_captured_s"], None, loiter)
+    reached = reason == "GOAL"
+    distance_m = math.dist(record.leader_pos_m[-1], nav.points_m[-1])
+    return MissionOutcome(
+        reached, float(record.time_s[-1]) if reached else float("inf"), distance_m
+    )
+
+
+def file_flight_summary(flight: FileFlight, wall_time_s: float) -> dict[str, Any]:
+    """The flight's summary (:func:`tools.report.summary.flight_summary`), judged by the file's
+    ``[criteria]``, with the keys of a flight over UDP."""
+    record = flight.record
+    sim_s = float(record.time_s[-1] - record.time_s[0])
+    return flight_summary(
+        record,
+        flight.scenario.criteria,
+        mission_outcome(flight),
+        transport="in-process",
+        scenario=str(flight.scenario.path),
+        sim_time_s=sim_s,
+        wall_time_s=wall_time_s,
+        x_realtime=sim_s / wall_time_s if wall_time_s > 0.0 else math.inf,
     )
