@@ -29,7 +29,6 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,11 +41,11 @@ import numpy as np
 
 import companion.law as law_now
 import companion.law.formation  # noqa: F401  (``law.formation`` is read by the scenes)
+from tools.bench.revision import git
 
 SIZES = (3, 10, 100, 1000, 5000)
 LEADER = np.array([0.0, 0.0, 100.0])
 TARGET = np.array([1600.0, 0.0, 100.0])
-_ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_baseline(rev: str) -> types.ModuleType:
@@ -58,13 +57,13 @@ def load_baseline(rev: str) -> types.ModuleType:
     alternately. Real files, because a compiled law caches its machine code next to its
     source: the baseline's cache stays there for the next run at that revision.
     """
-    short = _git("rev-parse", "--short", rev).strip()
-    names = _git("ls-tree", "--name-only", rev, "companion/law/").split()
+    short = git("rev-parse", "--short", rev).strip()
+    names = git("ls-tree", "--name-only", rev, "companion/law/").split()
     root = Path(tempfile.gettempdir()) / f"bench_law_{short}"
-    files = {root / "_baseline_frames.py": _git("show", f"{rev}:companion/frames.py")}
+    files = {root / "_baseline_frames.py": git("show", f"{rev}:companion/frames.py")}
     for path in names:
         if path.endswith(".py"):
-            files[root / "_baseline_law" / Path(path).name] = _git("show", f"{rev}:{path}")
+            files[root / "_baseline_law" / Path(path).name] = git("show", f"{rev}:{path}")
     for file, text in files.items():
         text = text.replace("companion.law.", "_baseline_law.").replace(
             "companion.law ", "_baseline_law "
@@ -76,15 +75,6 @@ def load_baseline(rev: str) -> types.ModuleType:
             file.write_text(text)
     sys.path.insert(0, str(root))
     return importlib.import_module("_baseline_law")
-
-
-def _git(*args: str) -> str:
-    done = subprocess.run(
-        ["git", "-C", str(_ROOT), *args], capture_output=True, text=True, check=False
-    )
-    if done.returncode != 0:
-        raise ValueError(f"git {' '.join(args)}: {done.stderr.strip()}")
-    return done.stdout
 
 
 def _scene(law: Any, n: int, avoiding: bool) -> tuple[Any, list[Any]]:

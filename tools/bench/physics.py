@@ -50,10 +50,10 @@ from fake_autopilot import airframe as airframe_module
 from fake_autopilot import dynamics as dynamics_module
 from fake_autopilot import world as world_module
 from fake_autopilot.world import PAIR_TREE_MIN_AIRCRAFT
+from tools.bench.revision import ROOT, git
 
 DT_S = 0.004  # the emulator's default 250 Hz physics rate
 SUBSTEPS = 5  # physics steps per 50 Hz control period
-_ROOT = Path(__file__).resolve().parents[2]
 
 
 class Impl:
@@ -73,8 +73,8 @@ def load_baseline(rev: str) -> Impl:
     written to a temporary directory as a module of its own name (``_baseline_airframe`` ...),
     then imported from there: real files, so numba can cache what a compiled revision compiles.
     """
-    short = _git("rev-parse", "--short", rev).strip()
-    present = set(_git("ls-tree", "--name-only", rev, "fake_autopilot/").split())
+    short = git("rev-parse", "--short", rev).strip()
+    present = set(git("ls-tree", "--name-only", rev, "fake_autopilot/").split())
     names = tuple(
         name
         for name in ("point_mass", "airframe", "jit", "dynamics", "world")
@@ -83,7 +83,7 @@ def load_baseline(rev: str) -> Impl:
     folder = Path(_BASELINE_DIR.name) / short
     folder.mkdir(exist_ok=True)
     for name in names:
-        source = _git("show", f"{rev}:fake_autopilot/{name}.py")
+        source = git("show", f"{rev}:fake_autopilot/{name}.py")
         for other in names:
             source = source.replace(f"fake_autopilot.{other} ", f"_baseline_{other} ")
         (folder / f"_baseline_{name}.py").write_text(source, encoding="utf-8")
@@ -94,15 +94,6 @@ def load_baseline(rev: str) -> Impl:
 
 #: Where :func:`load_baseline` writes the old modules (removed when the process ends).
 _BASELINE_DIR = tempfile.TemporaryDirectory(prefix="bench_physics_")
-
-
-def _git(*args: str) -> str:
-    done = subprocess.run(
-        ["git", "-C", str(_ROOT), *args], capture_output=True, text=True, check=False
-    )
-    if done.returncode != 0:
-        raise ValueError(f"git {' '.join(args)}: {done.stderr.strip()}")
-    return done.stdout
 
 
 # --------------------------------------------------------------------------- workloads
@@ -205,7 +196,7 @@ class InterpretedWorker:
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
-            cwd=_ROOT,
+            cwd=ROOT,
             env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
         )
 
@@ -370,7 +361,7 @@ def compile_times() -> list[tuple[str, float, float, float]]:
                 [sys.executable, "-c", _FIRST_CALL],
                 capture_output=True,
                 text=True,
-                cwd=_ROOT,
+                cwd=ROOT,
                 env=env,
                 check=True,
             )
