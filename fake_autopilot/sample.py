@@ -15,9 +15,10 @@ import math
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import AttitudeCommand, PlaneState, derivatives, velocity_ned_m_s
 from fake_autopilot.persona import FlightMode
-from fake_autopilot.services.telemetry import AttitudeTarget, VehicleSample, euler_to_quaternion
+from fake_autopilot.services.telemetry import AttitudeTarget, VehicleSample
 from fake_autopilot.vehicle import Vehicle
 from fake_autopilot.world import Home, ned_to_lla
+from mavwire.attitude import euler_to_quaternion
 from mavwire.codec import mavlink
 
 __all__ = ["body_rates", "mission_state", "vehicle_sample"]

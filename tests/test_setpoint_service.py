@@ -23,17 +23,27 @@ COMPANION = (191, 191)
 NAN = math.nan
 
 
-def quat(roll: float, pitch: float, yaw: float) -> list[float]:
-    """ZYX Euler → (w, x, y, z), written out independently of the code under test."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+def _hamilton(a: list[float], b: list[float]) -> list[float]:
+    """Quaternion product a ⊗ b, both (w, x, y, z)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
     return [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
     ]
+
+
+def quat(roll: float, pitch: float, yaw: float) -> list[float]:
+    """ZYX Euler → (w, x, y, z) as the product of the three axis rotations yaw ⊗ pitch ⊗ roll.
+
+    Composed from single-axis rotations, independently of the closed form under test.
+    """
+    about_z = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    about_y = [math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]
+    about_x = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    return _hamilton(_hamilton(about_z, about_y), about_x)
 
 
 def target(q, thrust=0.5, mask=7, time_boot_ms=1000, to=(SYSID, COMPID)):

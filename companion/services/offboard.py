@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from companion.services.command import CommandRetry, CommandSender, result_name
 from companion.services.heartbeat import HeartbeatState, Px4Mode
+from mavwire.attitude import euler_to_quaternion
 from mavwire.codec import mavlink
 
 __all__ = [
@@ -64,19 +65,6 @@ class AttitudeSetpoint:
             raise ValueError(f"time_boot_ms {self.time_boot_ms} does not fit uint32")
 
 
-def _quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
-    """(w, x, y, z) of the ZYX Euler rotation (yaw, then pitch, then roll)."""
-    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
-    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
-    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    return [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
-
-
 def attitude_target_message(
     setpoint: AttitudeSetpoint, target_system: int, target_component: int = 1
 ) -> mavlink.MAVLink_set_attitude_target_message:
@@ -86,7 +74,9 @@ def attitude_target_message(
         target_system=target_system,
         target_component=target_component,
         type_mask=_TYPE_MASK_ATTITUDE_THRUST,
-        q=_quaternion(setpoint.roll_ned_rad, setpoint.pitch_rad, setpoint.yaw_ned_rad),
+        q=list(
+            euler_to_quaternion(setpoint.roll_ned_rad, setpoint.pitch_rad, setpoint.yaw_ned_rad)
+        ),
         body_roll_rate=0.0,
         body_pitch_rate=0.0,
         body_yaw_rate=0.0,

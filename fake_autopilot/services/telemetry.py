@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from fake_autopilot.world import Home
+from mavwire.attitude import euler_to_quaternion
 from mavwire.codec import mavlink
 
 M = mavlink
@@ -159,21 +160,6 @@ class VehicleSample:
 
 
 # -- pure helpers ----------------------------------------------------------------------------
-def euler_to_quaternion(
-    roll_rad: float, pitch_rad: float, yaw_rad: float
-) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of the ZYX (yaw, pitch, roll) Euler rotation, body to NED."""
-    cr, sr = math.cos(roll_rad / 2.0), math.sin(roll_rad / 2.0)
-    cp, sp = math.cos(pitch_rad / 2.0), math.sin(pitch_rad / 2.0)
-    cy, sy = math.cos(yaw_rad / 2.0), math.sin(yaw_rad / 2.0)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
-
-
 def _int(value: float, lo: int, hi: int) -> int:
     """Round to an integer field, clamped to its range (NaN → 0: a field must stay packable)."""
     if value != value:  # NaN

@@ -37,6 +37,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from mavwire.attitude import euler_to_quaternion
+
 HOST = "127.0.0.1"
 RESPONDER_SYSID = 191
 RESPONDER_COMPID = 191
@@ -57,19 +59,6 @@ def setpoint_for(time_boot_ms: int, aircraft: int) -> tuple[float, float, float]
     t = time_boot_ms / 1000.0
     roll = 0.3 * math.sin(0.5 * t + aircraft)
     return roll, 0.06, 0.45
-
-
-def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a ZYX Euler rotation."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
 
 
 def respond(
@@ -133,7 +122,15 @@ def respond(
             msgs.append(mavlink.MAVLink_command_long_message(i + 1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
         msgs.append(
             mavlink.MAVLink_set_attitude_target_message(
-                time_boot_ms, i + 1, 1, 7, quaternion(roll, pitch, 0.0), 0.0, 0.0, 0.0, thrust
+                time_boot_ms,
+                i + 1,
+                1,
+                7,
+                euler_to_quaternion(roll, pitch, 0.0),
+                0.0,
+                0.0,
+                0.0,
+                thrust,
             )
         )
         datagram = b""
@@ -363,7 +360,7 @@ def role_client(args: argparse.Namespace) -> None:
         for i, s in enumerate(socks):
             roll, pitch, thrust = setpoint_for(t_ms, i)
             msg = mavlink.MAVLink_set_attitude_target_message(
-                t_ms, i + 1, 1, 7, quaternion(roll, pitch, 0.0), 0.0, 0.0, 0.0, thrust
+                t_ms, i + 1, 1, 7, euler_to_quaternion(roll, pitch, 0.0), 0.0, 0.0, 0.0, thrust
             )
             s.sendto(msg.pack(encoder), (HOST, ports[i]))
             encoder.seq = (encoder.seq + 1) % 256
