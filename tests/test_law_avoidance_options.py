@@ -35,6 +35,13 @@ FW_AVOID = fixed_wing_scale().avoidance
 LATCHED = st.sampled_from(
     [int(AvoidanceMode.CW), int(AvoidanceMode.CCW), int(AvoidanceMode.UP), int(AvoidanceMode.DOWN)]
 )
+NEAR_ONE_TOWER = {
+    "data": st.data(),
+    "obs": obstacle(60.0),
+    "v_nom": flight_velocity(1.0, 30.0),
+    "vel": flight_velocity(1.0, 30.0),
+}
+"""A tower, a follower's nominal and actual velocities; ``data`` places the follower."""
 
 
 @st.composite
@@ -122,10 +129,7 @@ def test_below_the_safety_level_means_inside_the_safety_cylinder(data, obs, ds: 
 
 @settings(max_examples=300, deadline=None)
 @given(
-    data=st.data(),
-    obs=obstacle(60.0),
-    v_nom=flight_velocity(1.0, 30.0),
-    vel=flight_velocity(1.0, 30.0),
+    **NEAR_ONE_TOWER,
     mode=st.sampled_from([int(m) for m in AvoidanceMode]),
 )
 def test_directional_safety_removes_every_inward_component_below_the_level(
@@ -177,10 +181,7 @@ def test_directional_safety_lets_an_inward_component_through_outside_the_shell()
 
 @settings(max_examples=300, deadline=None)
 @given(
-    data=st.data(),
-    obs=obstacle(60.0),
-    v_nom=flight_velocity(1.0, 30.0),
-    vel=flight_velocity(1.0, 30.0),
+    **NEAR_ONE_TOWER,
     mu=accelerations(20.0),
 )
 def test_braking_relaxes_from_the_directional_level(data, obs, v_nom, vel, mu) -> None:
@@ -227,10 +228,7 @@ def _scores(res, pos: np.ndarray, vel: np.ndarray, v_nom: np.ndarray, params) ->
 
 @settings(max_examples=300, deadline=None)
 @given(
-    data=st.data(),
-    obs=obstacle(60.0),
-    v_nom=flight_velocity(1.0, 30.0),
-    vel=flight_velocity(1.0, 30.0),
+    **NEAR_ONE_TOWER,
     latched=LATCHED,
     delta=st.floats(1e-6, 0.05),
 )
@@ -265,10 +263,7 @@ def test_latched_mode_switches_only_when_beaten_by_more_than_the_margin(
 
 @settings(max_examples=100, deadline=None)
 @given(
-    data=st.data(),
-    obs=obstacle(60.0),
-    v_nom=flight_velocity(1.0, 30.0),
-    vel=flight_velocity(1.0, 30.0),
+    **NEAR_ONE_TOWER,
     latched=LATCHED,
     variant=st.sampled_from(["paper_rule", "forced"]),
 )

@@ -7,16 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from companion.law import (
-    AvoidanceMode,
-    FollowerStates,
-    Obstacle,
-    control_cycle,
-    fixed_wing_scale,
-    initial_memory,
-    paper_scale,
-)
+from companion.law import AvoidanceMode, Obstacle, fixed_wing_scale, initial_memory, paper_scale
 from companion.law.params import Envelope
+from tests import law_cases
+from tests.law_cases import COMMANDS
 
 FW = fixed_wing_scale()
 R = 29.0
@@ -28,25 +22,13 @@ TARGET = np.array([1600.0, 0.0, 100.0])
 
 
 def run(pos, vel, *, target=TARGET, obstacles=(), dt=0.02, params=FW, memory=None):
-    if memory is None:
-        memory = initial_memory(LEADER, [18.0, 0.0, 0.0], pos.shape[0], len(obstacles), params)
-    return control_cycle(memory, FollowerStates(pos, vel), target, list(obstacles), params, dt)
+    return law_cases.cycle(
+        params, pos, vel, LEADER, [18.0, 0.0, 0.0], target, list(obstacles), dt=dt, memory=memory
+    )
 
 
 def assert_finite(out) -> None:
-    for arr in (
-        out.accel_cmd_m_s2,
-        out.vel_cmd_m_s,
-        out.thrust_n,
-        out.lift_n,
-        out.bank_rad,
-        out.setpoints.roll_ned_rad,
-        out.setpoints.pitch_rad,
-        out.setpoints.thrust_frac,
-        out.leader_pos_m,
-        out.diagnostics.accel_lost_m_s2,
-    ):
-        assert np.all(np.isfinite(arr))
+    law_cases.assert_finite(out, (*COMMANDS, "vel_cmd_m_s", "diagnostics.accel_lost_m_s2"))
     env = FW.envelope
     assert np.all(np.abs(out.bank_rad) <= env.bank_max_rad + 1e-12)
     assert np.all((out.setpoints.thrust_frac >= 0.0) & (out.setpoints.thrust_frac <= 1.0))

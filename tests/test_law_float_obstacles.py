@@ -19,18 +19,16 @@ from hypothesis import strategies as st
 
 from companion.law import (
     AvoidanceMode,
-    FollowerStates,
     LawParams,
     Obstacle,
-    control_cycle,
     fixed_wing_scale,
-    initial_memory,
     paper_scale,
 )
 from companion.law.obstacles import avoid, influence_field
 from companion.law.params import AvoidanceParams, ModeRule
+from tests.law_cases import assert_finite, cycle
 from tests.law_strategies import flight_velocity, obstacle
-from tests.test_law_properties import _GOLDEN_FLOATS, _field
+from tests.test_law_properties import _GOLDEN_FLOATS
 
 FW = fixed_wing_scale()
 PAPER = paper_scale()
@@ -190,10 +188,8 @@ def test_degenerate_tower_sizes_never_raise(exponents, n: int, seed: int, preset
         Obstacle(pos[k % n] + rng.normal(size=3) * min(10.0**r, 100.0), 10.0**r, 10.0**h)
         for k, (r, h) in enumerate(exponents)
     ]
-    memory = dataclasses.replace(
-        initial_memory(pos[0] + 5.0, np.array([18.0, 0.0, 0.0]), n, len(towers), params),
-        follower_modes=rng.integers(0, 5, n).astype(np.int8),
+    modes = rng.integers(0, 5, n).astype(np.int8)
+    out = cycle(
+        params, pos, vel, pos[0] + 5.0, [18.0, 0.0, 0.0], pos[0] + 300.0, towers, modes=modes
     )
-    out = control_cycle(memory, FollowerStates(pos, vel), pos[0] + 300.0, towers, params, 0.02)
-    for name in _GOLDEN_FLOATS:
-        assert np.all(np.isfinite(_field(out, name))), name
+    assert_finite(out, _GOLDEN_FLOATS)

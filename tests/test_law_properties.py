@@ -25,6 +25,7 @@ from companion.law import (
 from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import avoid, influence_field
 from companion.law.params import AvoidanceParams, FormationParams, ModeRule
+from tests.law_cases import assert_finite, cycle, output
 from tests.law_strategies import follower_swarm, obstacle, vec3
 from tests.law_terms import (
     coulomb_repulsion,
@@ -43,12 +44,6 @@ CONIC_PAPER = dataclasses.replace(
 )
 
 
-def _cycle(params, pos, vel, leader_pos, leader_vel, target, obstacles, memory=None):
-    if memory is None:
-        memory = initial_memory(leader_pos, leader_vel, pos.shape[0], len(obstacles), params)
-    return control_cycle(memory, FollowerStates(pos, vel), target, obstacles, params, 0.02)
-
-
 @settings(max_examples=60, deadline=None)
 @given(
     swarm=follower_swarm(2, 7),
@@ -61,8 +56,8 @@ def test_permutation_equivariance(swarm, target, obs, seed) -> None:
     pos, vel = swarm
     perm = np.random.default_rng(seed).permutation(pos.shape[0])
     leader = np.array([5.0, -3.0, 20.0])
-    a = _cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
-    b = _cycle(CONIC_PAPER, pos[perm], vel[perm], leader, np.zeros(3), target, [obs])
+    a = cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
+    b = cycle(CONIC_PAPER, pos[perm], vel[perm], leader, np.zeros(3), target, [obs])
     np.testing.assert_allclose(b.accel_cmd_m_s2, a.accel_cmd_m_s2[perm], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(b.bank_rad, a.bank_rad[perm], rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(b.modes, a.modes[perm])
@@ -82,8 +77,8 @@ def test_translation_invariance(swarm, target, obs, shift) -> None:
     assume(bool(np.all(axis_offset > 1e-6)))
     leader = np.array([5.0, -3.0, 20.0])
     moved = Obstacle(obs.center_m + shift, obs.radius_m, obs.half_height_m)
-    a = _cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
-    b = _cycle(CONIC_PAPER, pos + shift, vel, leader + shift, np.zeros(3), target + shift, [moved])
+    a = cycle(CONIC_PAPER, pos, vel, leader, np.zeros(3), target, [obs])
+    b = cycle(CONIC_PAPER, pos + shift, vel, leader + shift, np.zeros(3), target + shift, [moved])
     np.testing.assert_allclose(b.accel_cmd_m_s2, a.accel_cmd_m_s2, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(b.leader_pos_m, a.leader_pos_m + shift, rtol=1e-9, atol=1e-6)
     np.testing.assert_array_equal(b.modes, a.modes)
@@ -242,21 +237,8 @@ def test_outputs_finite_and_inside_the_envelope(swarm, target, obs, dt: float) -
     params = fixed_wing_scale()
     env = params.envelope
     pos, vel = swarm
-    memory = initial_memory(
-        np.array([0.0, 0.0, 100.0]), np.array([18.0, 0.0, 0.0]), pos.shape[0], 1, params
-    )
-    out = control_cycle(memory, FollowerStates(pos, vel), target, [obs], params, dt)
-    for arr in (
-        out.accel_cmd_m_s2,
-        out.thrust_n,
-        out.lift_n,
-        out.bank_rad,
-        out.setpoints.roll_ned_rad,
-        out.setpoints.pitch_rad,
-        out.setpoints.thrust_frac,
-        out.leader_pos_m,
-    ):
-        assert np.all(np.isfinite(arr))
+    out = cycle(params, pos, vel, [0.0, 0.0, 100.0], [18.0, 0.0, 0.0], target, [obs], dt=dt)
+    assert_finite(out)
     speed = np.linalg.norm(vel, axis=1)
     qs = 0.5 * env.air_density_kg_m3 * env.wing_area_m2 * speed**2
     assert np.all(np.abs(out.bank_rad) <= env.bank_max_rad + 1e-12)
@@ -374,12 +356,6 @@ _GOLDEN_BOOLS = (
 )
 
 
-def _field(out, dotted: str):
-    for name in dotted.split("."):
-        out = getattr(out, name)
-    return np.asarray(out)
-
-
 def _golden_params(k: int):
     """The parameter set of golden scene k: mostly the fixed-wing preset, every variant too."""
     fw, paper = fixed_wing_scale(), paper_scale()
@@ -483,9 +459,9 @@ GOLDEN_SCENES = 130
 def _packed(out) -> dict[str, np.ndarray]:
     """One cycle's outputs flattened into a float, an int, a bool vector and the notes."""
     return {
-        "f": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_FLOATS]),
-        "i": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_INTS]),
-        "b": np.concatenate([_field(out, name).ravel() for name in _GOLDEN_BOOLS]),
+        "f": np.concatenate([output(out, name).ravel() for name in _GOLDEN_FLOATS]),
+        "i": np.concatenate([output(out, name).ravel() for name in _GOLDEN_INTS]),
+        "b": np.concatenate([output(out, name).ravel() for name in _GOLDEN_BOOLS]),
         "notes": np.array("\n".join(out.diagnostics.notes)),
     }
 
@@ -499,10 +475,10 @@ def assert_cycles_agree(got, want, rel: float) -> None:
     would judge the conditioning of the scene, not the equality of the two paths.
     """
     for name in _GOLDEN_FLOATS:
-        expected = _field(want, name)
+        expected = output(want, name)
         scale = max(1.0, float(np.max(np.abs(expected), initial=0.0)))
         np.testing.assert_allclose(
-            _field(got, name), expected, rtol=rel, atol=rel * scale, err_msg=name
+            output(got, name), expected, rtol=rel, atol=rel * scale, err_msg=name
         )
     a, b = _packed(got), _packed(want)
     np.testing.assert_array_equal(a["i"], b["i"])
