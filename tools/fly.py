@@ -24,14 +24,12 @@ import numpy as np
 
 from companion.law.formation import equilibrium_radius_m
 from mavwire.exit_codes import ExitCode
+from tools.cli import add_outputs, add_scenario, run_directory
 from tools.flight.gcs import GroundStation
 from tools.flight.hil import FlightResult, FlightSetupError, fly
 from tools.flight.hil_record import companion_law_params, hil_record
 from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.scenario_file import ScenarioFileError, load_scenario_file
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SCENARIO = REPO_ROOT / "mission_files" / "fw3_tower.toml"
 
 _EPILOG = """\
 exit status:
@@ -64,13 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument(
-        "scenario",
-        nargs="?",
-        type=Path,
-        default=DEFAULT_SCENARIO,
-        metavar="SCENARIO",
-        help="scenario file with a [mission] plan (default: mission_files/fw3_tower.toml, "
+    add_scenario(
+        p,
+        "scenario file with a [mission] plan (default: mission_files/fw3_tower.toml, "
         "three followers avoiding a tower)",
     )
     p.add_argument(
@@ -87,23 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="realtime clock: simulated seconds per wall second (default 1)",
     )
-    p.add_argument(
-        "--max-sim-time-s",
-        type=float,
-        default=None,
-        metavar="S",
-        help="end the flight after S simulated seconds (default: the scenario's [mission] "
-        "time_limit_s, else fly to the goal)",
-    )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="output directory (default: runs/<scenario>-<date-time>)",
-    )
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--quiet", action="store_true", help="no progress line, only the summary")
+    add_outputs(p, "<scenario>-<date-time>", "no progress line, only the summary")
     return p
 
 
@@ -228,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(ExitCode.USAGE)
     scenario = scenario_file.emulator
     criteria = scenario_file.criteria
-    out = args.out or REPO_ROOT / "runs" / f"{scenario_path.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = run_directory(args.out, scenario_path)
 
     config, params = companion_law_params(scenario, scenario_path)
     radius = equilibrium_radius_m(params.formation, len(scenario.aircraft))

@@ -16,13 +16,11 @@ import time
 from pathlib import Path
 
 from mavwire.exit_codes import ExitCode
+from tools.cli import add_outputs, add_scenario, run_directory
 from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.file_flight import FileFlight, fly_scenario_file
 from tools.simulation.inprocess import SimConfig
 from tools.simulation.scenario_file import ScenarioFileError
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SCENARIO = REPO_ROOT / "mission_files" / "fw3_tower.toml"
 
 _EPILOG = """\
 exit status:
@@ -49,31 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument(
-        "scenario",
-        nargs="?",
-        type=Path,
-        default=DEFAULT_SCENARIO,
-        metavar="SCENARIO",
-        help="scenario file with a [mission] plan (default: mission_files/fw3_tower.toml)",
-    )
-    p.add_argument(
-        "--max-sim-time-s",
-        type=float,
-        default=None,
-        metavar="S",
-        help="end the flight after S simulated seconds (default: the scenario's [mission] "
-        "time_limit_s, else fly to the goal)",
-    )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="output directory (default: runs/<scenario>-sim-<date-time>)",
-    )
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_scenario(p, "scenario file with a [mission] plan (default: mission_files/fw3_tower.toml)")
+    add_outputs(p, "<scenario>-sim-<date-time>", "print nothing but errors")
     return p
 
 
@@ -107,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (see ``--help``)."""
     args = build_parser().parse_args(argv)
     path: Path = args.scenario.resolve()
-    out = args.out or REPO_ROOT / "runs" / f"{path.stem}-sim-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = run_directory(args.out, path, "-sim")
     start = time.perf_counter()
     try:
         flight = fly_scenario_file(path, SimConfig(wire_float32=True), args.max_sim_time_s)
