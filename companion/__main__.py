@@ -14,7 +14,15 @@ from collections.abc import Sequence
 
 from companion.app import Companion, StartupError
 from companion.config import CompanionConfig, ConfigError
+from mavwire.cli import program_parser
 from mavwire.exit_codes import ExitCode
+
+_DESCRIPTION = (
+    "Companion computer flying a fixed-wing formation with the improved artificial "
+    "potential field law over MAVLink 2 (one UDP link per aircraft): downloads the "
+    "mission and geofence from the autopilots, streams SET_ATTITUDE_TARGET setpoints, "
+    "switches each aircraft to OFFBOARD and flies the formation along the mission."
+)
 
 _EPILOG = """\
 exit status:
@@ -38,17 +46,7 @@ address its datagrams come from.
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (every option documented in ``--help``)."""
-    p = argparse.ArgumentParser(
-        prog="companion",
-        description=(
-            "Companion computer flying a fixed-wing formation with the improved artificial "
-            "potential field law over MAVLink 2 (one UDP link per aircraft): downloads the "
-            "mission and geofence from the autopilots, streams SET_ATTITUDE_TARGET setpoints, "
-            "switches each aircraft to OFFBOARD and flies the formation along the mission."
-        ),
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = program_parser("companion", _DESCRIPTION, _EPILOG)
     d = CompanionConfig()
     p.add_argument(
         "--aircraft", type=int, metavar="N", help=f"number of aircraft (default {d.aircraft})"

@@ -15,7 +15,13 @@ from pathlib import Path
 from fake_autopilot.app import ConfigError, EmulatorConfig, PortPlan, run
 from fake_autopilot.clock import ClockParams
 from fake_autopilot.scenario import ScenarioError, default_scenario, load_scenario
+from mavwire.cli import program_parser
 from mavwire.exit_codes import ExitCode
+
+_DESCRIPTION = (
+    "Fixed-wing autopilot emulator: N simulated aircraft that look like PX4 SITL on the "
+    "wire (MAVLink 2 over UDP)."
+)
 
 EPILOG = """\
 ports (PX4 SITL layout):
@@ -58,15 +64,7 @@ def _port(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (``--help`` documents every option)."""
-    p = argparse.ArgumentParser(
-        prog="fake-autopilot",
-        description=(
-            "Fixed-wing autopilot emulator: N simulated aircraft that look like PX4 SITL on the "
-            "wire (MAVLink 2 over UDP)."
-        ),
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = program_parser("fake-autopilot", _DESCRIPTION, EPILOG)
     p.add_argument(
         "--aircraft", type=int, default=1, metavar="N", help="number of aircraft (default 1)"
     )

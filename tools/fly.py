@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from companion.law.formation import equilibrium_radius_m
+from mavwire.cli import program_parser
 from mavwire.exit_codes import ExitCode
 from tools.cli import add_outputs, add_scenario, run_directory
 from tools.flight.gcs import GroundStation
@@ -30,6 +31,12 @@ from tools.flight.hil import FlightResult, FlightSetupError, fly
 from tools.flight.hil_record import companion_law_params, hil_record
 from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.scenario_file import ScenarioFileError, load_scenario_file
+
+_DESCRIPTION = (
+    "Fly a fixed-wing formation on localhost: the autopilot emulator and the companion "
+    "computer as two processes talking MAVLink 2 over UDP, this launcher as their "
+    "ground station."
+)
 
 _EPILOG = """\
 exit status:
@@ -52,16 +59,7 @@ and both programs' stderr.
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (``--help`` documents every option and exit status)."""
-    p = argparse.ArgumentParser(
-        prog="python -m tools.fly",
-        description=(
-            "Fly a fixed-wing formation on localhost: the autopilot emulator and the companion "
-            "computer as two processes talking MAVLink 2 over UDP, this launcher as their "
-            "ground station."
-        ),
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = program_parser("python -m tools.fly", _DESCRIPTION, _EPILOG)
     add_scenario(
         p,
         "scenario file with a [mission] plan (default: mission_files/fw3_tower.toml, "

@@ -15,12 +15,18 @@ import sys
 import time
 from pathlib import Path
 
+from mavwire.cli import program_parser
 from mavwire.exit_codes import ExitCode
 from tools.cli import add_outputs, add_scenario, run_directory
 from tools.report.summary import MissionOutcome, flight_summary, loiter_summary, write_summary
 from tools.simulation.file_flight import FileFlight, fly_scenario_file
 from tools.simulation.inprocess import SimConfig
 from tools.simulation.scenario_file import ScenarioFileError
+
+_DESCRIPTION = (
+    "Fly a scenario file in process: the emulator's dynamics and the companion's law "
+    "and mission logic in one process, no sockets; the summary of python -m tools.fly."
+)
 
 _EPILOG = """\
 exit status:
@@ -38,15 +44,7 @@ plots/*.png.
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (``--help`` documents every option and exit status)."""
-    p = argparse.ArgumentParser(
-        prog="python -m tools.sim",
-        description=(
-            "Fly a scenario file in process: the emulator's dynamics and the companion's law "
-            "and mission logic in one process, no sockets; the summary of python -m tools.fly."
-        ),
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = program_parser("python -m tools.sim", _DESCRIPTION, _EPILOG)
     add_scenario(p, "scenario file with a [mission] plan (default: mission_files/fw3_tower.toml)")
     add_outputs(p, "<scenario>-sim-<date-time>", "print nothing but errors")
     return p
