@@ -13,9 +13,6 @@ import dataclasses
 import json
 import math
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,11 +35,11 @@ from fake_autopilot.dynamics import (
     wrap_angle_rad,
 )
 from fake_autopilot.world import CollisionScreen, Cylinder, Home, World, judge
+from tests.processes import python_output
 from tests.test_dynamics import commands, plane_states
 
 IDEAL = Airframe.ideal()
 DEFAULT = Airframe.default()
-ROOT = Path(__file__).resolve().parents[1]
 
 # States in the model's domain, some of them a few metres above the ground and descending, so
 # that ground contact (and the frozen crashed state after it) happens within a few steps.
@@ -184,17 +181,8 @@ def test_interpreted_fallback_runs_and_agrees_bit_for_bit() -> None:
         "from tests.test_dynamics_compiled import small_case\n"
         "print(json.dumps({'interpreted': bool(numba.config.DISABLE_JIT), **small_case()}))\n"
     )
-    done = subprocess.run(
-        [sys.executable, "-c", script],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
-        timeout=120,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    interpreted = json.loads(done.stdout)
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    interpreted = json.loads(python_output(script, timeout_s=120, env=env))
     assert interpreted.pop("interpreted") is True
     compiled = json.loads(json.dumps(small_case()))  # tuples as lists; floats round-trip exactly
     assert interpreted == compiled

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ import pytest
 from fake_autopilot.dynamics import PlaneState
 from fake_autopilot.scenario import load_scenario
 from mavwire.exit_codes import ExitCode
+from tests.processes import run_module
 from tools.flight.hil import fly
 from tools.flight.hil_record import companion_law_params, hil_record
 from tools.report.metrics import summarize
@@ -53,13 +53,7 @@ def _events(out: Path) -> list[dict[str, Any]]:
 def readme_flight(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
     """One run of the README's first command, `python -m tools.fly` (the default mission, FW-3)."""
     out = tmp_path_factory.mktemp("readme") / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", "--out", str(out), "--quiet"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
+    proc = run_module("tools.fly", "--out", str(out), "--quiet", timeout_s=900)
     return proc, out
 
 
@@ -99,13 +93,7 @@ def test_tools_sim_writes_the_summary_of_tools_fly_for_the_same_file(readme_flig
     proc, out = readme_flight
     assert proc.returncode == 0, proc.stdout + proc.stderr
     sim_out = tmp_path / "sim"
-    run = subprocess.run(
-        [sys.executable, "-m", "tools.sim", "--out", str(sim_out), "--quiet"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    run = run_module("tools.sim", "--out", str(sim_out), "--quiet", timeout_s=600)
     assert run.returncode == 0, run.stdout + run.stderr
     udp = json.loads((out / "summary.json").read_text())
     local = json.loads((sim_out / "summary.json").read_text())
@@ -258,10 +246,9 @@ def test_speedup_flight_holds_formation_and_loses_no_setpoint(tmp_path):
 def test_flight_ended_before_the_goal_exits_6(tmp_path):
     """The launcher's exit status means something: a flight cut short before the goal misses
     a criterion (6, CRITERIA_FAILED), with the verdict in the summary."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", "--out", str(tmp_path), "--quiet", "--no-plots",
-         "--max-sim-time-s", "10"],
-        cwd=REPO, capture_output=True, text=True, timeout=600,
+    proc = run_module(
+        "tools.fly", "--out", str(tmp_path), "--quiet", "--no-plots", "--max-sim-time-s", "10",
+        timeout_s=600,
     )  # fmt: skip
     assert proc.returncode == ExitCode.CRITERIA_FAILED, proc.stdout + proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -279,10 +266,9 @@ def test_collision_judged_by_the_world_exits_5(tmp_path):
     scenario = scenario.replace("[mission]\n", '[mission]\nfence = "none"\n', 1)
     (tmp_path / "hidden_tower.toml").write_text(scenario)
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", str(tmp_path / "hidden_tower.toml"), "--out",
-         str(out), "--quiet", "--no-plots", "--max-sim-time-s", "45"],
-        cwd=REPO, capture_output=True, text=True, timeout=600,
+    proc = run_module(
+        "tools.fly", str(tmp_path / "hidden_tower.toml"), "--out", str(out), "--quiet",
+        "--no-plots", "--max-sim-time-s", "45", timeout_s=600,
     )  # fmt: skip
     assert proc.returncode == ExitCode.COLLISION, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -301,10 +287,9 @@ def test_fw5_formation_loiter_next_to_the_tower_over_udp(tmp_path):
     second turn after the capture), clearance ≥ 10 m by the emulator's truth, no collision.
     """
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", str(MISSIONS / "fw5_loiter.toml"), "--out", str(out),
-         "--quiet", "--no-plots"],
-        cwd=REPO, capture_output=True, text=True, timeout=900,
+    proc = run_module(
+        "tools.fly", str(MISSIONS / "fw5_loiter.toml"), "--out", str(out), "--quiet",
+        "--no-plots", timeout_s=900,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())

@@ -28,6 +28,7 @@ import pytest
 from fake_autopilot.param_table import PARAM_COUNT, spec_for
 from mavwire.testing import MavClient
 from tests.emulator_harness import running_emulator
+from tests.processes import stop
 
 pytestmark = [pytest.mark.slow, pytest.mark.interop]
 
@@ -110,14 +111,7 @@ class Console:
                 self._changed.wait(min(left, 0.5))
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            self.proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(timeout=15)
-        self._reader.join(timeout=15)
+        stop(self.proc, self._reader, timeout_s=15)
 
 
 @pytest.fixture

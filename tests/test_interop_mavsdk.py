@@ -28,6 +28,7 @@ from typing import Any
 
 import pytest
 
+from tests import processes
 from tests.emulator_harness import running_emulator
 
 mavsdk = pytest.importorskip("mavsdk_grpc")
@@ -76,13 +77,7 @@ class MavsdkServer:
         return self._port
 
     def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-        self._reader.join(timeout=10)
+        processes.stop(self.proc, self._reader, timeout_s=10)
 
 
 @pytest.fixture

@@ -9,9 +9,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numba
 import numpy as np
@@ -25,8 +22,7 @@ from companion.law import (
     initial_memory,
     kernel,
 )
-
-_ROOT = Path(__file__).resolve().parents[1]
+from tests.processes import python_output
 
 
 @settings(max_examples=500, deadline=None)
@@ -67,16 +63,7 @@ def test_a_new_process_loads_the_compiled_cycle_from_the_cache() -> None:
         "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
         "print(len(kernel.cycle.signatures))\n"
     )
-    done = subprocess.run(
-        [sys.executable, "-c", child],
-        cwd=_ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["1", "0", "1"]
+    assert python_output(child, timeout_s=300).split() == ["1", "0", "1"]
 
 
 def test_the_cycle_is_compiled() -> None:
@@ -116,17 +103,7 @@ def test_the_law_runs_interpreted_with_numba_disabled() -> None:
     """``NUMBA_DISABLE_JIT=1``: a new process runs the same code interpreted (the kernel is
     then a plain function) and gives the compiled outputs of this process to 1e-12."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    done = subprocess.run(
-        [sys.executable, "-c", _CHILD],
-        cwd=_ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    child = json.loads(done.stdout)
+    child = json.loads(python_output(_CHILD, timeout_s=120, env=env))
     namespace: dict[str, object] = {}
     exec(compile(_SCENE, "<scene>", "exec"), namespace)
     here = namespace["rows"]

@@ -12,8 +12,6 @@ owns are refused with exit status 2 by every program.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import pytest
 from companion.__main__ import main as companion_main
 from fake_autopilot.__main__ import main as emulator_main
 from mavwire.exit_codes import ExitCode
+from tests.processes import run_module
 from tools.fly import main as fly_main
 from tools.report import metrics
 from tools.simulation.inprocess import envelope_from_airframe, fly_loiter, fly_scenario
@@ -80,12 +79,8 @@ def test_scenario_file_flown_in_process_meets_its_criteria(path: Path) -> None:
 def test_scenario_file_flown_over_udp_meets_its_criteria(path: Path, tmp_path: Path) -> None:
     """The same file through the launcher: emulator and companion processes, lockstep."""
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.fly", str(path), "--out", str(out), "--quiet", "--no-plots"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=900,
+    proc = run_module(
+        "tools.fly", str(path), "--out", str(out), "--quiet", "--no-plots", timeout_s=900
     )
     assert proc.returncode == ExitCode.OK, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
