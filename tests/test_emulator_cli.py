@@ -128,22 +128,17 @@ def test_sigterm_stops_cleanly_with_the_summary_line(tmp_path):
         events = emu.events()
         assert events[0]["event"] == "start" and events[-1]["event"] == "summary"
         header, *rows = emu.truth_path.read_text().splitlines()
-        assert header.split(",") == [
-            "t_s",
-            "aircraft",
-            "north_m",
-            "east_m",
-            "down_m",
-            "airspeed_m_s",
-            "gamma_rad",
-            "heading_rad",
-            "roll_rad",
-            "pitch_rad",
-            "thrust_frac",
-            "mode",
-        ]
+        assert header.split(",") == _documented_truth_columns()
         assert {row.split(",")[1] for row in rows} == {"0", "1"}
         assert all(row.endswith("AUTO_LOITER") for row in rows)
+
+
+def _documented_truth_columns() -> list[str]:
+    """The columns ``--help`` promises for the ``--truth`` CSV (the list in parentheses)."""
+    (truth,) = [a for a in build_parser()._actions if a.dest == "truth"]
+    columns = re.fullmatch(r"CSV of true states per control period \((.*)\)", truth.help)
+    assert columns is not None, truth.help
+    return columns.group(1).split(", ")
 
 
 def test_sigint_and_duration_also_exit_0(tmp_path):

@@ -85,18 +85,22 @@ def draw_plan(
         )
         ax.plot(record.pos_m[0, n, 0], record.pos_m[0, n, 1], "o", color=color or follower_color(n))
     if leader:
-        ax.plot(
-            record.leader_pos_m[:, 0],
-            record.leader_pos_m[:, 1],
-            ":",
-            color=LEADER_COLOR,
-            lw=1.0,
-            label=f"{label} virtual leader".strip(),
-        )
+        _draw_leader(ax, record, label, dims=2)
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
+
+
+def _draw_leader(ax: Any, record: TrajectoryRecord, label: str, dims: int) -> None:
+    """The virtual leader's track, dotted: in plan (``dims`` 2: east, north) or in 3-D (3)."""
+    ax.plot(
+        *record.leader_pos_m[:, :dims].T,
+        ":",
+        color=LEADER_COLOR,
+        lw=1.0,
+        label=f"{label} virtual leader".strip(),
+    )
 
 
 def _cylinder_surface(
@@ -129,15 +133,7 @@ def draw_3d(ax: Any, record: TrajectoryRecord, label: str = "", leader: bool = T
         )
         ax.scatter(*record.pos_m[0, n], color=follower_color(n), s=15)
     if leader:
-        ax.plot(
-            record.leader_pos_m[:, 0],
-            record.leader_pos_m[:, 1],
-            record.leader_pos_m[:, 2],
-            ":",
-            color=LEADER_COLOR,
-            lw=1.0,
-            label=f"{label} virtual leader".strip(),
-        )
+        _draw_leader(ax, record, label, dims=3)
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     ax.set_zlabel("z up [m]")
