@@ -52,7 +52,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
-from typing import Any, Protocol
+from typing import Any
 
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import AttitudeCommand, PlaneState
@@ -68,6 +68,7 @@ from fake_autopilot.guidance import (
 )
 from fake_autopilot.persona import PX4, FlightMode, Persona
 from fake_autopilot.world import Home, lla_to_ned
+from mavwire.mission_items import MissionItem
 
 __all__ = [
     "INITIAL_MODES",
@@ -289,19 +290,6 @@ class MissionWaypoint:
                 raise ValueError(f"MissionWaypoint.{name} must be finite and > 0, got {value!r}")
 
 
-class _MissionItemLike(Protocol):
-    seq: int
-    frame: int
-    command: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-
-
 _NAV_WAYPOINT = 16
 _NAV_LOITER_UNLIM = 17
 _NAV_RETURN_TO_LAUNCH = 20
@@ -312,9 +300,7 @@ _AMSL_FRAMES = frozenset({0, 5})  # GLOBAL, GLOBAL_INT
 _RELATIVE_FRAMES = frozenset({3, 6, 10, 11})  # RELATIVE_ALT(_INT), TERRAIN_ALT(_INT) as relative
 
 
-def waypoints_from_items(
-    items: Iterable[_MissionItemLike], home: Home
-) -> tuple[MissionWaypoint, ...]:
+def waypoints_from_items(items: Iterable[MissionItem], home: Home) -> tuple[MissionWaypoint, ...]:
     """Convert mission items (MISSION_ITEM_INT layout) into local waypoints.
 
     ``x``/``y`` are latitude/longitude in degrees × 1e7; ``z`` is metres AMSL (frames 0, 5) or

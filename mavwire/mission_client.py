@@ -39,6 +39,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from mavwire.mission_items import MissionItem
 from mavwire.mission_messages import opaque_id
+from mavwire.retry import RetryPolicy
 
 __all__ = [
     "MissionDownload",
@@ -53,7 +54,7 @@ _REQUESTS = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST"})
 
 
 @dataclass(frozen=True, slots=True)
-class MissionRetry:
+class MissionRetry(RetryPolicy):
     """Retry policy of a transfer (the mission protocol suggests 1.5 s × 5; PX4 answers in ms).
 
     Attributes
@@ -64,15 +65,6 @@ class MissionRetry:
     max_tries : int
         Sends (or silent periods) per step before the transfer fails.
     """
-
-    timeout_s: float = 0.5
-    max_tries: int = 5
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.max_tries < 1:
-            raise ValueError(f"max_tries must be ≥ 1, got {self.max_tries!r}")
 
 
 class MissionTransfer(Protocol):

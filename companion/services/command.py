@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mavwire.codec import mavlink
+from mavwire.retry import RetryPolicy
 
 __all__ = ["CommandRetry", "CommandSender", "result_name"]
 
@@ -27,7 +28,7 @@ def result_name(result: int | None) -> str:
 
 
 @dataclass(frozen=True, slots=True)
-class CommandRetry:
+class CommandRetry(RetryPolicy):
     """Retry policy of a command (MAVSDK uses 0.5 s and 4 sends).
 
     Attributes
@@ -38,14 +39,7 @@ class CommandRetry:
         Total number of sends before giving up.
     """
 
-    timeout_s: float = 0.5
     max_tries: int = 4
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.max_tries < 1:
-            raise ValueError(f"max_tries must be ≥ 1, got {self.max_tries!r}")
 
 
 class CommandSender:

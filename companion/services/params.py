@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from companion.law.params import Envelope
 from mavwire.codec import mavlink
+from mavwire.retry import RetryPolicy
 
 __all__ = [
     "ENVELOPE_PARAMS",
@@ -95,7 +96,7 @@ def decode_param_value(msg: mavlink.MAVLink_message) -> float | int:
 
 
 @dataclass(frozen=True, slots=True)
-class ParamRetry:
+class ParamRetry(RetryPolicy):
     """Retry policy of parameter reads (MAVSDK: 0.5 s, 5 tries).
 
     Attributes
@@ -108,15 +109,12 @@ class ParamRetry:
         Requests outstanding at once.
     """
 
-    timeout_s: float = 0.5
-    max_tries: int = 5
     in_flight: int = 4
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.max_tries < 1 or self.in_flight < 1:
-            raise ValueError("max_tries and in_flight must be ≥ 1")
+        RetryPolicy.__post_init__(self)
+        if self.in_flight < 1:
+            raise ValueError(f"in_flight must be ≥ 1, got {self.in_flight!r}")
 
 
 class ParamReader:
