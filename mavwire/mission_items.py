@@ -14,7 +14,7 @@ home elevation: neither program has a terrain model).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import Enum, IntEnum
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -83,6 +83,10 @@ def deg_e7(deg: float) -> int:
     return round(deg * 1e7)
 
 
+_AS_TYPE = {"int": int, "float": float}
+"""The type a field of :class:`MissionItem` declares (its annotation), as a converter."""
+
+
 @dataclass(frozen=True, slots=True)
 class MissionItem:
     """One plan item, with the fields of MISSION_ITEM_INT.
@@ -124,22 +128,12 @@ class MissionItem:
 
     @classmethod
     def from_message(cls, msg: mavlink.MAVLink_message) -> MissionItem:
-        """The item a MISSION_ITEM_INT carries (taken as it is; the receiver validates it)."""
-        return cls(
-            seq=int(msg.seq),
-            frame=int(msg.frame),
-            command=int(msg.command),
-            current=int(msg.current),
-            autocontinue=int(msg.autocontinue),
-            param1=float(msg.param1),
-            param2=float(msg.param2),
-            param3=float(msg.param3),
-            param4=float(msg.param4),
-            x=int(msg.x),
-            y=int(msg.y),
-            z=float(msg.z),
-            mission_type=int(msg.mission_type),
-        )
+        """The item a MISSION_ITEM_INT carries (taken as it is; the receiver validates it).
+
+        Every field of the item is the message's field of the same name, as the type the item
+        declares for it.
+        """
+        return cls(**{f.name: _AS_TYPE[f.type](getattr(msg, f.name)) for f in fields(cls)})
 
     def to_message(
         self, target_system: int, target_component: int, current: int | None = None
