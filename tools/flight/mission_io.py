@@ -151,7 +151,10 @@ def _parse_plan(path: Path, text: str) -> MissionPlan:
     return MissionPlan(tuple(items), fence, rally, planned_home)
 
 
-def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> MissionItem:
+def _point_item(
+    seq: int, command: int, mission_type: MissionType, lat: float, lon: float, z: float, p1: float
+) -> MissionItem:
+    """A fence vertex or circle, or a rally point, at ``lat``/``lon`` (altitude above home)."""
     return MissionItem(
         seq=seq,
         frame=_FRAME_RELATIVE,
@@ -164,8 +167,8 @@ def _fence_item(seq: int, command: int, p1: float, lat: float, lon: float) -> Mi
         param4=0.0,
         x=deg_e7(lat),
         y=deg_e7(lon),
-        z=0.0,
-        mission_type=MissionType.FENCE,
+        z=z,
+        mission_type=mission_type,
     )
 
 
@@ -190,7 +193,7 @@ def _plan_fence(path: Path, fence: object) -> tuple[MissionItem, ...]:
             if inclusion
             else mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
         )
-        out.append(_fence_item(len(out), command, radius, lat, lon))
+        out.append(_point_item(len(out), command, MissionType.FENCE, lat, lon, 0.0, radius))
     for k, raw in enumerate(fence.get("polygons", [])):
         where = f"geoFence.polygons[{k}]"
         vertices = raw.get("polygon") if isinstance(raw, dict) else None
@@ -202,10 +205,11 @@ def _plan_fence(path: Path, fence: object) -> tuple[MissionItem, ...]:
             if inclusion
             else mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
         )
+        count = float(len(vertices))
         for j, vertex in enumerate(vertices):
             lat, lon = (_number(path, f"{where}.polygon[{j}]", v) for v in vertex)
             _check_lat_lon(path, f"{where}.polygon[{j}]", lat, lon)
-            out.append(_fence_item(len(out), command, float(len(vertices)), lat, lon))
+            out.append(_point_item(len(out), command, MissionType.FENCE, lat, lon, 0.0, count))
     return tuple(out)
 
 
@@ -219,23 +223,8 @@ def _plan_rally(path: Path, rally: object) -> tuple[MissionItem, ...]:
             raise MissionFileError(f"{path}: {where}: expected [lat, lon, alt]")
         lat, lon, alt = (_number(path, where, v) for v in point)
         _check_lat_lon(path, where, lat, lon)
-        out.append(
-            MissionItem(
-                seq=k,
-                frame=_FRAME_RELATIVE,
-                command=mavlink.MAV_CMD_NAV_RALLY_POINT,
-                current=0,
-                autocontinue=1,
-                param1=0.0,
-                param2=0.0,
-                param3=0.0,
-                param4=0.0,
-                x=deg_e7(lat),
-                y=deg_e7(lon),
-                z=alt,
-                mission_type=MissionType.RALLY,
-            )
-        )
+        command = mavlink.MAV_CMD_NAV_RALLY_POINT
+        out.append(_point_item(k, command, MissionType.RALLY, lat, lon, alt, 0.0))
     return tuple(out)
 
 
