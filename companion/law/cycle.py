@@ -12,6 +12,9 @@ Per cycle, all in ENU:
    obstacle term (rotational fields, or the general APF for comparisons), then
    μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2), with the inward braking of the rotational method.
 4. μ → (T, L, φ) by Eq. 3 within the envelope, then the ``SET_ATTITUDE_TARGET`` fields.
+5. With ``LawParams.safety.enabled``, the safety layer (:mod:`companion.law.safety`) keeps each
+   follower's setpoint only if an escape turn remains from where it leads, and otherwise flies
+   the best escape; the output is clamped into the envelope.
 
 Steps 2–4 run in one compiled call for any number of followers
 (:func:`companion.law.kernel.cycle`). What the law derives once per flight — the parameter
@@ -47,8 +50,11 @@ from companion.law.params import (
     AvoidanceMode,
     LawParams,
     LeaderModel,
+    SafetyParams,
     paper_scale,
 )
+from companion.law.safety import SafetyMemory, obstacle_rows
+from companion.law.safety import run as run_safety
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -104,6 +110,8 @@ class LawMemory:
         Obstacles the memory was made for (informational; the list may change).
     context : LawContext or None
         What the law derived for these parameters and obstacles (None before the first cycle).
+    safety : SafetyMemory or None
+        The safety layer's memory (None: start from :meth:`SafetyMemory.initial`).
     """
 
     leader: LeaderState
@@ -112,6 +120,7 @@ class LawMemory:
     target_m: FloatArray | None
     n_obstacles: int
     context: LawContext | None = None
+    safety: SafetyMemory | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,7 +183,7 @@ class CycleOutput:
     memory : LawMemory
         Pass it to the next cycle.
     setpoints : AttitudeSetpoints
-        roll_ned_rad, pitch_rad, thrust_frac, each [N].
+        roll_ned_rad, pitch_rad, thrust_frac, each [N]: what to fly (after the safety layer).
     accel_cmd_m_s2 : ndarray, [N, 3]
         Virtual acceleration μ of Eq. 2 as the guidance asks for it (before the envelope).
     accel_achieved_m_s2 : ndarray, [N, 3]
@@ -182,12 +191,20 @@ class CycleOutput:
     vel_cmd_m_s : ndarray, [N, 3]
         Desired velocity v_d after the obstacle term (added field).
     thrust_n, lift_n, bank_rad : ndarray, [N]
-        Eq. 3 outputs after the envelope clamps (bank in ENU: positive turns left).
+        Eq. 3 outputs of the law after the envelope clamps (bank in ENU: positive turns left),
+        before the safety layer.
     modes : ndarray of int8, [N]
         Avoidance mode per follower (AvoidanceMode: 0 none, 1 cw, 2 ccw, 3 up, 4 down).
     leader_pos_m, leader_vel_m_s : ndarray, [3]
         Virtual leader after this cycle (added fields).
     diagnostics : Diagnostics
+    overridden : ndarray of bool, [N]
+        The safety layer replaced the law's setpoint by an escape (all False when it is off).
+    safety_action : ndarray of int8, [N]
+        What the safety layer flies (``safety.SafetyAction``: 0 the law's setpoint).
+    safety_clearance_m : ndarray, [N]
+        The safety layer's predicted minimum clearance beyond the safety distance or
+        separation (``inf``: nothing near, or the layer is off).
     """
 
     memory: LawMemory
@@ -202,6 +219,9 @@ class CycleOutput:
     leader_pos_m: FloatArray
     leader_vel_m_s: FloatArray
     diagnostics: Diagnostics
+    overridden: BoolArray
+    safety_action: IntArray
+    safety_clearance_m: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,6 +241,10 @@ class LawContext:
     leader_regions : ndarray, [M, 10]
         The obstacles inflated by R* and sized by the leader's own speed and turns, which a
         fixed-wing leader with ``avoid_obstacles`` avoids (empty otherwise).
+    safety_records : tuple
+        The safety layer's parameters and the envelope as records.
+    prisms : ndarray, [M, 6]
+        The obstacles as the safety layer's prism rows (``safety.PRISM_COLUMNS``).
     """
 
     params: LawParams
@@ -229,6 +253,8 @@ class LawContext:
     records: tuple[Any, Any, Any, Any]
     regions: FloatArray
     leader_regions: FloatArray
+    safety_records: tuple[Any, Any]
+    prisms: FloatArray
 
     @classmethod
     def build(
@@ -251,7 +277,16 @@ class LawContext:
             leader_regions = influence_field(obstacles, own, inflate_m=r_star).regions
         groups = (lp, params.formation, ap, params.envelope)
         records = tuple(record(group) for group in groups)
-        return cls(params, tuple(obstacles), n_followers, records, regions, leader_regions)  # type: ignore[arg-type]
+        return cls(
+            params,
+            tuple(obstacles),
+            n_followers,
+            records,  # type: ignore[arg-type]
+            regions,
+            leader_regions,
+            (record(params.safety), records[3]),
+            obstacle_rows(obstacles),
+        )
 
     def serves(self, params: LawParams, obstacles: Sequence[Obstacle], n_followers: int) -> bool:
         """Built for these very (identical) parameters and obstacles and this many followers."""
@@ -430,6 +465,32 @@ def control_cycle(
     if any_nonfinite:
         notes.append(f"followers {np.flatnonzero(nonfinite).tolist()}: non-finite output replaced")
 
+    setpoints = AttitudeSetpoints(table[12], table[13], table[14])
+    safety_memory = memory.safety
+    if params.safety.enabled:
+        if safety_memory is None or safety_memory.state.shape[0] != n:
+            safety_memory = SafetyMemory.initial(n)
+        filtered, overridden, action, safety_memory = run_safety(
+            safety_memory,
+            pos,
+            vel,
+            ~invalid,
+            np.ascontiguousarray(values[:, 12:15]),
+            context.prisms,
+            dt,
+            *context.safety_records,
+        )
+        setpoints = AttitudeSetpoints(filtered[:, 0], filtered[:, 1], filtered[:, 2])
+        clearance = filtered[:, 3]
+        if overridden.any():
+            notes.append(
+                f"followers {np.flatnonzero(overridden).tolist()}: escape flown by the safety layer"
+            )
+    else:
+        overridden = np.zeros(n, dtype=np.bool_)
+        action = np.zeros(n, dtype=np.int8)
+        clearance = np.full(n, np.inf)
+
     diagnostics = Diagnostics(
         invalid_state=invalid,
         target_replaced=bool(target_replaced),
@@ -448,10 +509,12 @@ def control_cycle(
         nonfinite_output=bool(any_nonfinite),
         notes=tuple(notes),
     )
-    new_memory = LawMemory(leader, int(leader_mode), modes, target, len(obstacles), context)
+    new_memory = LawMemory(
+        leader, int(leader_mode), modes, target, len(obstacles), context, safety_memory
+    )
     return CycleOutput(
         memory=new_memory,
-        setpoints=AttitudeSetpoints(table[12], table[13], table[14]),
+        setpoints=setpoints,
         accel_cmd_m_s2=values[:, 0:3],
         accel_achieved_m_s2=values[:, 3:6],
         vel_cmd_m_s=values[:, 6:9],
@@ -462,6 +525,9 @@ def control_cycle(
         leader_pos_m=leader.pos_m,
         leader_vel_m_s=leader.vel_m_s,
         diagnostics=diagnostics,
+        overridden=overridden,
+        safety_action=action,
+        safety_clearance_m=clearance,
     )
 
 
@@ -473,6 +539,8 @@ def _load_compiled_cycle() -> None:
     memory = initial_memory(np.zeros(3), np.zeros(3), 1, 0, params)
     states = FollowerStates(np.zeros((1, 3)), np.zeros((1, 3)))
     control_cycle(memory, states, np.zeros(3), (), params, 0.0)
+    guarded = replace(params, safety=SafetyParams(enabled=True))
+    control_cycle(memory, states, np.zeros(3), (), guarded, 0.0)
 
 
 _load_compiled_cycle()

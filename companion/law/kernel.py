@@ -913,3 +913,354 @@ def khatib_rows(pos: Any, regions: Any, eta: float, out: Any) -> None:
     """:func:`khatib` for N points."""
     for i in range(pos.shape[0]):
         out[i, 0], out[i, 1], out[i, 2] = khatib((pos[i, 0], pos[i, 1], pos[i, 2]), regions, eta)
+
+
+# ------------------------------------------------------------ safety layer (docs/safety.md)
+PRISM_COLUMNS = ("kind", "cx", "cy", "radius", "z_bottom", "z_top")
+"""Columns of one obstacle's row for the safety layer: the footprint's kind and parameters
+(kind 0: the circle of centre (cx, cy) and ``radius``), and the prism's bottom and top."""
+_PX, _PY, _PR, _PB, _PT = range(1, 6)
+FOOTPRINT_CIRCLE = 0
+# Escape manoeuvres (the stable codes of ``safety.SafetyAction``).
+NOMINAL, LEFT, RIGHT, CLIMB_LEFT, CLIMB_RIGHT = 0, 1, 2, 3, 4
+_ESCAPES = 4
+
+
+@_jit
+def footprint_distance(row: Any, x: float, y: float) -> float:
+    """Signed horizontal distance from (x, y) to an obstacle's footprint (negative inside).
+
+    The one place that knows footprint shapes: a circle today (``FOOTPRINT_CIRCLE``); a polygon
+    kind would add its signed distance here and nothing else changes.
+    """
+    return math.hypot(x - row[_PX], y - row[_PY]) - row[_PR]
+
+
+@_jit
+def prism_distance(row: Any, x: float, y: float, z: float) -> float:
+    """Signed distance from a point to the vertical prism footprint × [z_bottom, z_top]."""
+    out_h = footprint_distance(row, x, y)
+    out_v = _max(row[_PB] - z, z - row[_PT])
+    if out_h <= 0.0 and out_v <= 0.0:
+        return _max(out_h, out_v)
+    return math.hypot(_max(out_h, 0.0), _max(out_v, 0.0))
+
+
+@_jit
+def roll_response(bank: float, bank_cmd: float, h: float, sp: Any) -> float:
+    """Bank after ``h`` seconds of the inner loop φ̇ = clip((φ_cmd − φ)/τ, ±φ̇_max) (one step)."""
+    rate_max = sp["roll_rate_max_rad_s"]
+    rate = _clip((bank_cmd - bank) / sp["roll_tau_s"], -rate_max, rate_max)
+    new = bank + rate * h
+    # The step never carries the bank past its command.
+    return bank_cmd if (bank_cmd - bank) * (bank_cmd - new) < 0.0 else new
+
+
+@_jit
+def bank_estimate(bank: float, bank_cmd: float, dt: float, sp: Any) -> float:
+    """The inner loop's bank ``dt`` seconds after ``bank`` under a held command."""
+    n = max(1, math.ceil(dt / sp["roll_step_s"]))
+    for _ in range(n):
+        bank = roll_response(bank, bank_cmd, dt / n, sp)
+    return bank
+
+
+@_jit
+def clamp_setpoint(roll: float, pitch: float, frac: float, env: Any) -> Any:
+    """(roll_ned, pitch, thrust_frac) inside the envelope: |roll| ≤ φ_max, |pitch| ≤ θ_max,
+    thrust in [0, 1]; wings-level cruise if anything is not finite."""
+    if not math.isfinite(roll + pitch + frac):
+        level = level_flight(env)
+        roll, pitch, frac = level[3], level[4], level[5]
+    bank_max, pitch_max = env["bank_max_rad"], env["pitch_max_rad"]
+    return (
+        _clip(roll, -bank_max, bank_max),
+        _clip(pitch, -pitch_max, pitch_max),
+        _clip(frac, 0.0, 1.0),
+    )
+
+
+@_jit
+def escape_command(v: Any, climb: bool, env: Any, sp: Any) -> Any:
+    """Setpoint of the left escape turn from velocity ``v``: the bank limit (as far as lift
+    allows), the speed held (V̇ = 0) and the flight path led to 0 or the climb angle with the
+    safety layer's time constant, through Eq. 3 within the envelope.
+
+    Returns (bank_enu, roll_ned, pitch, thrust_frac, climb rate it leads to); the right turn
+    is the mirror image (the envelope is symmetric in the sign of a·ê_ψ).
+    """
+    g = env["g_m_s2"]
+    b = basis(v, _X)
+    speed, gamma, cg, sg, cp, spsi = b
+    speed = _max(speed, env["speed_floor_m_s"])
+    gamma_to = sp["climb_gamma_rad"] if climb else 0.0
+    along = g * sg
+    den = g * cg + speed * (gamma_to - gamma) / sp["path_time_constant_s"]
+    num = 1.0e3 * g  # far beyond the bank cone: the envelope sets the bank at its limit
+    horiz = along * cg - den * sg
+    mu = (horiz * cp - num * spsi, horiz * spsi + num * cp, along * sg + den * cg - g)
+    thrust, lift, bank, _, _ = envelope(mu, b, env)
+    roll, pitch, frac = setpoint(thrust, lift, bank, b[0], gamma, env)
+    return bank, roll, pitch, frac, speed * math.sin(gamma_to)
+
+
+@_jit
+def hazard_clearance(x: float, y: float, z: float, t: float, hz: Any, sp: Any) -> Any:
+    """Clearance (m) of a point at time ``t`` from now to the nearby hazards, and the time
+    for which the motion keeps it above the margin.
+
+    ``hz`` = (prism rows, indices of the nearby rows, their count, other aircraft positions,
+    velocities and speeds, indices of the nearby ones, their count, own path speed bound, the
+    largest rate at which any clearance can shrink).
+    Obstacles count their safety distance, other aircraft (predicted straight, and only
+    within the pair horizon) the separation; the time is the smallest slack over the rate at
+    which it can shrink (own speed bound, plus the other's speed for a pair).
+    """
+    rows, near_rows, n_rows, opos, ovel, ospeed, near, n_near, rate, _ = hz
+    margin = sp["margin_m"]
+    clear, step = math.inf, math.inf
+    for k in range(n_rows):
+        c = prism_distance(rows[near_rows[k]], x, y, z) - sp["safety_distance_m"]
+        clear = _min(clear, c)
+        step = _min(step, (c - margin) / rate)
+    if t <= sp["pair_horizon_s"]:
+        for k in range(n_near):
+            j = near[k]
+            c = (
+                _norm(
+                    x - (opos[j, 0] + ovel[j, 0] * t),
+                    y - (opos[j, 1] + ovel[j, 1] * t),
+                    z - (opos[j, 2] + ovel[j, 2] * t),
+                )
+                - sp["separation_m"]
+            )
+            clear = _min(clear, c)
+            step = _min(step, (c - margin) / (rate + ospeed[j]))
+    return clear, step
+
+
+@_jit
+def _height(z0: float, vz0: float, vz_to: float, tau: float, sp: Any) -> float:
+    """Height after ``tau`` s of a climb rate relaxing from vz0 to vz_to (first order)."""
+    tc = sp["path_time_constant_s"]
+    return z0 + vz_to * tau + (vz0 - vz_to) * tc * (1.0 - math.exp(-tau / tc))
+
+
+@_jit
+def roll_phase(
+    state: Any,
+    bank_cmd: float,
+    vz_to: float,
+    duration: float,
+    t0: float,
+    hz: Any,
+    sp: Any,
+    g: float,
+) -> Any:
+    """Fly a held bank command for ``duration`` s from ``state`` = (x, y, z0, vz0, ψ, φ, V_h,
+    V) at ``t0`` s from now, in steps of at most ``roll_step_s`` (inner-loop roll response,
+    turn rate g tan φ / V, height by :func:`_height`).
+
+    Returns (state at the end with its height and climb rate as the new z0, vz0; minimum
+    clearance; whether the slack stayed positive: at every step, and between steps by the
+    chord bound (c_k + c_{k+1} − rate·h)/2 of a 1-Lipschitz clearance).
+    """
+    x, y, z0, vz0, psi, bank, v_h, speed = state
+    rate = hz[9]
+    margin, tol = sp["margin_m"], sp["tolerance_m"]
+    c_prev, _ = hazard_clearance(x, y, z0, t0, hz, sp)
+    clear, safe = c_prev, c_prev - margin >= tol
+    n = max(1, math.ceil(duration / sp["roll_step_s"]))
+    h = duration / n
+    for k in range(n):
+        new = roll_response(bank, bank_cmd, h, sp)
+        dpsi = g * math.tan(0.5 * (bank + new)) / speed * h
+        mid = psi + 0.5 * dpsi
+        x, y = x + v_h * h * math.cos(mid), y + v_h * h * math.sin(mid)
+        psi, bank = psi + dpsi, new
+        tau = (k + 1) * h
+        c, _ = hazard_clearance(x, y, _height(z0, vz0, vz_to, tau, sp), t0 + tau, hz, sp)
+        clear = _min(clear, c)
+        safe = safe and c - margin >= tol and 0.5 * (c_prev + c - rate * h) >= margin
+        c_prev = c
+    tc = sp["path_time_constant_s"]
+    z1 = _height(z0, vz0, vz_to, duration, sp)
+    vz1 = vz_to + (vz0 - vz_to) * math.exp(-duration / tc)
+    return (x, y, z1, vz1, psi, bank, v_h, speed), clear, safe
+
+
+@_jit
+def escape_clearance(
+    state: Any, bank_cmd: float, vz_to: float, t0: float, measure: bool, hz: Any, sp: Any, g: float
+) -> Any:
+    """(minimum clearance, safe) of an escape turn from ``state`` (see :func:`roll_phase`).
+
+    The roll-in lasts |Δφ|/φ̇_max + 3τ; then the turn at the commanded bank is a circle of
+    radius V_h V/(g tan φ) flown for ``turns`` full circles (and at least to the pair
+    horizon), checked by steps as long as the slack allows (the clearance cannot shrink
+    faster than the speeds). Without ``measure`` it stops at the first loss of slack; with
+    it, it measures the minimum on, with steps of at least ``ranking_step_m``.
+    """
+    margin, tol = sp["margin_m"], sp["tolerance_m"]
+    t_roll = abs(bank_cmd - state[5]) / sp["roll_rate_max_rad_s"] + 3.0 * sp["roll_tau_s"]
+    end, clear, safe = roll_phase(state, bank_cmd, vz_to, t_roll, t0, hz, sp, g)
+    if not (safe or measure):
+        return clear, False
+    x, y, z0, vz0, psi, _, v_h, speed = end
+    t0 = t0 + t_roll
+    omega = g * math.tan(bank_cmd) / speed
+    omega = math.copysign(_max(abs(omega), 1e-3), omega)
+    radius = v_h / omega
+    duration = _max(sp["turns"] * 2.0 * math.pi / abs(omega), sp["pair_horizon_s"] - t0)
+    rate = hz[9]
+    s, steps = 0.0, 0
+    while True:
+        px = x + radius * (math.sin(psi + omega * s) - math.sin(psi))
+        py = y - radius * (math.cos(psi + omega * s) - math.cos(psi))
+        c, step = hazard_clearance(px, py, _height(z0, vz0, vz_to, s, sp), t0 + s, hz, sp)
+        clear = _min(clear, c)
+        if c - margin < tol:
+            safe = False
+            if not measure:
+                return clear, False
+            step = sp["ranking_step_m"] / rate
+        if s >= duration:
+            return clear, safe
+        steps += 1
+        if steps > sp["max_steps"]:
+            return clear, False
+        s = _min(s + _max(step, tol / rate), duration)
+
+
+@_jit
+def safety_filter(
+    pos: Any,
+    vel: Any,
+    valid: Any,
+    nominal: Any,
+    rows: Any,
+    dt: float,
+    srec: Any,
+    erec: Any,
+    memory: Any,
+    actions: Any,
+    out: Any,
+    new_memory: Any,
+    new_actions: Any,
+) -> None:
+    """The safety layer over N followers (``safety`` docstring, docs/safety.md).
+
+    ``nominal`` [N, 3] are the law's (roll_ned, pitch, thrust_frac); ``rows`` [M, 6] the
+    obstacles (:data:`PRISM_COLUMNS`); ``memory`` [N, 3] holds per follower the bank estimate,
+    the bank commanded last cycle (ENU) and the time left on a latched escape, ``actions`` [N, 2]
+    the escape flown and the escape found safe last (codes ``NOMINAL`` … ``CLIMB_RIGHT``).
+    Fills ``out`` [N, 4] (roll_ned, pitch, thrust_frac, predicted minimum clearance: inf when
+    nothing is near), ``new_memory`` and ``new_actions``.
+    """
+    sp, env = srec[0], erec[0]
+    g = env["g_m_s2"]
+    n, m = pos.shape[0], rows.shape[0]
+    near_rows = np.empty(m, dtype=np.int64)
+    near = np.empty(max(n, 1), dtype=np.int64)
+    ospeed = np.zeros(max(n, 1))
+    for j in range(n):
+        if valid[j]:
+            ospeed[j] = _norm(vel[j, 0], vel[j, 1], vel[j, 2])
+    commit = _max(dt, sp["commit_s"])
+    n_escapes = _ESCAPES if sp["climb"] else 2
+    escape_bank = np.empty(_ESCAPES + 1)
+    escape_sp = np.empty((_ESCAPES + 1, 3))
+    escape_vz = np.empty(_ESCAPES + 1)
+    for i in range(n):
+        roll, pitch, frac = clamp_setpoint(nominal[i, 0], nominal[i, 1], nominal[i, 2], env)
+        bank_now = bank_estimate(memory[i, 0], memory[i, 1], dt, sp)
+        action, preferred = NOMINAL, actions[i, 1]
+        latch = _max(memory[i, 2] - dt, 0.0)
+        clear = math.inf
+        if valid[i]:
+            v = (vel[i, 0], vel[i, 1], vel[i, 2])
+            speed = _max(_norm(v[0], v[1], v[2]), env["speed_floor_m_s"])
+            v_h = math.hypot(v[0], v[1])
+            for climb in range(2):
+                bank_e, roll_e, pitch_e, frac_e, vz_e = escape_command(v, climb == 1, env, sp)
+                for side in range(2):
+                    e = 1 + 2 * climb + side
+                    sign = 1.0 if side == 0 else -1.0
+                    escape_bank[e], escape_vz[e] = sign * bank_e, vz_e
+                    escape_sp[e, 0], escape_sp[e, 1], escape_sp[e, 2] = (
+                        sign * roll_e,
+                        pitch_e,
+                        frac_e,
+                    )
+            vz_max = _max(abs(v[2]), abs(escape_vz[CLIMB_LEFT]))
+            rate = v_h + vz_max
+            tan_bank = math.tan(_max(abs(escape_bank[LEFT]), 1e-3))
+            radius = v_h * speed / (g * tan_bank)
+            t_turn = 2.0 * math.pi * sp["turns"] * speed / (g * tan_bank)
+            t_roll = 2.0 * env["bank_max_rad"] / sp["roll_rate_max_rad_s"] + 3.0 * sp["roll_tau_s"]
+            reach_h = v_h * (commit + t_roll) + 2.0 * radius
+            reach = reach_h + vz_max * (commit + t_roll + t_turn)
+            need = sp["margin_m"]
+            p = (pos[i, 0], pos[i, 1], pos[i, 2])
+            n_rows = 0
+            for k in range(m):
+                c = prism_distance(rows[k], p[0], p[1], p[2]) - sp["safety_distance_m"]
+                if c - need <= reach:
+                    near_rows[n_rows] = k
+                    n_rows += 1
+            n_near = 0
+            for j in range(n):
+                if j == i or not valid[j]:
+                    continue
+                d = _norm(p[0] - pos[j, 0], p[1] - pos[j, 1], p[2] - pos[j, 2])
+                if d - sp["separation_m"] - need <= (rate + ospeed[j]) * sp["pair_horizon_s"]:
+                    near[n_near] = j
+                    n_near += 1
+            if n_rows > 0 or n_near > 0 or latch > 0.0:
+                rate_max = rate
+                for k in range(n_near):
+                    rate_max = _max(rate_max, rate + ospeed[near[k]])
+                hz = (rows, near_rows, n_rows, pos, vel, ospeed, near, n_near, rate, rate_max)
+                state = (p[0], p[1], p[2], v[2], math.atan2(v[1], v[0]), bank_now, v_h, speed)
+                latched = actions[i, 0]
+                if latch > 0.0 and latched != NOMINAL:
+                    action = latched
+                    clear, _ = escape_clearance(
+                        state, escape_bank[action], escape_vz[action], 0.0, True, hz, sp, g
+                    )
+                else:
+                    bank_nominal = -roll
+                    ahead, clear_commit, kept = roll_phase(
+                        state, bank_nominal, v[2], commit, 0.0, hz, sp, g
+                    )
+                    if kept:
+                        kept = False
+                        for k in range(n_escapes):
+                            e = 1 + (preferred - 1 + k) % n_escapes if preferred > 0 else 1 + k
+                            c, safe = escape_clearance(
+                                ahead, escape_bank[e], escape_vz[e], commit, False, hz, sp, g
+                            )
+                            if safe:
+                                kept, preferred, clear = True, e, _min(clear_commit, c)
+                                break
+                    if not kept:
+                        # The largest predicted minimum clearance; the escape flown last is
+                        # measured first and kept unless another beats it (no chatter).
+                        first = latched if latched != NOMINAL else LEFT
+                        for k in range(n_escapes):
+                            e = 1 + (first - 1 + k) % n_escapes
+                            c, _ = escape_clearance(
+                                state, escape_bank[e], escape_vz[e], 0.0, True, hz, sp, g
+                            )
+                            if k == 0 or c > clear + sp["tolerance_m"]:
+                                clear, action = c, e
+                        latch = sp["latch_s"]
+            if action != NOMINAL:
+                roll, pitch, frac = clamp_setpoint(
+                    escape_sp[action, 0], escape_sp[action, 1], escape_sp[action, 2], env
+                )
+            else:
+                latch = 0.0
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = roll, pitch, frac, clear
+        new_memory[i, 0], new_memory[i, 1], new_memory[i, 2] = bank_now, -roll, latch
+        new_actions[i, 0], new_actions[i, 1] = action, preferred

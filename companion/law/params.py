@@ -29,6 +29,7 @@ __all__ = [
     "LeaderModel",
     "LeaderParams",
     "ModeRule",
+    "SafetyParams",
     "fixed_wing_scale",
     "paper_scale",
 ]
@@ -125,6 +126,12 @@ class Envelope:
             self.stall_margin * self.stall_speed_level_m_s / math.sqrt(math.cos(self.bank_max_rad))
         )
         return max(self.airspeed_min_m_s, banked)
+
+    @property
+    def pitch_max_rad(self) -> float:
+        """Largest pitch attitude the law may command: γ_max plus the stall angle of attack
+        (C_Lmax − C_L0)/C_Lα (pitch = γ + α, so no command inside the envelope exceeds it)."""
+        return self.gamma_max_rad + (self.cl_max - self.cl0) / self.cl_alpha_per_rad
 
     @property
     def min_turn_radius_m(self) -> float:
@@ -322,6 +329,74 @@ class AvoidanceParams:
 
 
 @dataclass(frozen=True, slots=True)
+class SafetyParams:
+    """The per-aircraft safety layer (:mod:`companion.law.safety`, docs/safety.md).
+
+    Distances are clearances: to the surface of a solid obstacle, and between two aircraft's
+    centres. The roll model is the autopilot's inner loop (first-order lag with a rate limit).
+    """
+
+    enabled: bool = False
+    """Off: the law's setpoints pass unchanged (point-mass paper scale)."""
+    safety_distance_m: float = 10.0
+    """Clearance every follower keeps from every obstacle's surface."""
+    separation_m: float = 10.0
+    """Distance every follower keeps from every other aircraft."""
+    margin_m: float = 1.0
+    """Predicted clearances must exceed the distances above by this (model errors)."""
+    tolerance_m: float = 0.05
+    """A predicted path whose slack drops below this is judged to break the clearance."""
+    turns: float = 1.0
+    """Escape turns are checked for this many full circles after the roll-in (1: the circle
+    closes, so the escape stays clear for ever among ground-standing obstacles)."""
+    pair_horizon_s: float = 3.0
+    """Other aircraft are predicted straight at their velocity over this time only."""
+    commit_s: float = 0.1
+    """Shortest time the nominal command is predicted before an escape must exist (the
+    control period is used when longer)."""
+    latch_s: float = 1.0
+    """An escape that replaced the nominal command is flown at least this long."""
+    roll_tau_s: float = 0.15
+    roll_rate_max_rad_s: float = math.radians(120.0)
+    roll_step_s: float = 0.05
+    """Integration step of the roll-in (and of the nominal command's prediction)."""
+    path_time_constant_s: float = 1.0
+    """Time constant of the flight-path response the escapes command and predict."""
+    climb: bool = True
+    """Also consider climbing escape turns."""
+    climb_gamma_rad: float = math.radians(10.0)
+    ranking_step_m: float = 2.0
+    """Smallest step along a path that breaks the clearance, while its minimum is measured."""
+    max_steps: int = 600
+    """Steps after which a path still being checked is judged unsafe (cost bound)."""
+
+    def __post_init__(self) -> None:
+        positive = (
+            "safety_distance_m",
+            "separation_m",
+            "tolerance_m",
+            "turns",
+            "pair_horizon_s",
+            "commit_s",
+            "roll_tau_s",
+            "roll_rate_max_rad_s",
+            "roll_step_s",
+            "path_time_constant_s",
+            "ranking_step_m",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"SafetyParams.{name} must be finite and > 0, got {value!r}")
+        for name in ("margin_m", "latch_s", "climb_gamma_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"SafetyParams.{name} must be finite and >= 0, got {value!r}")
+        if self.max_steps < 1:
+            raise ValueError(f"SafetyParams.max_steps must be >= 1, got {self.max_steps!r}")
+
+
+@dataclass(frozen=True, slots=True)
 class LawParams:
     """Everything the law reads, grouped."""
 
@@ -329,6 +404,8 @@ class LawParams:
     formation: FormationParams = field(default_factory=FormationParams)
     avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
     envelope: Envelope = field(default_factory=Envelope)
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """Off by default (paper scale); on in :func:`fixed_wing_scale`."""
     dt_max_s: float = 0.5
     """A longer cycle gap is integrated as this (a stalled link must not fling the leader)."""
 
@@ -358,13 +435,23 @@ def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
     modulation acts in full from the safety cylinder's level in each aircraft's direction, and
     a latched rotation switches side when v̂_d0 fits the other tangent better by 0.35 (FW-5:
     the slot next to the tower comes within about 1 m of the safety shell; 0.25–0.4 all pass FW-5, a
-    lower margin costs orbit accuracy and a higher one clearance during the capture).
+    lower margin costs orbit accuracy and a higher one clearance during the capture). The
+    safety layer is on and keeps the avoidance's safety distance (10 m) from every obstacle.
     """
     env = Envelope() if envelope is None else envelope
     r_a = 22.0
     k_f = 1.0
     k_s = 0.15 / (k_f * 2.0 * r_a**2)
     r_min = env.min_turn_radius_m
+    avoidance = AvoidanceParams(
+        eq21_scale=1.2,
+        size_by_reaction=True,
+        reaction_speed_m_s=env.airspeed_cruise_m_s,
+        reaction_turn_radius_m=r_min,
+        safety_m=10.0,
+        directional_safety=True,
+        mode_switch_margin=0.35,
+    )
     return LawParams(
         leader=LeaderParams(
             model=LeaderModel.FIXED_WING,
@@ -388,14 +475,7 @@ def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
             speed_min_m_s=env.speed_floor_m_s,
             speed_max_m_s=env.airspeed_max_m_s,
         ),
-        avoidance=AvoidanceParams(
-            eq21_scale=1.2,
-            size_by_reaction=True,
-            reaction_speed_m_s=env.airspeed_cruise_m_s,
-            reaction_turn_radius_m=r_min,
-            safety_m=10.0,
-            directional_safety=True,
-            mode_switch_margin=0.35,
-        ),
+        avoidance=avoidance,
         envelope=env,
+        safety=SafetyParams(enabled=True, safety_distance_m=avoidance.safety_m),
     )
