@@ -127,12 +127,15 @@ def test_world_reports_a_pair_collision_once_when_it_starts() -> None:
 
 
 def test_world_reports_flying_into_the_tower_without_avoidance() -> None:
-    """FW-3 with the obstacle term switched off: the follower on the centre line hits it."""
+    """FW-3 with the obstacle term and the safety layer switched off: the follower on the
+    centre line hits it."""
     sc = fw.fw3(False)
     af = fw.fw_airframe()
     params = scenario_params(sc, af)
     params = dataclasses.replace(
-        params, avoidance=dataclasses.replace(params.avoidance, method=AvoidanceMethod.NONE)
+        params,
+        avoidance=dataclasses.replace(params.avoidance, method=AvoidanceMethod.NONE),
+        safety=dataclasses.replace(params.safety, enabled=False),
     )
     sc = dataclasses.replace(sc, duration_s=45.0)
     rec = fly_scenario(sc, airframe=af, params=params)

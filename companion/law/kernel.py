@@ -1010,13 +1010,13 @@ def hazard_clearance(x: float, y: float, z: float, t: float, hz: Any, sp: Any) -
     for which the motion keeps it above the margin.
 
     ``hz`` = (prism rows, indices of the nearby rows, their count, other aircraft positions,
-    velocities and speeds, indices of the nearby ones, their count, own path speed bound, the
-    largest rate at which any clearance can shrink).
-    Obstacles count their safety distance, other aircraft (predicted straight, and only
+    velocities, speeds and paths (:func:`other_path`), indices of the nearby ones, their count,
+    own path speed bound, the largest rate at which any clearance can shrink).
+    Obstacles count their safety distance, other aircraft (predicted on their paths, and only
     within the pair horizon) the separation; the time is the smallest slack over the rate at
     which it can shrink (own speed bound, plus the other's speed for a pair).
     """
-    rows, near_rows, n_rows, opos, ovel, ospeed, near, n_near, rate, _ = hz
+    rows, near_rows, n_rows, opos, ovel, ospeed, paths, near, n_near, rate, _ = hz
     margin = sp["margin_m"]
     clear, step = math.inf, math.inf
     for k in range(n_rows):
@@ -1026,17 +1026,28 @@ def hazard_clearance(x: float, y: float, z: float, t: float, hz: Any, sp: Any) -
     if t <= sp["pair_horizon_s"]:
         for k in range(n_near):
             j = near[k]
-            c = (
-                _norm(
-                    x - (opos[j, 0] + ovel[j, 0] * t),
-                    y - (opos[j, 1] + ovel[j, 1] * t),
-                    z - (opos[j, 2] + ovel[j, 2] * t),
-                )
-                - sp["separation_m"]
-            )
+            psi, omega, radius = paths[j, 0], paths[j, 1], paths[j, 2]
+            if omega == 0.0:
+                ox, oy = opos[j, 0] + ovel[j, 0] * t, opos[j, 1] + ovel[j, 1] * t
+            else:
+                ox = opos[j, 0] + radius * (math.sin(psi + omega * t) - math.sin(psi))
+                oy = opos[j, 1] - radius * (math.cos(psi + omega * t) - math.cos(psi))
+            c = _norm(x - ox, y - oy, z - (opos[j, 2] + ovel[j, 2] * t)) - sp["separation_m"]
             clear = _min(clear, c)
             step = _min(step, (c - margin) / (rate + ospeed[j]))
     return clear, step
+
+
+@_jit
+def other_path(v: Any, bank: float, g: float) -> Any:
+    """(ψ, turn rate, turn radius) of another aircraft predicted at a held bank: a circle of
+    radius V_h V/(g tan φ), or a straight line (turn rate 0) below 0.1° of bank."""
+    v_h = math.hypot(v[0], v[1])
+    speed = _norm(v[0], v[1], v[2])
+    if abs(bank) < math.radians(0.1) or speed <= 0.0:
+        return math.atan2(v[1], v[0]), 0.0, 0.0
+    omega = g * math.tan(bank) / speed
+    return math.atan2(v[1], v[0]), omega, v_h / omega
 
 
 @_jit
@@ -1066,7 +1077,7 @@ def roll_phase(
     chord bound (c_k + c_{k+1} − rate·h)/2 of a 1-Lipschitz clearance).
     """
     x, y, z0, vz0, psi, bank, v_h, speed = state
-    rate = hz[9]
+    rate = hz[10]
     margin, tol = sp["margin_m"], sp["tolerance_m"]
     c_prev, _ = hazard_clearance(x, y, z0, t0, hz, sp)
     clear, safe = c_prev, c_prev - margin >= tol
@@ -1112,7 +1123,7 @@ def escape_clearance(
     omega = math.copysign(_max(abs(omega), 1e-3), omega)
     radius = v_h / omega
     duration = _max(sp["turns"] * 2.0 * math.pi / abs(omega), sp["pair_horizon_s"] - t0)
-    rate = hz[9]
+    rate = hz[10]
     s, steps = 0.0, 0
     while True:
         px = x + radius * (math.sin(psi + omega * s) - math.sin(psi))
@@ -1163,9 +1174,14 @@ def safety_filter(
     near_rows = np.empty(m, dtype=np.int64)
     near = np.empty(max(n, 1), dtype=np.int64)
     ospeed = np.zeros(max(n, 1))
+    # Every other aircraft is predicted at the bank it was commanded last cycle (an escape
+    # stays latched, a law's command changes slowly).
+    paths = np.zeros((max(n, 1), 3))
     for j in range(n):
         if valid[j]:
-            ospeed[j] = _norm(vel[j, 0], vel[j, 1], vel[j, 2])
+            vj = (vel[j, 0], vel[j, 1], vel[j, 2])
+            ospeed[j] = _norm(vj[0], vj[1], vj[2])
+            paths[j, 0], paths[j, 1], paths[j, 2] = other_path(vj, memory[j, 1], g)
     commit = _max(dt, sp["commit_s"])
     n_escapes = _ESCAPES if sp["climb"] else 2
     escape_bank = np.empty(_ESCAPES + 1)
@@ -1220,7 +1236,19 @@ def safety_filter(
                 rate_max = rate
                 for k in range(n_near):
                     rate_max = _max(rate_max, rate + ospeed[near[k]])
-                hz = (rows, near_rows, n_rows, pos, vel, ospeed, near, n_near, rate, rate_max)
+                hz = (
+                    rows,
+                    near_rows,
+                    n_rows,
+                    pos,
+                    vel,
+                    ospeed,
+                    paths,
+                    near,
+                    n_near,
+                    rate,
+                    rate_max,
+                )
                 state = (p[0], p[1], p[2], v[2], math.atan2(v[1], v[0]), bank_now, v_h, speed)
                 latched = actions[i, 0]
                 if latch > 0.0 and latched != NOMINAL:

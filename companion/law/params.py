@@ -342,7 +342,7 @@ class SafetyParams:
     """Clearance every follower keeps from every obstacle's surface."""
     separation_m: float = 10.0
     """Distance every follower keeps from every other aircraft."""
-    margin_m: float = 1.0
+    margin_m: float = 2.0
     """Predicted clearances must exceed the distances above by this (model errors)."""
     tolerance_m: float = 0.05
     """A predicted path whose slack drops below this is judged to break the clearance."""
@@ -351,9 +351,10 @@ class SafetyParams:
     closes, so the escape stays clear for ever among ground-standing obstacles)."""
     pair_horizon_s: float = 3.0
     """Other aircraft are predicted straight at their velocity over this time only."""
-    commit_s: float = 0.1
-    """Shortest time the nominal command is predicted before an escape must exist (the
-    control period is used when longer)."""
+    commit_s: float = 0.5
+    """Time the nominal command is predicted before an escape must exist (the control period
+    when longer): the gatekeeper looks this far ahead, which absorbs the law's command
+    changing from one cycle to the next."""
     latch_s: float = 1.0
     """An escape that replaced the nominal command is flown at least this long."""
     roll_tau_s: float = 0.15
