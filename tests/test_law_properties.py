@@ -24,7 +24,7 @@ from companion.law import (
 )
 from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import avoid, influence_field
-from companion.law.params import AvoidanceParams, FormationParams, ModeRule
+from companion.law.params import AvoidanceParams, FormationParams, ModeRule, SafetyParams
 from tests.law_strategies import follower_swarm, obstacle, vec3
 from tests.law_terms import (
     coulomb_repulsion,
@@ -426,7 +426,8 @@ def _golden_scene(k: int):
     a zero velocity, a bad target or a bad dt.
     """
     rng = np.random.default_rng(1000 + k)
-    params = _golden_params(k)
+    # The recorded outputs are the law's own: the safety layer after it is off.
+    params = dataclasses.replace(_golden_params(k), safety=SafetyParams(enabled=False))
     fixed_wing = params.leader.model.value == "fixed_wing"
     scale = equilibrium_radius_m(params.formation, 3)
     n = (0, 1, 2, 3, 3, 4, 5, 6, 8, 10, 3, 7, 50 if k % 26 == 12 else 9)[k % 13]

@@ -162,6 +162,7 @@ def test_collisions_are_found_at_the_same_physics_step_as_by_a_step_by_step_loop
     params = dataclasses.replace(
         params, avoidance=dataclasses.replace(params.avoidance, method=AvoidanceMethod.NONE)
     )
+    params = dataclasses.replace(params, safety=dataclasses.replace(params.safety, enabled=False))
     pos = np.array(sc.follower_pos_m)
     vel = np.array(sc.follower_vel_m_s)
     pos[1] = pos[0] + np.array([0.0, 1.5, 0.0])  # a pair 1.5 m apart (limit 2 m)
