@@ -12,6 +12,7 @@ hold one group of terms each, named for what they are:
 * :mod:`.obstacles` — influence ellipsoids and rotational fields (Eq. 21–39, corrected);
 * :mod:`.baseline` — the general APF (radial repulsion) the paper compares against;
 * :mod:`.inversion` — Eq. 3 within the flight envelope, and the attitude setpoint;
+* :mod:`.safety` — the per-aircraft safety layer on the setpoints (escape turns, envelope);
 * :mod:`.cycle` — one control cycle, and the per-flight :class:`LawContext`.
 
 The NumPy-facing functions of ``leader``, ``formation``, ``obstacles`` and ``baseline`` (for
@@ -40,9 +41,11 @@ from companion.law.params import (
     LeaderModel,
     LeaderParams,
     ModeRule,
+    SafetyParams,
     fixed_wing_scale,
     paper_scale,
 )
+from companion.law.safety import SafetyAction, SafetyMemory
 
 __all__ = [
     "AttitudeSetpoints",
@@ -62,6 +65,9 @@ __all__ = [
     "LeaderParams",
     "ModeRule",
     "Obstacle",
+    "SafetyAction",
+    "SafetyMemory",
+    "SafetyParams",
     "control_cycle",
     "fixed_wing_scale",
     "initial_memory",

@@ -57,7 +57,9 @@ def _pin_to_one_cpu(cpu: int | None) -> str:
     allowed = os.sched_getaffinity(0)
     chosen = max(allowed) if cpu is None else cpu
     if chosen not in allowed:
-        raise SystemExit(f"tools.bench.sim: CPU {chosen} is not available (allowed: {sorted(allowed)})")
+        raise SystemExit(
+            f"tools.bench.sim: CPU {chosen} is not available (allowed: {sorted(allowed)})"
+        )
     os.sched_setaffinity(0, {chosen})
     return f"pinned to CPU {chosen}"
 
