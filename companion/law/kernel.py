@@ -1073,14 +1073,14 @@ def roll_phase(
     turn rate g tan φ / V, height by :func:`_height`).
 
     Returns (state at the end with its height and climb rate as the new z0, vz0; minimum
-    clearance; whether the slack stayed positive: at every step, and between steps by the
-    chord bound (c_k + c_{k+1} − rate·h)/2 of a 1-Lipschitz clearance).
+    clearance; whether the slack stayed positive). The clearance is evaluated at the steps the
+    last evaluation's slack does not already cover (it cannot shrink faster than the speeds),
+    and at the end.
     """
     x, y, z0, vz0, psi, bank, v_h, speed = state
-    rate = hz[10]
     margin, tol = sp["margin_m"], sp["tolerance_m"]
-    c_prev, _ = hazard_clearance(x, y, z0, t0, hz, sp)
-    clear, safe = c_prev, c_prev - margin >= tol
+    clear, covered = hazard_clearance(x, y, z0, t0, hz, sp)
+    safe = clear - margin >= tol
     n = max(1, math.ceil(duration / sp["roll_step_s"]))
     h = duration / n
     for k in range(n):
@@ -1090,10 +1090,11 @@ def roll_phase(
         x, y = x + v_h * h * math.cos(mid), y + v_h * h * math.sin(mid)
         psi, bank = psi + dpsi, new
         tau = (k + 1) * h
-        c, _ = hazard_clearance(x, y, _height(z0, vz0, vz_to, tau, sp), t0 + tau, hz, sp)
-        clear = _min(clear, c)
-        safe = safe and c - margin >= tol and 0.5 * (c_prev + c - rate * h) >= margin
-        c_prev = c
+        if k == n - 1 or tau + h > covered:
+            c, step = hazard_clearance(x, y, _height(z0, vz0, vz_to, tau, sp), t0 + tau, hz, sp)
+            clear = _min(clear, c)
+            safe = safe and c - margin >= tol
+            covered = tau + _max(step, 0.0)
     tc = sp["path_time_constant_s"]
     z1 = _height(z0, vz0, vz_to, duration, sp)
     vz1 = vz_to + (vz0 - vz_to) * math.exp(-duration / tc)
@@ -1182,6 +1183,11 @@ def safety_filter(
             vj = (vel[j, 0], vel[j, 1], vel[j, 2])
             ospeed[j] = _norm(vj[0], vj[1], vj[2])
             paths[j, 0], paths[j, 1], paths[j, 2] = other_path(vj, memory[j, 1], g)
+    speed_max = ospeed.max()
+    order = np.argsort(pos[:, 0])
+    rank = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        rank[order[r]] = r
     commit = _max(dt, sp["commit_s"])
     n_escapes = _ESCAPES if sp["climb"] else 2
     escape_bank = np.empty(_ESCAPES + 1)
@@ -1224,14 +1230,23 @@ def safety_filter(
                 if c - need <= reach:
                     near_rows[n_rows] = k
                     n_rows += 1
+            # The other aircraft that can come within the separation during the pair horizon,
+            # found by a sweep outward from this one along x.
             n_near = 0
-            for j in range(n):
-                if j == i or not valid[j]:
-                    continue
-                d = _norm(p[0] - pos[j, 0], p[1] - pos[j, 1], p[2] - pos[j, 2])
-                if d - sp["separation_m"] - need <= (rate + ospeed[j]) * sp["pair_horizon_s"]:
-                    near[n_near] = j
-                    n_near += 1
+            reach_pair = (rate + speed_max) * sp["pair_horizon_s"] + sp["separation_m"] + need
+            for direction in (-1, 1):
+                r = rank[i] + direction
+                while 0 <= r < n:
+                    j = order[r]
+                    if not abs(pos[j, 0] - p[0]) <= reach_pair:
+                        break  # sorted along x (NaN last): nobody further on is near
+                    r += direction
+                    if not valid[j]:
+                        continue
+                    d = _norm(p[0] - pos[j, 0], p[1] - pos[j, 1], p[2] - pos[j, 2])
+                    if d - sp["separation_m"] - need <= (rate + ospeed[j]) * sp["pair_horizon_s"]:
+                        near[n_near] = j
+                        n_near += 1
             if n_rows > 0 or n_near > 0 or latch > 0.0:
                 rate_max = rate
                 for k in range(n_near):

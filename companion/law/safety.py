@@ -25,8 +25,8 @@ near comes out bit for bit.
 
 Clearances are checked along the predicted paths by steps as long as the slack allows: a
 distance cannot shrink faster than the speeds, so a path whose every step keeps the slack
-positive stays clear between the steps too (the roll-in, integrated in short steps, uses the
-chord bound of a 1-Lipschitz distance instead). Obstacles enter as vertical prisms
+positive stays clear between the steps too (the roll-in is integrated in short steps and
+evaluated where the last slack does not reach). Obstacles enter as vertical prisms
 (:data:`PRISM_COLUMNS`: a footprint's signed distance and the prism's bottom and top); only
 circular footprints exist, and :func:`companion.law.kernel.footprint_distance` is where a
 polygon would be added.
