@@ -38,8 +38,8 @@ from tools.report import metrics
 from tools.simulation import fw_scenarios as fw
 from tools.simulation.inprocess import (
     SIM_HOME,
-    fixed_target,
     fly,
+    goal_navigator,
     scenario_params,
     trimmed_states,
 )
@@ -322,7 +322,7 @@ def test_formation_through_clustered_towers_never_breaks_the_safety_distance(
         sc.leader_pos_m,
         sc.leader_vel_m_s,
         towers,
-        fixed_target(sc.goal_m),
+        goal_navigator(sc.goal_m, sc.goal_radius_m),
         params,
         af,
         90.0,
