@@ -14,6 +14,8 @@ table that no program owns is an error::
     turn_radius_min_m = 60.0
     [formation.avoidance]        # any AvoidanceParams field
     safety_m = 10.0
+    [formation.safety]           # any SafetyParams field: the per-aircraft safety layer
+    enabled = true
 
     [companion]                  # any CompanionConfig field below, e.g.
     aircraft = 3
@@ -99,8 +101,9 @@ class CompanionConfig:
         JSON-lines cycle log.
     preset : str
         ``"fixed_wing"`` or ``"paper"``: the law preset the overrides apply to.
-    formation, leader, avoidance : mapping
-        Field overrides of FormationParams, LeaderParams, AvoidanceParams.
+    formation, leader, avoidance, safety : mapping
+        Field overrides of FormationParams, LeaderParams, AvoidanceParams, SafetyParams
+        (``[formation.safety] enabled = true`` switches the per-aircraft safety layer on).
     airframe : mapping
         Airframe parameter values (the names of docs/architecture.md, e.g. ``SIM_MASS``) used
         for any envelope parameter the autopilot does not have. The emulator has them all; a
@@ -128,6 +131,7 @@ class CompanionConfig:
     formation: Mapping[str, Any] = field(default_factory=dict)
     leader: Mapping[str, Any] = field(default_factory=dict)
     avoidance: Mapping[str, Any] = field(default_factory=dict)
+    safety: Mapping[str, Any] = field(default_factory=dict)
     airframe: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -184,6 +188,7 @@ class CompanionConfig:
                 formation=_override(base.formation, self.formation, "formation"),
                 leader=_override(base.leader, self.leader, "formation.leader"),
                 avoidance=_override(base.avoidance, self.avoidance, "formation.avoidance"),
+                safety=_override(base.safety, self.safety, "formation.safety"),
             )
         except (TypeError, ValueError) as exc:
             raise ConfigError(str(exc)) from exc
@@ -235,6 +240,7 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
         "formation",
         "leader",
         "avoidance",
+        "safety",
     }
     airframe = companion.get("airframe", {})
     if not isinstance(airframe, dict):
@@ -252,7 +258,7 @@ def load_scenario_tables(path: str | Path) -> dict[str, Any]:
     formation = dict(formation)
     if "preset" in formation:
         out["preset"] = formation.pop("preset")
-    for sub in ("leader", "avoidance"):
+    for sub in ("leader", "avoidance", "safety"):
         table = formation.pop(sub, {})
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: [formation.{sub}] must be a table")

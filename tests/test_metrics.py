@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from tools.report import metrics
 from tools.simulation.fw_scenarios import Tower
 from tools.simulation.inprocess import TrajectoryRecord, kinematic_record
+from tools.simulation.scenario_file import PassCriteria
 
 DT = 0.25
 
@@ -303,3 +304,19 @@ def test_formation_metrics_ignore_translation_yaw_and_follower_order(
         metrics.obstacle_distances_m(rec)[:, order, 0],
         atol=1e-9,
     )
+
+
+def test_the_goal_is_reached_only_when_every_follower_is_near_it() -> None:
+    """The leader at the goal with one follower trailing its slot by more than 2 R* the whole
+    flight: "goal reached" is refused, naming the follower's distance; on its slot it passes."""
+    criteria = PassCriteria(goal_reached=True)
+    at_goal = np.array([10.0, 0.0, 0.0])  # where the leader ends
+    on_slots = dataclasses.replace(_formation_record(_triangle(1.0), 1.0), goal_m=at_goal)
+    summary = metrics.summarize(on_slots) | {"goal_reached": True}
+    assert metrics.failed_criteria(summary, criteria) == []
+    offsets = np.broadcast_to(_triangle(1.0), (41, 3, 3)).copy()
+    offsets[:, 0, 0] -= 4.5  # follower 0 trails its slot all along: > 2 R* + goal radius
+    left_behind = dataclasses.replace(_formation_record(offsets, 1.0), goal_m=at_goal)
+    summary = metrics.summarize(left_behind) | {"goal_reached": True}
+    (failure,) = metrics.failed_criteria(summary, criteria)
+    assert failure.startswith("a follower") and "> 2.5 m" in failure

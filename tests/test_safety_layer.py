@@ -25,6 +25,7 @@ from companion.law.obstacles import Obstacle
 from companion.law.params import (
     AvoidanceMethod,
     Envelope,
+    LawParams,
     SafetyParams,
     fixed_wing_scale,
     paper_scale,
@@ -258,12 +259,12 @@ def test_bad_safety_parameters_name_the_field() -> None:
 
 
 def test_presets_the_cycle_reports_overrides_only_with_the_layer_on() -> None:
-    """Fixed-wing preset: on; with the law's obstacle term off, a follower heading at a tower
-    40 m from its surface is overridden and the cycle says so. Paper scale: off, the
-    setpoints are the law's own."""
-    assert fixed_wing_scale().safety.enabled and not paper_scale().safety.enabled
+    """Both presets: off (opt-in); switched on in the fixed-wing preset, with the law's obstacle
+    term off, a follower heading at a tower 40 m from its surface is overridden and the cycle
+    says so. Paper scale: the setpoints are the law's own."""
+    assert not fixed_wing_scale().safety.enabled and not paper_scale().safety.enabled
     assert fixed_wing_scale().safety.safety_distance_m == fixed_wing_scale().avoidance.safety_m
-    blind = fixed_wing_scale()
+    blind = _with_layer(fixed_wing_scale())
     blind = dataclasses.replace(
         blind, avoidance=dataclasses.replace(blind.avoidance, method=AvoidanceMethod.NONE)
     )
@@ -279,6 +280,11 @@ def test_presets_the_cycle_reports_overrides_only_with_the_layer_on() -> None:
         else:
             assert np.isinf(out.safety_clearance_m[0])
             assert out.setpoints.roll_ned_rad[0] == -out.bank_rad[0]
+
+
+def _with_layer(params: LawParams) -> LawParams:
+    """``params`` with the safety layer switched on, as ``[formation.safety] enabled = true``."""
+    return dataclasses.replace(params, safety=dataclasses.replace(params.safety, enabled=True))
 
 
 def _row(x: float, y: float, r: float) -> Tower:
@@ -315,7 +321,7 @@ def test_formation_through_clustered_towers_never_breaks_the_safety_distance(
 ) -> None:
     sc = fw.fw3(formation_level)
     af = fw.fw_airframe()
-    params = scenario_params(sc, af)
+    params = _with_layer(scenario_params(sc, af))
     rec = fly(
         np.array(sc.follower_pos_m),
         np.array(sc.follower_vel_m_s),

@@ -340,10 +340,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--modes",
         type=_modes,
-        default=MODES,
+        default=MODES[:2],
         metavar="LIST",
         help="comma-separated avoidance modes: individual (each follower avoids on its own), "
-        "formation (the virtual leader avoids the obstacles inflated by R*); default both",
+        "formation (the virtual leader avoids the obstacles inflated by R*), each also with "
+        "+layer (the per-aircraft safety layer on); default individual,formation",
     )
     p.add_argument(
         "--out",

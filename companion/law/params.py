@@ -478,5 +478,8 @@ def fixed_wing_scale(envelope: Envelope | None = None) -> LawParams:
         ),
         avoidance=avoidance,
         envelope=env,
-        safety=SafetyParams(enabled=True, safety_distance_m=avoidance.safety_m),
+        # The layer is opt-in ([formation.safety] enabled = true): on, it keeps 10 m from
+        # walls, dead ends and close pairs, but next to a loiter circle that passes 10.8 m from
+        # a tower it turns followers off the orbit (docs/safety.md).
+        safety=SafetyParams(enabled=False, safety_distance_m=avoidance.safety_m),
     )

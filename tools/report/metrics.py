@@ -135,6 +135,13 @@ def time_to_goal_s(record: TrajectoryRecord) -> float:
     return float(record.time_s[hit[0]]) if hit.size else math.inf
 
 
+def follower_goal_distance_max_m(record: TrajectoryRecord) -> float:
+    """How close the whole formation came to the goal: the smallest, over the run, of the
+    largest follower distance from the goal (m). Small only if every follower got there."""
+    far = np.linalg.norm(record.pos_m - record.goal_m, axis=2).max(axis=1)
+    return float(far.min())
+
+
 def orbit_radius_error_m(
     record: TrajectoryRecord, center_m: FloatArray, radius_m: float
 ) -> FloatArray:
@@ -293,6 +300,7 @@ def summarize(
     summary: dict[str, Any] = {
         "duration_s": float(record.time_s[-1] - record.time_s[0]),
         "formation_radius_m": float(record.formation_radius_m),
+        "goal_radius_m": float(record.goal_radius_m),
         "settle_time_s": settle_time_s(record, settle_radius_fraction, settle_spread),
         "formation_rms_m": float(np.sqrt(np.mean(e_r[window] ** 2))) if window.any() else math.nan,
         "radius_error_max_m": float(e_r.max()),
@@ -302,6 +310,7 @@ def summarize(
         "min_pairwise_m": float(pair.min()) if pair.size else math.inf,
         "min_clearance_m": float(obstacle.min()) if obstacle.size else math.inf,
         "time_to_goal_s": t_goal,
+        "follower_goal_distance_max_m": follower_goal_distance_max_m(record),
         "path_length_ratio": path_length_ratio(record),
         "reformation_time_s": reformation_time_s(record),
         "chatter_index": chatter_index(record),
@@ -367,6 +376,14 @@ def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str
     if c.goal_reached:
         reached = summary.get("goal_reached", math.isfinite(summary["time_to_goal_s"]))
         check(bool(reached), "goal not reached")
+        if "follower_goal_distance_max_m" in summary and "orbit_rms_m" not in summary:
+            # (a loiter is judged by the centroid's orbit instead)
+            # Every follower, not only the leader, near the goal sphere at once: within a
+            # slot's diameter 2 R* of it (a follower on its slot is R* beyond the leader; the
+            # other R* leaves room for one still closing up, never for one left behind).
+            far = summary["follower_goal_distance_max_m"]
+            reach = summary["goal_radius_m"] + 2.0 * summary["formation_radius_m"]
+            check(far <= reach, f"a follower {far:.1f} m from the goal > {reach:.1f} m")
     bound(c.time_to_goal_max_s, "time_to_goal_s", "time to goal", " s", 1, upper=True)
     if c.envelope_kept:
         for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):

@@ -85,8 +85,10 @@ from tools.simulation.fw_scenarios import (
     write_scenario_files,
 )
 
-MODES = ("individual", "formation")
-"""Avoidance modes: followers on their own, or the formation-level leader avoidance."""
+MODES = ("individual", "formation", "individual+layer", "formation+layer")
+"""Avoidance modes: followers on their own, or the formation-level leader avoidance; ``+layer``
+switches the per-aircraft safety layer on (``[formation.safety] enabled = true``)."""
+LAYER_SUFFIX = "+layer"
 
 COURSE_LENGTH_M = 1600.0
 OBSTACLE_ALONG_M = 700.0
@@ -325,11 +327,12 @@ def mode_tables(mode: str) -> dict[str, Any]:
     """The companion tables of an avoidance mode (:data:`MODES`), to merge into a document."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if mode == "individual":
-        return {}
-    return {
-        "formation": {"leader": {"avoid_obstacles": True}, "avoidance": {"size_by_reaction": False}}
-    }
+    formation: dict[str, Any] = {}
+    if mode.startswith("formation"):
+        formation.update(leader={"avoid_obstacles": True}, avoidance={"size_by_reaction": False})
+    if mode.endswith(LAYER_SUFFIX):
+        formation["safety"] = {"enabled": True}
+    return {"formation": formation} if formation else {}
 
 
 def _mission(name: str, time_limit_s: float | None) -> dict[str, Any]:

@@ -377,7 +377,7 @@ class CurvedPathCarrot:
         """The next carrot; never done."""
         target = self.target_m(leader_pos_m)
         distance = float(np.linalg.norm(np.asarray(leader_pos_m) - target))
-        return NavStep(target, 0, None, distance, False, None, None)
+        return NavStep(target, 0, None, distance, False, None, None, 0)
 
 
 def law_obstacles(towers: Sequence[Tower]) -> list[Obstacle]:
