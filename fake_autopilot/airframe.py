@@ -24,70 +24,31 @@ import math
 from dataclasses import dataclass
 
 from fake_autopilot.point_mass import constants_of, forces_n
+from mavwire.reference_airframe import ReferenceAirframe
 
 __all__ = ["Airframe"]
 
 
 @dataclass(frozen=True, slots=True)
-class Airframe:
+class Airframe(ReferenceAirframe):
     """Constants of one fixed-wing airframe (SI units; angles in radians).
+
+    The physical fields and their defaults are the reference airframe's
+    (:class:`mavwire.reference_airframe.ReferenceAirframe`, whose numbers the parameter table
+    publishes by default); the fields below are the emulator's inner attitude loop.
 
     Attributes
     ----------
-    mass_kg : float
-        Aircraft mass.
-    wing_area_m2 : float
-        Reference wing area S.
-    air_density_kg_m3 : float
-        Air density ρ (constant: no altitude model).
-    cl0 : float
-        Lift coefficient at zero angle of attack.
-    cl_alpha_per_rad : float
-        Lift-curve slope C_Lα.
-    cl_max : float
-        Stall cap: |C_L| never exceeds it.
-    cd0 : float
-        Zero-lift drag coefficient of the polar C_D = C_D0 + k C_L².
-    cd_k : float
-        Induced-drag factor k of the polar.
-    thrust_max_n : float
-        Thrust at thrust_frac = 1.
-    bank_max_rad : float
-        Bank limit; roll commands are clamped to ±bank_max_rad.
-    load_factor_max : float
-        Load-factor limit n_max: |L| ≤ n_max m g.
-    airspeed_min_m_s, airspeed_cruise_m_s, airspeed_max_m_s : float
-        Airspeed band and cruise (trim) airspeed used by the autopilot's own guidance.
-    gamma_max_rad : float
-        Flight-path-angle limit the guidance respects (|γ| ≤ gamma_max_rad).
     roll_tau_s, pitch_tau_s : float
         Time constants of the first-order inner attitude loops; 0 means ideal tracking.
     roll_rate_max_rad_s, pitch_rate_max_rad_s : float
         Rate limits of the inner attitude loops (used only when the matching tau is > 0).
-    g_m_s2 : float
-        Gravitational acceleration.
     """
 
-    mass_kg: float = 3.0
-    wing_area_m2: float = 0.40
-    air_density_kg_m3: float = 1.225
-    cl0: float = 0.20
-    cl_alpha_per_rad: float = 5.0
-    cl_max: float = 1.0
-    cd0: float = 0.030
-    cd_k: float = 0.050
-    thrust_max_n: float = 15.0
-    bank_max_rad: float = math.radians(45.0)
-    load_factor_max: float = 2.5
-    airspeed_min_m_s: float = 14.0
-    airspeed_cruise_m_s: float = 18.0
-    airspeed_max_m_s: float = 24.0
-    gamma_max_rad: float = math.radians(25.0)
     roll_tau_s: float = 0.15
     pitch_tau_s: float = 0.20
     roll_rate_max_rad_s: float = math.radians(120.0)
     pitch_rate_max_rad_s: float = math.radians(60.0)
-    g_m_s2: float = 9.80665
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -2,6 +2,6 @@
 
 The two programs import nothing of each other; this package holds the pieces both sides of a
 MAVLink link need in the same form (the codec and its fast framing, the attitude quaternion, the
-mission-item model, the mission transfer client, the exit-status table of the programs), so each
-is written once.
+mission-item model, the mission transfer client, the exit-status table of the programs, the
+reference airframe's numbers), so each is written once.
 """

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.services.params import ENVELOPE_PARAMS, envelope_from_params
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.param_table import (
     PARAM_COUNT,
@@ -30,6 +31,7 @@ from fake_autopilot.services.params import (
     encode_param_value,
 )
 from mavwire.codec import mavlink
+from mavwire.reference_airframe import ReferenceAirframe
 from mavwire.testing import Wire
 
 SYSID = 3
@@ -94,6 +96,16 @@ def test_table_has_the_parameters_the_companion_reads() -> None:
 
 def test_defaults_are_the_default_airframe() -> None:
     assert ParamStore.defaults().to_airframe(Airframe()) == Airframe()
+
+
+def test_the_table_publishes_the_reference_airframe_the_companion_reads() -> None:
+    store = ParamStore.defaults()
+    env = envelope_from_params({name: store.get(name) for name in ENVELOPE_PARAMS})
+    reference = ReferenceAirframe()
+    for f in dataclasses.fields(ReferenceAirframe):
+        want = getattr(reference, f.name)
+        assert getattr(Airframe(), f.name) == want, f.name
+        assert getattr(env, f.name) == pytest.approx(want, rel=1e-6), f.name
 
 
 def test_degrees_on_the_wire_radians_in_the_airframe() -> None:

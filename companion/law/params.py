@@ -18,6 +18,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
 
+from mavwire.reference_airframe import ReferenceAirframe
+
 __all__ = [
     "AvoidanceMethod",
     "AvoidanceMode",
@@ -75,28 +77,13 @@ class LeaderForce(Enum):
 
 
 @dataclass(frozen=True, slots=True)
-class Envelope:
+class Envelope(ReferenceAirframe):
     """Airframe constants and limits (the companion fills them from the autopilot's parameters).
 
-    Defaults are the project's default airframe (docs/architecture.md).
+    The physical fields and their defaults are the reference airframe's
+    (:class:`mavwire.reference_airframe.ReferenceAirframe`); the fields below are the law's own.
     """
 
-    mass_kg: float = 3.0
-    wing_area_m2: float = 0.40
-    air_density_kg_m3: float = 1.225
-    cl0: float = 0.20
-    cl_alpha_per_rad: float = 5.0
-    cl_max: float = 1.0
-    cd0: float = 0.030
-    cd_k: float = 0.050
-    thrust_max_n: float = 15.0
-    bank_max_rad: float = math.radians(45.0)
-    load_factor_max: float = 2.5
-    airspeed_min_m_s: float = 14.0
-    airspeed_cruise_m_s: float = 18.0
-    airspeed_max_m_s: float = 24.0
-    gamma_max_rad: float = math.radians(25.0)
-    g_m_s2: float = 9.80665
     load_factor_min: float = 0.2
     """Smallest lift the law asks for, in g (den ≥ n_min g: no negative lift)."""
     stall_margin: float = 1.1

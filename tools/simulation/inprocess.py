@@ -50,6 +50,7 @@ from fake_autopilot.dynamics import (
 from fake_autopilot.simulation import Simulation
 from fake_autopilot.wind import WindParams
 from fake_autopilot.world import CollisionEvent, CollisionKind, Cylinder, Home, World
+from mavwire.reference_airframe import ReferenceAirframe
 from tools.simulation.fw_scenarios import (
     FwScenario,
     LoiterScenario,
@@ -235,12 +236,12 @@ def envelope_from_airframe(airframe: Airframe) -> Envelope:
     """The law's :class:`Envelope` from the emulator's :class:`Airframe`, field by field.
 
     The real program reads these constants through the autopilot's parameters; in process the
-    fields that carry the same name in both dataclasses are copied directly (mass, wing, air,
-    lift curve, drag polar, thrust, bank, load factor, airspeed band, γ limit, g). The law's
+    fields both dataclasses take from :class:`ReferenceAirframe` are copied directly (mass, wing,
+    air, lift curve, drag polar, thrust, bank, load factor, airspeed band, γ limit, g). The law's
     own tuning fields (n_min, stall margin, barrier gains) keep their defaults.
     """
-    shared = {f.name for f in fields(Envelope)} & {f.name for f in fields(Airframe)}
-    env = Envelope(**{name: float(getattr(airframe, name)) for name in sorted(shared)})
+    shared = (f.name for f in fields(ReferenceAirframe))
+    env = Envelope(**{name: float(getattr(airframe, name)) for name in shared})
     env.validate()
     return env
 
