@@ -38,8 +38,7 @@ from tools.report import metrics
 from tools.simulation import fw_scenarios as fw
 from tools.simulation.inprocess import (
     SIM_HOME,
-    fly,
-    goal_navigator,
+    fly_scenario,
     scenario_params,
     trimmed_states,
 )
@@ -313,21 +312,8 @@ def _close_pair() -> tuple[Tower, ...]:
 def test_formation_through_clustered_towers_never_breaks_the_safety_distance(
     towers, formation_level
 ) -> None:
-    sc = fw.fw3(formation_level)
-    af = fw.fw_airframe()
-    params = scenario_params(sc, af)
-    rec = fly(
-        np.array(sc.follower_pos_m),
-        np.array(sc.follower_vel_m_s),
-        sc.leader_pos_m,
-        sc.leader_vel_m_s,
-        towers,
-        goal_navigator(sc.goal_m, sc.goal_radius_m),
-        params,
-        af,
-        90.0,
-        sc.goal_m,
-        sc.goal_radius_m,
-    )
+    sc = dataclasses.replace(fw.fw3(formation_level), towers=towers, duration_s=90.0)
+    params = scenario_params(sc, fw.fw_airframe())
+    rec = fly_scenario(sc, params=params)
     assert rec.event_kind.size == 0  # no collision with a tower, another aircraft or the ground
     assert metrics.obstacle_distances_m(rec).min() >= params.safety.safety_distance_m

@@ -61,22 +61,7 @@ def test_ideal_inner_loop_flies_exactly_the_commanded_roll_with_the_ned_sign() -
 
 def test_followers_on_their_slots_stay_there_in_straight_level_flight() -> None:
     """Start on the formation circle at R* with the leader's velocity: nothing to correct."""
-    sc = fw.fw3(False)
-    af = fw.fw_airframe()
-    params = scenario_params(sc, af)
-    rec = fly(
-        np.array(sc.follower_pos_m),
-        np.array(sc.follower_vel_m_s),
-        sc.leader_pos_m,
-        sc.leader_vel_m_s,
-        (),
-        goal_navigator(sc.goal_m, sc.goal_radius_m),
-        params,
-        af,
-        20.0,
-        sc.goal_m,
-        sc.goal_radius_m,
-    )
+    rec = fly_scenario(dataclasses.replace(fw.fw3(False), towers=(), duration_s=20.0))
     e_r = metrics.radius_error_m(rec)
     # They start 29 m out; R* of the law is 29.09 m, so the error starts at 0.09 m.
     assert e_r[0] == pytest.approx(abs(29.0 - rec.formation_radius_m), abs=1e-9)
