@@ -9,13 +9,16 @@ wait is on a condition with a generous timeout.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -279,21 +282,25 @@ def test_flight_to_goal_streams_first_then_offboard_then_hold(tmp_path: Path) ->
     assert all(0.0 <= a["thrust_frac"] <= 1.0 for r in records for a in r["aircraft"])
 
 
-def _wait_all_offboard(log_path: Path) -> None:
+@contextlib.contextmanager
+def _flying_offboard(log_path: Path) -> Iterator[tuple[Any, subprocess.Popen[str]]]:
+    """A realtime emulator with the plan uploaded and a companion that has every aircraft in
+    OFFBOARD (judged from its cycle log at ``log_path``); yields (emulator, companion process)."""
+
     def all_offboard() -> bool:
         records = _read_log(log_path)
         return bool(records) and all(a["mode"] == "OFFBOARD" for a in records[-1]["aircraft"])
 
-    wait_for(all_offboard, timeout_s=TIMEOUT_S)
+    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
+        _upload_plan(emu)
+        proc = _companion(emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path))
+        wait_for(all_offboard, timeout_s=TIMEOUT_S)
+        yield emu, proc
 
 
 @pytest.mark.slow
 def test_sigterm_in_flight_holds_every_aircraft_and_exits_143(tmp_path: Path) -> None:
-    log_path = tmp_path / "cycles.jsonl"
-    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
-        _upload_plan(emu)
-        proc = _companion(emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path))
-        _wait_all_offboard(log_path)
+    with _flying_offboard(tmp_path / "cycles.jsonl") as (emu, proc):
         proc.send_signal(signal.SIGTERM)
         code, err = _finish(proc)
         wait_for(lambda: len(_mode_events(emu)) >= 2 * N_AIRCRAFT, timeout_s=30.0)
@@ -306,11 +313,7 @@ def test_sigterm_in_flight_holds_every_aircraft_and_exits_143(tmp_path: Path) ->
 
 @pytest.mark.slow
 def test_autopilot_silence_in_flight_is_a_lost_link_exit_4(tmp_path: Path) -> None:
-    log_path = tmp_path / "cycles.jsonl"
-    with running_emulator(n_aircraft=N_AIRCRAFT, clock="realtime") as emu:
-        _upload_plan(emu)
-        proc = _companion(emu, "--aircraft", str(N_AIRCRAFT), "--log", str(log_path))
-        _wait_all_offboard(log_path)
+    with _flying_offboard(tmp_path / "cycles.jsonl") as (emu, proc):
         emu.proc.kill()
         code, err = _finish(proc)
     assert code == 4, err
