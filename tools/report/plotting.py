@@ -74,8 +74,7 @@ def draw_plan(
     color: str | None = None,
 ) -> None:
     """Plan view (x east, y north) of the followers' and the leader's tracks."""
-    for n in range(record.n_followers):
-        name = f"{label} UAV {n + 1}".strip() if record.n_followers > 1 else (label or "UAV")
+    for n, name in enumerate(_run_labels(record, label)):
         ax.plot(
             record.pos_m[:, n, 0],
             record.pos_m[:, n, 1],
@@ -140,13 +139,44 @@ def draw_3d(ax: Any, record: TrajectoryRecord, label: str = "", leader: bool = T
     ax.set_zlabel("z up [m]")
 
 
+def _time_axes(ax: Axes, ylabel: str, **ylabel_style: Any) -> None:
+    """Label a time-series axes (time on x, ``ylabel`` on y) and draw its grid."""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel, **ylabel_style)
+    ax.grid(True, alpha=0.3)
+
+
+def _per_follower(
+    ax: Axes, t: np.ndarray, values: np.ndarray, labels: list[str], style: str = "-"
+) -> None:
+    """One line per follower (column of ``values``) in its colour, labelled ``labels[n]``."""
+    for n, name in enumerate(labels):
+        ax.plot(t, values[:, n], style, color=follower_color(n), label=name)
+
+
+def _uav_labels(record: TrajectoryRecord, text: str = "") -> list[str]:
+    """``"UAV 1"``, ``"UAV 2"``, … each followed by ``text``."""
+    return [f"UAV {n + 1}{text}" for n in range(record.n_followers)]
+
+
+def _run_labels(record: TrajectoryRecord, label: str) -> list[str]:
+    """Legend names of a run's followers: ``"<label> UAV n"``; a lone follower is the run
+    itself (``label``, or ``"UAV"`` without one)."""
+    if record.n_followers > 1:
+        return [f"{label} {name}".strip() for name in _uav_labels(record)]
+    return [label or "UAV"]
+
+
+def _limit_line(ax: Axes, value: float, label: str | None) -> None:
+    """An envelope limit: a thin dashed red horizontal line."""
+    ax.axhline(value, color="red", ls="--", lw=0.8, label=label)
+
+
 def draw_formation_error(ax: Axes, record: TrajectoryRecord, label: str = "") -> None:
     """Formation radius error e_R [m] (left axis) and side spread e_S [%] (right axis)."""
     t = record.time_s
     ax.plot(t, metrics.radius_error_m(record), color="tab:blue", label=f"{label} e_R".strip())
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("radius error e_R [m]", color="tab:blue")
-    ax.grid(True, alpha=0.3)
+    _time_axes(ax, "radius error e_R [m]", color="tab:blue")
     twin = ax.twinx()
     spread_pct = 100.0 * metrics.side_spread(record)
     twin.plot(t, spread_pct, color="tab:red", lw=1.0)
@@ -182,64 +212,32 @@ def draw_distances(ax: Axes, record: TrajectoryRecord) -> None:
         ax.plot(t, pairs[:, col], lw=1.2, label=f"UAV {a + 1}–{b + 1} distance")
     if record.obstacle_radius_m.size:
         clearance = metrics.obstacle_distances_m(record).min(axis=2)
-        for n in range(record.n_followers):
-            ax.plot(
-                t,
-                clearance[:, n],
-                "--",
-                color=follower_color(n),
-                label=f"UAV {n + 1} clearance to obstacle",
-            )
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("distance [m]")
-    ax.grid(True, alpha=0.3)
+        _per_follower(ax, t, clearance, _uav_labels(record, " clearance to obstacle"), "--")
+    _time_axes(ax, "distance [m]")
 
 
 def draw_heading(ax: Axes, record: TrajectoryRecord, label: str = "", style: str = "-") -> None:
     """Heading ψ of each follower [deg], ENU (from east, counter-clockwise), unwrapped."""
     heading = np.degrees(np.unwrap(record.heading_rad, axis=0))
-    for n in range(record.n_followers):
-        name = f"{label} UAV {n + 1}".strip() if record.n_followers > 1 else (label or "UAV")
-        ax.plot(record.time_s, heading[:, n], style, color=follower_color(n), label=name)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("heading ψ [deg] (from east, CCW)")
-    ax.grid(True, alpha=0.3)
+    _per_follower(ax, record.time_s, heading, _run_labels(record, label), style)
+    _time_axes(ax, "heading ψ [deg] (from east, CCW)")
 
 
 def draw_bank(ax: Axes, record: TrajectoryRecord) -> None:
     """Bank of each follower [deg] (positive = left turn) with the envelope limit."""
-    for n in range(record.n_followers):
-        ax.plot(
-            record.time_s,
-            np.degrees(record.bank_rad[:, n]),
-            color=follower_color(n),
-            label=f"UAV {n + 1}",
-        )
+    _per_follower(ax, record.time_s, np.degrees(record.bank_rad), _uav_labels(record))
     if math.isfinite(record.bank_max_rad):
-        for sign in (1.0, -1.0):
-            ax.axhline(
-                sign * math.degrees(record.bank_max_rad),
-                color="red",
-                ls="--",
-                lw=0.8,
-                label="bank limit" if sign > 0 else None,
-            )
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("bank φ [deg] (+ = left)")
-    ax.grid(True, alpha=0.3)
+        _limit_line(ax, math.degrees(record.bank_max_rad), "bank limit")
+        _limit_line(ax, -math.degrees(record.bank_max_rad), None)
+    _time_axes(ax, "bank φ [deg] (+ = left)")
 
 
 def draw_airspeed(ax: Axes, record: TrajectoryRecord) -> None:
     """Airspeed of each follower [m/s] with the minimum of the envelope."""
-    for n in range(record.n_followers):
-        ax.plot(
-            record.time_s, record.airspeed_m_s[:, n], color=follower_color(n), label=f"UAV {n + 1}"
-        )
+    _per_follower(ax, record.time_s, record.airspeed_m_s, _uav_labels(record))
     if record.airspeed_min_m_s > 0.0:
-        ax.axhline(record.airspeed_min_m_s, color="red", ls="--", lw=0.8, label="V_min")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("airspeed V [m/s]")
-    ax.grid(True, alpha=0.3)
+        _limit_line(ax, record.airspeed_min_m_s, "V_min")
+    _time_axes(ax, "airspeed V [m/s]")
 
 
 def plot_plan_view(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
