@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -160,3 +161,9 @@ def test_bad_envelope_is_rejected() -> None:
         Envelope(bank_max_rad=2.0).validate()
     with pytest.raises(ValueError, match="load factors"):
         Envelope(load_factor_min=3.0).validate()
+
+
+@pytest.mark.parametrize("name", [f.name for f in dataclasses.fields(Envelope)])
+def test_every_envelope_constant_must_be_finite(name: str) -> None:
+    with pytest.raises(ValueError, match=f"Envelope.{name} must be finite"):
+        dataclasses.replace(Envelope(), **{name: math.inf}).validate()

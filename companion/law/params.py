@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import Enum, IntEnum
 
 from mavwire.reference_airframe import ReferenceAirframe
@@ -174,10 +174,10 @@ class Envelope(ReferenceAirframe):
 
     def validate(self) -> None:
         """Raise ``ValueError`` unless every constant is finite and physically ordered."""
-        for name in self.__slots__:
-            value = getattr(self, name)
+        for f in fields(self):
+            value = getattr(self, f.name)
             if not math.isfinite(value):
-                raise ValueError(f"Envelope.{name} must be finite, got {value!r}")
+                raise ValueError(f"Envelope.{f.name} must be finite, got {value!r}")
         positive = (
             "mass_kg",
             "wing_area_m2",
