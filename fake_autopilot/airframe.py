@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 from fake_autopilot.point_mass import constants_of, forces_n
-from mavwire.reference_airframe import ReferenceAirframe
+from mavwire.reference_airframe import POSITIVE_FIELDS, ReferenceAirframe
 
 __all__ = ["Airframe"]
 
@@ -57,18 +57,7 @@ class Airframe(ReferenceAirframe):
                 raise TypeError(f"Airframe.{f.name} must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"Airframe.{f.name} must be finite, got {value!r}")
-        positive = (
-            "mass_kg",
-            "wing_area_m2",
-            "air_density_kg_m3",
-            "cl_alpha_per_rad",
-            "cl_max",
-            "thrust_max_n",
-            "airspeed_min_m_s",
-            "roll_rate_max_rad_s",
-            "pitch_rate_max_rad_s",
-            "g_m_s2",
-        )
+        positive = (*POSITIVE_FIELDS, "roll_rate_max_rad_s", "pitch_rate_max_rad_s")
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"Airframe.{name} must be > 0, got {getattr(self, name)!r}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["ReferenceAirframe"]
+__all__ = ["POSITIVE_FIELDS", "ReferenceAirframe"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,3 +67,17 @@ class ReferenceAirframe:
     airspeed_max_m_s: float = 24.0
     gamma_max_rad: float = math.radians(25.0)
     g_m_s2: float = 9.80665
+
+
+POSITIVE_FIELDS = (
+    "mass_kg",
+    "wing_area_m2",
+    "air_density_kg_m3",
+    "cl_alpha_per_rad",
+    "cl_max",
+    "thrust_max_n",
+    "airspeed_min_m_s",
+    "g_m_s2",
+)
+"""Fields of :class:`ReferenceAirframe` that only make sense above zero (every extension checks
+them; the angle and load-factor limits each side bounds in its own way)."""

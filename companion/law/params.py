@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from enum import Enum, IntEnum
 
-from mavwire.reference_airframe import ReferenceAirframe
+from mavwire.reference_airframe import POSITIVE_FIELDS, ReferenceAirframe
 
 __all__ = [
     "AvoidanceMethod",
@@ -178,19 +178,7 @@ class Envelope(ReferenceAirframe):
             value = getattr(self, f.name)
             if not math.isfinite(value):
                 raise ValueError(f"Envelope.{f.name} must be finite, got {value!r}")
-        positive = (
-            "mass_kg",
-            "wing_area_m2",
-            "air_density_kg_m3",
-            "cl_alpha_per_rad",
-            "cl_max",
-            "thrust_max_n",
-            "bank_max_rad",
-            "load_factor_max",
-            "airspeed_min_m_s",
-            "gamma_max_rad",
-            "g_m_s2",
-        )
+        positive = (*POSITIVE_FIELDS, "bank_max_rad", "load_factor_max", "gamma_max_rad")
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"Envelope.{name} must be > 0, got {getattr(self, name)!r}")
