@@ -119,6 +119,7 @@ def test_loiter_criteria_name_each_failure() -> None:
         "min_clearance_m": 12.0,
         "min_pairwise_m": 20.0,
         "airspeed_below_min_s": 0.0,
+        "airspeed_above_max_s": 0.0,
         "bank_over_max_s": 0.0,
         "load_over_max_s": 0.0,
         "collisions": 0,

@@ -162,6 +162,7 @@ def test_envelope_violation_time_is_the_time_any_aircraft_is_out() -> None:
     n_t = rec.time_s.size
     airspeed = np.full((n_t, 3), 18.0)
     airspeed[8:12, 1] = 13.0  # 4 samples below 14 m/s
+    airspeed[15:17, 2] = 24.6  # 2 samples above 24 m/s
     bank = np.zeros((n_t, 3))
     bank[20:22, 0] = math.radians(45.5)  # within the 1° margin: no violation
     bank[30:33, 2] = -math.radians(46.5)  # 3 samples beyond it
@@ -173,12 +174,14 @@ def test_envelope_violation_time_is_the_time_any_aircraft_is_out() -> None:
         bank_rad=bank,
         load_factor=load,
         airspeed_min_m_s=14.0,
+        airspeed_max_m_s=24.0,
         bank_max_rad=math.radians(45.0),
         load_factor_max=2.0,
     )
     out = metrics.envelope_violation_s(rec)
     assert out == {
         "airspeed_below_min_s": pytest.approx(4 * DT),
+        "airspeed_above_max_s": pytest.approx(2 * DT),
         "bank_over_max_s": pytest.approx(3 * DT),
         "load_over_max_s": pytest.approx(1 * DT),
     }

@@ -201,6 +201,7 @@ def hil_record(
         goal_radius_m=goal_radius_m,
         formation_radius_m=equilibrium_radius_m(params.formation, n),
         airspeed_min_m_s=airframe.airspeed_min_m_s,
+        airspeed_max_m_s=airframe.airspeed_max_m_s,
         bank_max_rad=airframe.bank_max_rad,
         load_factor_max=airframe.load_factor_max,
         event_time_s=np.array([e["t_sim_s"] for e in events], dtype=float),

@@ -225,10 +225,12 @@ def envelope_violation_s(record: TrajectoryRecord) -> dict[str, float]:
     dt = _sample_durations_s(record.time_s)
     with np.errstate(invalid="ignore"):
         slow = np.any(record.airspeed_m_s < record.airspeed_min_m_s, axis=1)
+        fast = np.any(record.airspeed_m_s > record.airspeed_max_m_s, axis=1)
         bank = np.any(np.abs(record.bank_rad) > record.bank_max_rad + BANK_MARGIN_RAD, axis=1)
         load = np.any(record.load_factor > record.load_factor_max, axis=1)
     return {
         "airspeed_below_min_s": float(np.sum(dt[slow])),
+        "airspeed_above_max_s": float(np.sum(dt[fast])),
         "bank_over_max_s": float(np.sum(dt[bank])),
         "load_over_max_s": float(np.sum(dt[load])),
     }
@@ -386,7 +388,12 @@ def failed_criteria(summary: dict[str, Any], criteria: PassCriteria) -> list[str
             check(far <= reach, f"a follower {far:.1f} m from the goal > {reach:.1f} m")
     bound(c.time_to_goal_max_s, "time_to_goal_s", "time to goal", " s", 1, upper=True)
     if c.envelope_kept:
-        for key in ("airspeed_below_min_s", "bank_over_max_s", "load_over_max_s"):
+        for key in (
+            "airspeed_below_min_s",
+            "airspeed_above_max_s",
+            "bank_over_max_s",
+            "load_over_max_s",
+        ):
             check(summary[key] == 0.0, f"{key} = {summary[key]:.2f}")
     check(
         summary["collisions"] <= c.collisions_max,

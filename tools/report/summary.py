@@ -162,6 +162,9 @@ def summary_text(name: str, summary: dict[str, Any]) -> str:
             return "never" if key.startswith("time") else "-"
         return f"{value:{fmt}} {unit}".rstrip()
 
+    # A flight over UDP measures no load factor (the truth file has none): say so, not "0 s".
+    measured = math.isfinite(summary.get("load_factor_max") or math.nan)
+    load_over = f"{summary['load_over_max_s']:.1f} s" if measured else "not measured"
     lines = [
         f"Formation flight: {name} ({summary.get('transport', 'udp')})",
         f"  result                 {'SUCCESS' if summary['success'] else 'FAILED'}"
@@ -177,7 +180,8 @@ def summary_text(name: str, summary: dict[str, Any]) -> str:
         f"  collisions (world)     {summary['collisions']}",
         f"  criteria failed        {'; '.join(summary['criteria_failed']) or 'none'}",
         f"  envelope violations    V<Vmin {summary['airspeed_below_min_s']:.1f} s, "
-        f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {summary['load_over_max_s']:.1f} s",
+        f"V>Vmax {summary['airspeed_above_max_s']:.1f} s, "
+        f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {load_over}",
         f"  airspeed               {num('airspeed_min_m_s', 'm/s')} .. "
         f"{num('airspeed_max_m_s', 'm/s')}   max bank {num('bank_abs_max_deg', 'deg')}",
         f"  setpoints rejected     {summary['rejected_setpoints']}"

@@ -94,6 +94,7 @@ class TrajectoryRecord:
     formation_radius_m : float
         Design radius R* of the formation sphere.
     airspeed_min_m_s, bank_max_rad, load_factor_max : float
+        The envelope the run is judged against; ``airspeed_max_m_s`` too (inf: no maximum).
         Envelope the metrics judge against.
     event_time_s : (E,), event_kind : (E,) str, event_aircraft, event_other : (E,) int
         World events (collisions, crashes); ``event_other`` is -1 when no second party.
@@ -127,6 +128,7 @@ class TrajectoryRecord:
     event_kind: NDArray[np.str_]
     event_aircraft: NDArray[np.int64]
     event_other: NDArray[np.int64]
+    airspeed_max_m_s: float = math.inf
 
     @property
     def n_followers(self) -> int:
@@ -158,6 +160,8 @@ class TrajectoryRecord:
         with np.load(path, allow_pickle=False) as data:
             values = {}
             for f in fields(cls):
+                if f.name not in data and f.default is not dataclasses.MISSING:
+                    continue  # a field added after the file was written: its default
                 value = data[f.name]
                 values[f.name] = value.item() if value.ndim == 0 else value
         return cls(**values)
@@ -663,6 +667,7 @@ def _build_record(
         goal_radius_m=float(goal_radius_m),
         formation_radius_m=float(formation_radius_m),
         airspeed_min_m_s=float(airframe.airspeed_min_m_s),
+        airspeed_max_m_s=float(airframe.airspeed_max_m_s),
         bank_max_rad=float(airframe.bank_max_rad),
         load_factor_max=float(airframe.load_factor_max),
         event_time_s=np.array([e[0] for e in events], dtype=float),
