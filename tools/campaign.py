@@ -94,7 +94,8 @@ class RunResult:
         Smallest distance of a follower to a solid obstacle (negative inside), and between two
         followers.
     time_to_goal_s : float
-        Formation centroid in the goal sphere (a loiter: inside the circle).
+        When the mission reached its goal as the companion's navigator judges it (the virtual
+        leader at the goal sphere, or the final loiter captured); inf when it never did.
     formation_rms_m : float
         RMS of the formation radius error e_R over the run.
     failed : tuple of str
@@ -148,7 +149,7 @@ def fly_run(run: Run) -> RunResult:
         collisions=int(summary["collisions"]),
         min_clearance_m=float(summary["min_clearance_m"]),
         min_separation_m=float(summary["min_pairwise_m"]),
-        time_to_goal_s=float(summary["time_to_goal_s"]),
+        time_to_goal_s=float(summary["leader_at_goal_s"]),
         formation_rms_m=float(summary["formation_rms_m"]),
         failed=tuple(failed),
     )
