@@ -238,25 +238,26 @@ def test_still_air_is_bit_identical_to_the_model_without_wind() -> None:
 
 # --------------------------------------------------------------------------- in process
 def test_fw3b_in_a_light_crosswind_keeps_its_separation() -> None:
-    """2 m/s from the north across the track, no gusts: the law, fed ground-relative
-    states, still flies FW-3(b) without a collision."""
+    """2 m/s from the north across the track, no gusts: FW-3(b) flies without a collision."""
     sc = dataclasses.replace(fw3(True), wind=WindParams(speed_m_s=2.0, from_rad=0.0))
     summary = summarize(fly_scenario(sc))
     assert summary["collisions"] == 0
     assert summary["min_pairwise_m"] > 20.0 and summary["min_clearance_m"] > 10.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the law takes the ground speed for the airspeed: in 5 m/s wind it saturates and "
-    "the followers hit the ground (docs/architecture.md, 'Wind and noise')",
-)
 def test_fw3b_in_5_m_s_wind_and_1_m_s_gusts_is_collision_free() -> None:
+    """5 m/s from the north with 1 m/s gusts on every axis: the law inverts Eq. 3 on the
+    air-relative velocity (ground velocity minus each aircraft's wind), so no follower takes
+    the ground speed for its airspeed, stalls or hits the ground; the formation keeps its
+    separation and its clearance from the tower, and every follower keeps flying."""
     sc = dataclasses.replace(
         fw3(True), wind=WindParams(speed_m_s=5.0, from_rad=0.0, turbulence_m_s=1.0, seed=1)
     )
     summary = summarize(fly_scenario(sc))
-    assert summary["collisions"] == 0 and summary["min_clearance_m"] > 0.0
+    assert summary["collisions"] == 0
+    assert summary["min_pairwise_m"] > 20.0 and summary["min_clearance_m"] > 10.0
+    assert summary["airspeed_below_min_s"] == 0.0
+    assert summary["formation_rms_m"] < 0.3 * summary["formation_radius_m"]
 
 
 # --------------------------------------------------------------------------- scenario, params

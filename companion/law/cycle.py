@@ -75,21 +75,35 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class FollowerStates:
-    """Follower states in ENU.
+    """Follower states in ENU, relative to the ground, and the wind each one flies in.
 
     Attributes
     ----------
     pos_m : ndarray, [N, 3]
+        Ground positions (LOCAL_POSITION_NED).
     vel_m_s : ndarray, [N, 3]
+        Ground velocities (LOCAL_POSITION_NED).
+    wind_m_s : ndarray, [N, 3] or None
+        Each follower's wind estimate w, where the air moves (WIND_COV); None: zero, still
+        air. The law flies the formation on the ground states and inverts Eq. 3 on the
+        air-relative velocity ``vel_m_s − wind_m_s``.
     """
 
     pos_m: FloatArray
     vel_m_s: FloatArray
+    wind_m_s: FloatArray | None = None
 
     @classmethod
-    def from_ned(cls, pos_ned_m: ArrayLike, vel_ned_m_s: ArrayLike) -> FollowerStates:
-        """Build from MAVLink local NED arrays (LOCAL_POSITION_NED x, y, z / vx, vy, vz)."""
-        return cls(vec_enu_from_ned(pos_ned_m), vec_enu_from_ned(vel_ned_m_s))
+    def from_ned(
+        cls,
+        pos_ned_m: ArrayLike,
+        vel_ned_m_s: ArrayLike,
+        wind_ned_m_s: ArrayLike | None = None,
+    ) -> FollowerStates:
+        """Build from MAVLink local NED arrays (LOCAL_POSITION_NED x, y, z / vx, vy, vz, and
+        WIND_COV wind_x, wind_y, wind_z)."""
+        wind = None if wind_ned_m_s is None else vec_enu_from_ned(wind_ned_m_s)
+        return cls(vec_enu_from_ned(pos_ned_m), vec_enu_from_ned(vel_ned_m_s), wind)
 
 
 @dataclass(frozen=True, slots=True)
@@ -357,6 +371,26 @@ def _rows(value: ArrayLike) -> FloatArray:
     return arr if flags.c_contiguous and flags.writeable else arr.copy()
 
 
+def _wind_rows(wind_m_s: ArrayLike | None, n: int) -> tuple[FloatArray, BoolArray]:
+    """The wind rows [N, 3] the kernel reads, and which followers' rows were replaced by zero
+    (a component not finite or beyond ``VELOCITY_ABS_MAX_M_S``). None: all zero.
+
+    Raises
+    ------
+    ValueError
+        Not [N, 3].
+    """
+    if wind_m_s is None:
+        return np.zeros((n, 3)), np.zeros(n, dtype=np.bool_)
+    wind = np.array(wind_m_s, dtype=np.float64)  # a copy: the bad rows are zeroed in place
+    if wind.shape != (n, 3):
+        raise ValueError(f"wind_m_s must be ({n}, 3), got {wind.shape}")
+    # NaN compares False, so one bound check also catches NaN and ±inf.
+    bad = ~np.all(np.abs(wind) <= VELOCITY_ABS_MAX_M_S, axis=1)
+    wind[bad] = 0.0
+    return wind, bad
+
+
 def _sanitise_dt(dt_s: float, dt_max_s: float) -> tuple[float, bool]:
     try:
         dt = float(dt_s)
@@ -410,11 +444,15 @@ def control_cycle(
     n = memory.follower_modes.shape[0]
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
+    wind, bad_wind = _wind_rows(followers.wind_m_s, n)
     if context is None:
         context = memory.context
         if context is None or not context.serves(params, obstacles, n):
             context = LawContext.build(params, obstacles, n)
     notes: list[str] = []
+    if bad_wind.any():
+        notes.append(f"followers {np.flatnonzero(bad_wind).tolist()}: bad wind taken as zero")
+    windy = bool(wind.any())
 
     dt, dt_replaced = _sanitise_dt(dt_s, params.dt_max_s)
     if dt_replaced:
@@ -446,6 +484,8 @@ def control_cycle(
         context.leader_regions,
         pos,
         vel,
+        wind,
+        windy,
         memory.follower_modes,
         leader_out,
         values,

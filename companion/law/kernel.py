@@ -746,6 +746,8 @@ def cycle(
     leader_regions: Any,
     pos: Any,
     vel: Any,
+    wind: Any,
+    windy: bool,
     modes: Any,
     leader_out: Any,
     values: Any,
@@ -758,7 +760,10 @@ def cycle(
     ``target_prev`` is the previous target (the target itself on the first cycle).
     ``regions`` [M, 10] are the followers' obstacle rows (:data:`REGION_COLUMNS`),
     ``leader_regions`` those of the inflated obstacles (empty without formation-level
-    avoidance). Fills ``leader_out`` [3, 3], ``values``
+    avoidance). ``pos`` and ``vel`` [N, 3] are ground-relative, ``wind`` [N, 3] each
+    follower's wind estimate; with ``windy`` the Eq. 3 inversion and the envelope's barriers
+    act on the air-relative velocity ``vel − wind`` (without it the wind is not read, so still
+    air gives the floats of the ground-relative law). Fills ``leader_out`` [3, 3], ``values``
     [N, 18], ``flags`` [N, 10] (:data:`FLAG_COLUMNS`) and ``new_modes`` [N]; returns
     (coincident pairs, leader mode, anyone inside an obstacle, any invalid state, any
     non-finite output).
@@ -822,6 +827,11 @@ def cycle(
             saturated = saturated and not braked
         if not valid[i]:
             mu, vc, mode = (0.0, 0.0, 0.0), v, NONE
+        # The formation, tracking and avoidance terms live over the ground; lift, thrust and
+        # the airspeed and flight-path barriers act on the velocity through the air. In a
+        # constant wind the ground and air accelerations are equal, so μ is the same (Eq. 1–3).
+        if windy:
+            v = (v[0] - wind[i, 0], v[1] - wind[i, 1], v[2] - wind[i, 2])
         b = basis(v, lead_dir)
         thrust, lift, bank, ach, limited = envelope(mu, b, env)
         roll, pitch, frac = setpoint(thrust, lift, bank, b[0], b[1], env)

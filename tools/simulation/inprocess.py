@@ -303,7 +303,8 @@ class SimConfig:
     wind : WindParams or None
         The wind every aircraft flies in (each its own gust stream); None: the scenario's
         (:func:`fly_scenario`, :func:`fly_loiter`), still air for :func:`fly`. The law is fed
-        the ground-relative positions and velocities, as telemetry reports them.
+        the ground-relative positions and velocities, as telemetry reports them, and each
+        aircraft's true wind (mean plus gust) as the emulator's WIND_COV reports it.
     """
 
     control_rate_hz: float = 50.0
@@ -530,6 +531,7 @@ def fly(
     goal = np.asarray(goal_m, dtype=float)
     goal_enu = goal.tolist()
     wire = config.wire_float32
+    windy = config.wind is not None and not config.wind.still
     n_cycles = math.floor(duration_s / dt_control + 1e-9) + 1
     # Everything a sample holds, preallocated; the setpoints go where the simulation reads them.
     time_s = np.empty(n_cycles)
@@ -547,7 +549,10 @@ def fly(
     for k in range(n_cycles):
         t = time_s[k] = sim.t_s
         pos = states[k, :, :3]
-        followers = FollowerStates.from_ned(_f32(pos, wire), _f32(vel_ned[k], wire))
+        wind = None
+        if windy:  # what WIND_COV carries: each aircraft's wind now
+            wind = _f32(np.array([sim.wind_ned_m_s(i) for i in range(n)]), wire)
+        followers = FollowerStates.from_ned(_f32(pos, wire), _f32(vel_ned[k], wire), wind)
         out = control_cycle(
             memory,
             followers,
