@@ -3,7 +3,8 @@
 :class:`Fleet` is the receiving end of every link (its :meth:`Fleet.on_message` is each
 :class:`~companion.link.Link`'s callback). It dispatches by MAVLink message id to one handler
 each: HEARTBEAT (mode, liveness, the OFFBOARD confirmation), LOCAL_POSITION_NED (the telemetry
-frame), ATTITUDE (yaw for the setpoint), HOME_POSITION, STATUSTEXT (into the log), and the
+frame), ATTITUDE (yaw for the setpoint), WIND_COV (the wind estimate the law's Eq. 3 inversion
+subtracts; none yet or unknown: zero), HOME_POSITION, STATUSTEXT (into the log), and the
 replies of the running exchanges (COMMAND_ACK, PARAM_VALUE, MISSION_COUNT/ITEM_INT/ACK) to
 :class:`~companion.exchanges.Exchanges`. Start-up waits on each aircraft's futures (first
 HEARTBEAT, home, telemetry); the flight waits on :meth:`Fleet.next_frame`.
@@ -69,6 +70,9 @@ class Aircraft:
         The exchanges running with its autopilot.
     heartbeat, home, telemetry, yaw_ned_rad
         The latest of each from the autopilot (None before the first).
+    wind_ned_m_s : (float, float, float) or None
+        The latest WIND_COV wind (NED, where the air moves); None before the first and after
+        one that reported it unknown (NaN).
     fresh : bool
         A LOCAL_POSITION_NED arrived since the last frame was taken.
     offboard : OffboardEntry or None
@@ -86,6 +90,7 @@ class Aircraft:
         self.home: Home | None = None
         self.telemetry: Telemetry | None = None
         self.yaw_ned_rad: float | None = None
+        self.wind_ned_m_s: tuple[float, float, float] | None = None
         self.fresh = False
         self.offboard: OffboardEntry | None = None
         self.heard: asyncio.Future[None] = loop.create_future()
@@ -132,6 +137,7 @@ class Fleet:
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._on_local_position,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: self._on_attitude,
+            mavlink.MAVLINK_MSG_ID_WIND_COV: self._on_wind,
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: self._on_home,
             mavlink.MAVLINK_MSG_ID_STATUSTEXT: self._on_statustext,
         }
@@ -181,8 +187,12 @@ class Fleet:
             assert ac.telemetry is not None
             tele.append(ac.telemetry)
             ac.fresh = False
+        winds = [ac.wind_ned_m_s for ac in self.aircraft]
+        wind = None  # no estimate from anyone: still air, the law's floats of a windless flight
+        if any(w is not None for w in winds):
+            wind = np.array([(0.0, 0.0, 0.0) if w is None else w for w in winds])
         followers = FollowerStates.from_ned(
-            np.array([t.pos_ned_m for t in tele]), np.array([t.vel_ned_m_s for t in tele])
+            np.array([t.pos_ned_m for t in tele]), np.array([t.vel_ned_m_s for t in tele]), wind
         )
         return tele, followers
 
@@ -225,6 +235,10 @@ class Fleet:
     def _on_attitude(self, ac: Aircraft, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if math.isfinite(msg.yaw):
             ac.yaw_ned_rad = float(msg.yaw)
+
+    def _on_wind(self, ac: Aircraft, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        wind = (msg.wind_x, msg.wind_y, msg.wind_z)
+        ac.wind_ned_m_s = wind if all(math.isfinite(w) for w in wind) else None
 
     def _on_statustext(self, ac: Aircraft, msg: mavlink.MAVLink_message, now_s: float) -> None:
         level = _STATUSTEXT_LEVELS.get(int(msg.severity), logging.INFO)

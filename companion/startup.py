@@ -1,7 +1,8 @@
 """The companion's start-up: from the first HEARTBEAT to a plan the formation can fly.
 
 1. wait for every autopilot's HEARTBEAT; request LOCAL_POSITION_NED and ATTITUDE at the control
-   rate (SET_MESSAGE_INTERVAL) and HOME_POSITION (REQUEST_MESSAGE 242);
+   rate and the wind estimate WIND_COV at ``WIND_RATE_HZ`` (SET_MESSAGE_INTERVAL), and
+   HOME_POSITION (REQUEST_MESSAGE 242);
 2. read the airframe parameters (→ the law's :class:`~companion.law.params.Envelope`);
 3. download mission and geofence of aircraft 0 (the formation flies one plan) and convert them to
    the navigator's path (:mod:`companion.navigator`) and the obstacle cylinders, ENU about
@@ -49,9 +50,13 @@ from mavwire.codec import mavlink
 from mavwire.mission_client import MissionDownload
 from mavwire.mission_items import MissionItem
 
-__all__ = ["Plan", "StartupError", "build_navigator", "start_up"]
+__all__ = ["WIND_RATE_HZ", "Plan", "StartupError", "build_navigator", "start_up"]
 
 log = logging.getLogger("companion")
+
+WIND_RATE_HZ = 2.0
+"""Rate of the WIND_COV stream asked for: a wind estimate changes slowly (an autopilot that
+never sends it is flown in still air, docs/companion.md)."""
 
 
 class StartupError(RuntimeError):
@@ -189,6 +194,10 @@ async def _request_streams(ac: Aircraft, cfg: CompanionConfig) -> None:
         "ATTITUDE interval": (
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
             (mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us, 0, 0, 0, 0, 0),
+        ),
+        "WIND_COV interval": (
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            (mavlink.MAVLINK_MSG_ID_WIND_COV, 1e6 / WIND_RATE_HZ, 0, 0, 0, 0, 0),
         ),
         "HOME_POSITION request": (
             mavlink.MAV_CMD_REQUEST_MESSAGE,

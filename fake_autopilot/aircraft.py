@@ -321,6 +321,7 @@ class Aircraft:
                 sim.world.home,
                 sim.reported_position_ned_m(i),
                 sim.reported_velocity_ned_m_s(i),
+                sim.wind_ned_m_s(i),
             )
             self._sample_key = key
         return self._sample

@@ -35,9 +35,11 @@ def vehicle_sample(
     origin: Home,
     position_ned_m: tuple[float, float, float],
     velocity_ned_m_s: tuple[float, float, float],
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> VehicleSample:
     """The sample of an aircraft in ``state`` flying ``command`` (``origin``: NED origin) that
-    reports ``position_ned_m`` and the ground velocity ``velocity_ned_m_s``."""
+    reports ``position_ned_m``, the ground velocity ``velocity_ned_m_s`` and the wind
+    ``wind_ned_m_s`` it flies in."""
     s, v = state, vehicle
     vn, ve, vd = velocity_ned_m_s
     lat, lon, alt = ned_to_lla(*position_ned_m, origin)
@@ -66,6 +68,7 @@ def vehicle_sample(
         mission_total=len(v.mission),
         mission_state=mission_state(v),
         attitude_target=target,
+        wind_ned_m_s=wind_ned_m_s,
     )
 
 

@@ -9,8 +9,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.law.params import Envelope
-from tests.law_strategies import accelerations, corrected_eq1_accel, flight_velocity
+from companion.law.cycle import FollowerStates, control_cycle, initial_memory
+from companion.law.params import Envelope, fixed_wing_scale
+from tests.law_strategies import (
+    accelerations,
+    corrected_eq1_accel,
+    flight_velocity,
+    follower_swarm,
+    obstacle,
+    vec3,
+)
 from tests.law_terms import (
     attitude_setpoints,
     drag_n,
@@ -183,3 +191,63 @@ def test_envelope_from_autopilot_params() -> None:
         Envelope.from_autopilot_params({"SIM_MASS": -1.0})
     with pytest.raises(ValueError, match="airspeed band"):
         Envelope.from_autopilot_params({"FW_AIRSPD_MIN": 30.0})
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    swarm=follower_swarm(1, 4, speed_max_m_s=25.0),
+    wind=vec3(10.0),
+    gust=vec3(2.0),
+    target=vec3(300.0),
+    obs=obstacle(60.0),
+)
+def test_in_wind_the_inversion_flies_the_air_relative_velocity(
+    swarm, wind, gust, target, obs
+) -> None:
+    """Each follower's wind w moves Eq. 3 and the envelope to v_air = v_ground − w and nothing
+    else: μ and v_d (formation, tracking, avoidance over the ground) are those of still air for
+    the same ground states, and (T, L, φ) and the setpoint are still air's Eq. 3 of that μ at
+    the air-relative velocity."""
+    pos, vel = swarm
+    n = pos.shape[0]
+    params = fixed_wing_scale(Envelope())
+    winds = wind + gust * np.arange(n)[:, None] / max(n - 1, 1)  # each follower its own
+    memory = initial_memory(pos.mean(axis=0), vel.mean(axis=0) + 1.0, n, 1, params)
+    states = FollowerStates(pos, vel)
+    still = control_cycle(memory, states, target, [obs], params, 0.02)
+    windy = control_cycle(memory, FollowerStates(pos, vel, winds), target, [obs], params, 0.02)
+    for name in ("accel_cmd_m_s2", "vel_cmd_m_s", "modes", "leader_pos_m"):
+        np.testing.assert_array_equal(getattr(windy, name), getattr(still, name), err_msg=name)
+    lead = windy.leader_vel_m_s
+    ref = invert_within_envelope(windy.accel_cmd_m_s2, vel - winds, params.envelope, lead)
+    np.testing.assert_array_equal(windy.thrust_n, ref.thrust_n)
+    np.testing.assert_array_equal(windy.lift_n, ref.lift_n)
+    np.testing.assert_array_equal(windy.bank_rad, ref.bank_rad)
+    sp = attitude_setpoints(
+        ref.thrust_n, ref.lift_n, ref.bank_rad, ref.basis.speed_m_s, ref.basis.gamma_rad,
+        params.envelope,
+    )  # fmt: skip
+    np.testing.assert_array_equal(windy.setpoints.pitch_rad, sp.pitch_rad)
+    np.testing.assert_array_equal(windy.setpoints.thrust_frac, sp.thrust_frac)
+    np.testing.assert_array_equal(windy.setpoints.roll_ned_rad, sp.roll_ned_rad)
+    # A zero wind is still air, float for float.
+    calm = control_cycle(memory, FollowerStates(pos, vel, np.zeros((n, 3))), target, [obs],
+                         params, 0.02)  # fmt: skip
+    np.testing.assert_array_equal(calm.setpoints.pitch_rad, still.setpoints.pitch_rad)
+    np.testing.assert_array_equal(calm.thrust_n, still.thrust_n)
+
+
+def test_a_bad_wind_estimate_is_taken_as_zero_and_noted() -> None:
+    params = fixed_wing_scale(Envelope())
+    pos = np.array([[0.0, 0.0, 100.0], [0.0, 60.0, 100.0]])
+    vel = np.array([[18.0, 0.0, 0.0], [18.0, 0.0, 0.0]])
+    memory = initial_memory(pos.mean(axis=0), vel[0], 2, 0, params)
+    still = control_cycle(memory, FollowerStates(pos, vel), (500.0, 0.0, 100.0), [], params, 0.02)
+    bad = np.array([[np.nan, 0.0, 0.0], [2e3, 0.0, 0.0]])
+    out = control_cycle(
+        memory, FollowerStates(pos, vel, bad), (500.0, 0.0, 100.0), [], params, 0.02
+    )
+    np.testing.assert_array_equal(out.thrust_n, still.thrust_n)
+    assert any("bad wind" in note and "[0, 1]" in note for note in out.diagnostics.notes)
+    with pytest.raises(ValueError, match="wind_m_s"):
+        control_cycle(memory, FollowerStates(pos, vel, np.zeros(3)), np.zeros(3), [], params, 0.0)

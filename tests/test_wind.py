@@ -6,12 +6,15 @@ the wind vector; a steady turn keeps its air-relative radius V²/(g tan φ). The
 first-order filters discretised exactly (their sample σ and autocorrelation at the lag L/V are
 checked against the theory, with tolerances from the sample count), seeded per aircraft. The GPS
 errors touch only what telemetry reports. Still air is bit-identical to the model without wind
-(a golden FW-3 run recorded before wind existed). Over UDP a PARAM_SET of SIM_WIND_SPD separates
-the reported ground velocity from the air velocity.
+(a golden FW-3 run recorded before wind existed). The law, given each aircraft's wind, inverts
+Eq. 3 on the air-relative velocity and flies FW-3(b) in 5 m/s wind with gusts. Over UDP a
+PARAM_SET of SIM_WIND_SPD separates the reported ground velocity from the air velocity, and the
+companion receives the wind in WIND_COV.
 """
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import math
 from pathlib import Path
@@ -21,6 +24,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.fleet import Fleet
+from companion.link import open_link
+from companion.services.command import CommandRetry, CommandSender
+from companion.startup import WIND_RATE_HZ
 from fake_autopilot.airframe import Airframe
 from fake_autopilot.dynamics import AttitudeCommand, PlaneState, command_array, step
 from fake_autopilot.gps_noise import GpsNoise, GpsNoiseParams
@@ -29,9 +36,9 @@ from fake_autopilot.scenario import ScenarioError, parse_scenario
 from fake_autopilot.simulation import Simulation
 from fake_autopilot.wind import WindField, WindParams, gust_coefficients, mean_wind_ned_m_s
 from fake_autopilot.world import Home, World
-from mavwire.codec import mavlink
+from mavwire.codec import Codec, mavlink
 from mavwire.testing import MavClient
-from tests.emulator_harness import running_emulator, wait_for
+from tests.emulator_harness import HOST, running_emulator, wait_for
 from tools.report.metrics import summarize
 from tools.simulation.fw_scenarios import fw3
 from tools.simulation.inprocess import SimConfig, fly_scenario
@@ -298,6 +305,14 @@ def test_bad_wind_and_gps_keys_name_the_field(table: str, row: dict, where: str)
 
 
 # --------------------------------------------------------------------------- over UDP
+def _set_param(client: MavClient, name: str, value: float) -> None:
+    set_msg = mavlink.MAVLink_param_set_message(
+        1, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+    )
+    echo = client.request(set_msg, "PARAM_VALUE", lambda m: m.param_id == name)
+    assert echo.param_value == pytest.approx(value)
+
+
 def _air_minus_ground(client: MavClient) -> np.ndarray:
     """Ground velocity minus the air velocity along the nose (GLOBAL_POSITION_INT's velocity
     and heading, one instant; the VFR_HUD airspeed, steady in level flight): the wind the
@@ -317,11 +332,7 @@ def test_param_set_wind_speed_separates_ground_speed_from_airspeed() -> None:
         still = _air_minus_ground(client)
         assert np.hypot(*still) < 0.5  # wings level or loitering: ground = air velocity
         for name, value in (("SIM_WIND_DIR", 270.0), ("SIM_WIND_SPD", 6.0)):
-            set_msg = mavlink.MAVLink_param_set_message(
-                1, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
-            )
-            echo = client.request(set_msg, "PARAM_VALUE", lambda m, n=name: m.param_id == n)
-            assert echo.param_value == pytest.approx(value)
+            _set_param(client, name, value)
 
         def windy() -> list[float] | None:  # the change takes effect at the next physics step
             wind = _air_minus_ground(client)
@@ -339,3 +350,49 @@ def test_param_set_wind_speed_separates_ground_speed_from_airspeed() -> None:
         wait_for(apart, timeout_s=30.0)
         assert all(abs(h.airspeed - 18.0) < 2.5 for h in huds)
         assert emu.proc.poll() is None, emu.stderr_text
+
+
+def test_the_companion_receives_wind_cov_and_flies_the_frame_with_it() -> None:
+    """The emulator streams WIND_COV on the API link (2 Hz by default) with the wind the aircraft
+    flies in; the companion's fleet keeps the latest and hands it to the law with the frame
+    (ENU), and the companion's SET_MESSAGE_INTERVAL for it is accepted."""
+
+    async def receive(port: int) -> tuple[tuple[float, float, float], np.ndarray, bool]:
+        loop = asyncio.get_running_loop()
+        fleet = Fleet(loop.time)
+        fleet.add(await open_link(0, HOST, port, Codec(191, 191), fleet.on_message))
+        ac = fleet.aircraft[0]
+        try:
+            deadline = loop.time() + 30.0
+            while ac.wind_ned_m_s is None or abs(ac.wind_ned_m_s[1]) < 3.0:
+                assert loop.time() < deadline, "no WIND_COV with the wind set"
+                await asyncio.sleep(0.05)
+            wind_ned = ac.wind_ned_m_s
+            _, followers = await asyncio.wait_for(fleet.next_frame(), 30.0)
+            assert followers.wind_m_s is not None
+            assert ac.link.target_system is not None
+            interval = (mavlink.MAVLINK_MSG_ID_WIND_COV, 1e6 / WIND_RATE_HZ, 0, 0, 0, 0, 0)
+            sender = CommandSender(
+                191,
+                ac.link.target_system,
+                1,
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                interval,
+                CommandRetry(),
+            )
+            await asyncio.wait_for(ac.exchanges.run(sender), 30.0)
+            return wind_ned, followers.wind_m_s, sender.accepted
+        finally:
+            fleet.close()
+
+    with running_emulator() as emu, MavClient(emu.gcs_port(0)) as client:
+        client.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+        client.wait_heartbeat()
+        for name, value in (("SIM_WIND_DIR", 270.0), ("SIM_WIND_SPD", 6.0)):
+            _set_param(client, name, value)
+        wind_ned, wind_enu, accepted = asyncio.run(receive(emu.remote_api_port(0)))
+        assert emu.proc.poll() is None, emu.stderr_text
+    # From the west: blows east (no gusts, so exactly the mean wind, to float32).
+    np.testing.assert_allclose(wind_ned, (0.0, 6.0, 0.0), atol=1e-6)
+    np.testing.assert_allclose(wind_enu, [[6.0, 0.0, 0.0]], atol=1e-6)
+    assert accepted

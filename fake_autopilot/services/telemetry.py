@@ -19,7 +19,9 @@ the same attitude; LOCAL_POSITION_NED relative to home; GLOBAL_POSITION_INT (alt
 relative_alt mm above home, velocity cm/s NED, heading cdeg); VFR_HUD; HOME_POSITION (0.5 Hz and
 on request); EXTENDED_SYS_STATE (landed state, fixed-wing); ATTITUDE_TARGET echoing the last
 accepted setpoint; MISSION_CURRENT (1 Hz and at once on change); SYSTEM_TIME; AUTOPILOT_VERSION
-on request (no FTP bit).
+on request (no FTP bit); WIND_COV on the onboard profile only (2 Hz), the wind the aircraft flies
+in (mean plus gust, NED, what a converged estimator reports), with the variability and accuracy
+fields unknown (NaN and 0, as the message defines).
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ DEFAULT_RATES_HZ: Mapping[str, Mapping[int, float]] = {
         M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
         M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+        M.MAVLINK_MSG_ID_WIND_COV: 2.0,
     },
 }
 #: Messages the lockstep telemetry frame always carries (docs/architecture.md).
@@ -140,6 +143,8 @@ class VehicleSample:
         MISSION_CURRENT fields (MISSION_STATE enum).
     attitude_target : AttitudeTarget or None
         Last accepted setpoint (None: ATTITUDE_TARGET not sent).
+    wind_ned_m_s : (float, float, float)
+        The wind the aircraft flies in, where the air moves (NED, WIND_COV).
     """
 
     pos_ned_m: tuple[float, float, float]
@@ -158,6 +163,7 @@ class VehicleSample:
     mission_total: int = 0
     mission_state: int = M.MISSION_STATE_NO_MISSION
     attitude_target: AttitudeTarget | None = None
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 # -- pure helpers ----------------------------------------------------------------------------
@@ -273,6 +279,12 @@ def build_message(
     if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
         return M.MAVLink_mission_current_message(
             _int(s.mission_seq, 0, 65535), _int(s.mission_total, 0, 65535), s.mission_state, 0
+        )
+    if msg_id == M.MAVLINK_MSG_ID_WIND_COV:
+        wx, wy, wz = s.wind_ned_m_s
+        nan = math.nan  # variability unknown; accuracy 0: unknown
+        return M.MAVLink_wind_cov_message(
+            _time_usec(now_s), wx, wy, wz, nan, nan, s.alt_amsl_m, 0.0, 0.0
         )
     if msg_id == M.MAVLINK_MSG_ID_SYSTEM_TIME:
         return M.MAVLink_system_time_message(_time_usec(unix_epoch_s + now_s), t_ms)
