@@ -514,6 +514,7 @@ def control_cycle(
             safety_memory,
             pos,
             vel,
+            wind,
             ~invalid,
             np.ascontiguousarray(values[:, 12:15]),
             context.prisms,

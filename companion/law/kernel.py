@@ -1020,13 +1020,14 @@ def hazard_clearance(x: float, y: float, z: float, t: float, hz: Any, sp: Any) -
     for which the motion keeps it above the margin.
 
     ``hz`` = (prism rows, indices of the nearby rows, their count, other aircraft positions,
-    velocities, speeds and paths (:func:`other_path`), indices of the nearby ones, their count,
-    own path speed bound, the largest rate at which any clearance can shrink).
+    ground velocities, ground speed bounds, paths (:func:`other_path`) and winds, indices of the
+    nearby ones, their count, own path speed bound, the largest rate at which any clearance can
+    shrink). Another aircraft's turn is a circle through the air that drifts with its wind.
     Obstacles count their safety distance, other aircraft (predicted on their paths, and only
     within the pair horizon) the separation; the time is the smallest slack over the rate at
     which it can shrink (own speed bound, plus the other's speed for a pair).
     """
-    rows, near_rows, n_rows, opos, ovel, ospeed, paths, near, n_near, rate, _ = hz
+    rows, near_rows, n_rows, opos, ovel, ospeed, paths, owind, near, n_near, rate, _ = hz
     margin = sp["margin_m"]
     clear, step = math.inf, math.inf
     for k in range(n_rows):
@@ -1042,6 +1043,7 @@ def hazard_clearance(x: float, y: float, z: float, t: float, hz: Any, sp: Any) -
             else:
                 ox = opos[j, 0] + radius * (math.sin(psi + omega * t) - math.sin(psi))
                 oy = opos[j, 1] - radius * (math.cos(psi + omega * t) - math.cos(psi))
+                ox, oy = ox + owind[j, 0] * t, oy + owind[j, 1] * t
             c = _norm(x - ox, y - oy, z - (opos[j, 2] + ovel[j, 2] * t)) - sp["separation_m"]
             clear = _min(clear, c)
             step = _min(step, (c - margin) / (rate + ospeed[j]))
@@ -1079,15 +1081,16 @@ def roll_phase(
     g: float,
 ) -> Any:
     """Fly a held bank command for ``duration`` s from ``state`` = (x, y, z0, vz0, ψ, φ, V_h,
-    V) at ``t0`` s from now, in steps of at most ``roll_step_s`` (inner-loop roll response,
-    turn rate g tan φ / V, height by :func:`_height`).
+    V, w_x, w_y, w_z) at ``t0`` s from now, in steps of at most ``roll_step_s`` (inner-loop roll
+    response, turn rate g tan φ / V, height by :func:`_height`). ψ, V_h, V and vz0 are relative
+    to the air, which moves with the wind w: the ground position drifts by w per second.
 
     Returns (state at the end with its height and climb rate as the new z0, vz0; minimum
     clearance; whether the slack stayed positive). The clearance is evaluated at the steps the
     last evaluation's slack does not already cover (it cannot shrink faster than the speeds),
     and at the end.
     """
-    x, y, z0, vz0, psi, bank, v_h, speed = state
+    x, y, z0, vz0, psi, bank, v_h, speed, wx, wy, wz = state
     margin, tol = sp["margin_m"], sp["tolerance_m"]
     clear, covered = hazard_clearance(x, y, z0, t0, hz, sp)
     safe = clear - margin >= tol
@@ -1097,18 +1100,19 @@ def roll_phase(
         new = roll_response(bank, bank_cmd, h, sp)
         dpsi = g * math.tan(0.5 * (bank + new)) / speed * h
         mid = psi + 0.5 * dpsi
-        x, y = x + v_h * h * math.cos(mid), y + v_h * h * math.sin(mid)
+        x, y = x + v_h * h * math.cos(mid) + wx * h, y + v_h * h * math.sin(mid) + wy * h
         psi, bank = psi + dpsi, new
         tau = (k + 1) * h
         if k == n - 1 or tau + h > covered:
-            c, step = hazard_clearance(x, y, _height(z0, vz0, vz_to, tau, sp), t0 + tau, hz, sp)
+            z = _height(z0, vz0, vz_to, tau, sp) + wz * tau
+            c, step = hazard_clearance(x, y, z, t0 + tau, hz, sp)
             clear = _min(clear, c)
             safe = safe and c - margin >= tol
             covered = tau + _max(step, 0.0)
     tc = sp["path_time_constant_s"]
-    z1 = _height(z0, vz0, vz_to, duration, sp)
+    z1 = _height(z0, vz0, vz_to, duration, sp) + wz * duration
     vz1 = vz_to + (vz0 - vz_to) * math.exp(-duration / tc)
-    return (x, y, z1, vz1, psi, bank, v_h, speed), clear, safe
+    return (x, y, z1, vz1, psi, bank, v_h, speed, wx, wy, wz), clear, safe
 
 
 @_jit
@@ -1118,28 +1122,30 @@ def escape_clearance(
     """(minimum clearance, safe) of an escape turn from ``state`` (see :func:`roll_phase`).
 
     The roll-in lasts |Δφ|/φ̇_max + 3τ; then the turn at the commanded bank is a circle of
-    radius V_h V/(g tan φ) flown for ``turns`` full circles (and at least to the pair
-    horizon), checked by steps as long as the slack allows (the clearance cannot shrink
-    faster than the speeds). Without ``measure`` it stops at the first loss of slack; with
-    it, it measures the minimum on, with steps of at least ``ranking_step_m``.
+    radius V_h V/(g tan φ) through the air, drifting with the wind over the ground, flown for
+    ``turns`` full circles (and at least to the pair horizon), checked by steps as long as the
+    slack allows (the clearance cannot shrink faster than the speeds). Without ``measure`` it
+    stops at the first loss of slack; with it, it measures the minimum on, with steps of at
+    least ``ranking_step_m``.
     """
     margin, tol = sp["margin_m"], sp["tolerance_m"]
     t_roll = abs(bank_cmd - state[5]) / sp["roll_rate_max_rad_s"] + 3.0 * sp["roll_tau_s"]
     end, clear, safe = roll_phase(state, bank_cmd, vz_to, t_roll, t0, hz, sp, g)
     if not (safe or measure):
         return clear, False
-    x, y, z0, vz0, psi, _, v_h, speed = end
+    x, y, z0, vz0, psi, _, v_h, speed, wx, wy, wz = end
     t0 = t0 + t_roll
     omega = g * math.tan(bank_cmd) / speed
     omega = math.copysign(_max(abs(omega), 1e-3), omega)
     radius = v_h / omega
     duration = _max(sp["turns"] * 2.0 * math.pi / abs(omega), sp["pair_horizon_s"] - t0)
-    rate = hz[10]
+    rate = hz[11]
     s, steps = 0.0, 0
     while True:
-        px = x + radius * (math.sin(psi + omega * s) - math.sin(psi))
-        py = y - radius * (math.cos(psi + omega * s) - math.cos(psi))
-        c, step = hazard_clearance(px, py, _height(z0, vz0, vz_to, s, sp), t0 + s, hz, sp)
+        px = x + radius * (math.sin(psi + omega * s) - math.sin(psi)) + wx * s
+        py = y - radius * (math.cos(psi + omega * s) - math.cos(psi)) + wy * s
+        pz = _height(z0, vz0, vz_to, s, sp) + wz * s
+        c, step = hazard_clearance(px, py, pz, t0 + s, hz, sp)
         clear = _min(clear, c)
         if c - margin < tol:
             safe = False
@@ -1158,6 +1164,7 @@ def escape_clearance(
 def safety_filter(
     pos: Any,
     vel: Any,
+    wind: Any,
     valid: Any,
     nominal: Any,
     rows: Any,
@@ -1172,6 +1179,10 @@ def safety_filter(
 ) -> None:
     """The safety layer over N followers (``safety`` docstring, docs/safety.md).
 
+    ``pos`` and ``vel`` [N, 3] are ground-relative and ``wind`` [N, 3] each follower's wind:
+    the escapes are set and turned through the air (v_air = vel − wind, whose turn radius at
+    the bank limit is V_air²/(g tan φ)) and drift with the wind over the ground (all-zero wind:
+    the floats of still air, as x − 0.0 = x and a drift of 0.0 adds nothing).
     ``nominal`` [N, 3] are the law's (roll_ned, pitch, thrust_frac); ``rows`` [M, 6] the
     obstacles (:data:`PRISM_COLUMNS`); ``memory`` [N, 3] holds per follower the bank estimate,
     the bank commanded last cycle (ENU) and the time left on a latched escape, ``actions`` [N, 2]
@@ -1190,8 +1201,9 @@ def safety_filter(
     paths = np.zeros((max(n, 1), 3))
     for j in range(n):
         if valid[j]:
-            vj = (vel[j, 0], vel[j, 1], vel[j, 2])
-            ospeed[j] = _norm(vj[0], vj[1], vj[2])
+            vj = (vel[j, 0] - wind[j, 0], vel[j, 1] - wind[j, 1], vel[j, 2] - wind[j, 2])
+            # A ground speed bound: through the air plus the wind.
+            ospeed[j] = _norm(vj[0], vj[1], vj[2]) + _norm(wind[j, 0], wind[j, 1], wind[j, 2])
             paths[j, 0], paths[j, 1], paths[j, 2] = other_path(vj, memory[j, 1], g)
     speed_max = ospeed.max()
     order = np.argsort(pos[:, 0])
@@ -1210,7 +1222,8 @@ def safety_filter(
         latch = _max(memory[i, 2] - dt, 0.0)
         clear = math.inf
         if valid[i]:
-            v = (vel[i, 0], vel[i, 1], vel[i, 2])
+            wx, wy, wz = wind[i, 0], wind[i, 1], wind[i, 2]
+            v = (vel[i, 0] - wx, vel[i, 1] - wy, vel[i, 2] - wz)  # through the air
             speed = _max(_norm(v[0], v[1], v[2]), env["speed_floor_m_s"])
             v_h = math.hypot(v[0], v[1])
             for climb in range(2):
@@ -1224,13 +1237,14 @@ def safety_filter(
                         pitch_e,
                         frac_e,
                     )
-            vz_max = _max(abs(v[2]), abs(escape_vz[CLIMB_LEFT]))
-            rate = v_h + vz_max
+            drift_h = math.hypot(wx, wy)
+            vz_max = _max(abs(v[2]), abs(escape_vz[CLIMB_LEFT])) + abs(wz)
+            rate = v_h + drift_h + vz_max
             tan_bank = math.tan(_max(abs(escape_bank[LEFT]), 1e-3))
             radius = v_h * speed / (g * tan_bank)
             t_turn = 2.0 * math.pi * sp["turns"] * speed / (g * tan_bank)
             t_roll = 2.0 * env["bank_max_rad"] / sp["roll_rate_max_rad_s"] + 3.0 * sp["roll_tau_s"]
-            reach_h = v_h * (commit + t_roll) + 2.0 * radius
+            reach_h = v_h * (commit + t_roll) + 2.0 * radius + drift_h * (commit + t_roll + t_turn)
             reach = reach_h + vz_max * (commit + t_roll + t_turn)
             need = sp["margin_m"]
             p = (pos[i, 0], pos[i, 1], pos[i, 2])
@@ -1269,12 +1283,14 @@ def safety_filter(
                     vel,
                     ospeed,
                     paths,
+                    wind,
                     near,
                     n_near,
                     rate,
                     rate_max,
                 )
-                state = (p[0], p[1], p[2], v[2], math.atan2(v[1], v[0]), bank_now, v_h, speed)
+                psi = math.atan2(v[1], v[0])
+                state = (p[0], p[1], p[2], v[2], psi, bank_now, v_h, speed, wx, wy, wz)
                 latched = actions[i, 0]
                 if latch > 0.0 and latched != NOMINAL:
                     action = latched

@@ -12,8 +12,10 @@ and knows only the envelope, the obstacles and the other aircraft. Per follower 
 2. From the predicted state, check the escapes: hard left and hard right at the bank limit
    (as far as the lift allows), and, if allowed, the same turns climbing. Each escape is
    checked over its roll-in and one full circle: the circle closes, so an escape that is clear
-   for one circle is clear for ever among ground-standing obstacles. Other aircraft are
-   predicted straight at their velocity over ``pair_horizon_s``.
+   for one circle is clear for ever among ground-standing obstacles (in still air: in a wind
+   the circle is flown through the air, V_air²/(g tan φ), and drifts with the wind over the
+   ground, which the prediction follows). Other aircraft are predicted at their last
+   commanded bank over ``pair_horizon_s``, their turns drifting with their own wind.
 3. If some escape keeps every clearance above its distance plus ``margin_m``, the nominal
    command is flown unchanged. Otherwise the escape with the largest predicted minimum
    clearance, measured from the current state, replaces it, and is flown for at least
@@ -152,6 +154,7 @@ def run(
     memory: SafetyMemory,
     pos_m: FloatArray,
     vel_m_s: FloatArray,
+    wind_m_s: FloatArray,
     valid: BoolArray,
     nominal: FloatArray,
     rows: FloatArray,
@@ -169,6 +172,7 @@ def run(
     kernel.safety_filter(
         pos_m,
         vel_m_s,
+        wind_m_s,
         valid,
         nominal,
         rows,
@@ -195,6 +199,7 @@ def filter_setpoints(
     safety: SafetyParams,
     dt_s: float,
     valid: ArrayLike | None = None,
+    wind_m_s: ArrayLike | None = None,
 ) -> SafetyResult:
     """Filter the law's setpoints of N followers (module docstring).
 
@@ -215,6 +220,9 @@ def filter_setpoints(
     valid : array_like of bool, [N], optional
         Followers whose state can be trusted (default all): the others pass through clamped
         and are not anyone's other aircraft.
+    wind_m_s : array_like, [N, 3], optional
+        Each follower's wind, ENU (default zero: still air). The escapes turn through the air
+        and drift with it over the ground.
 
     Returns
     -------
@@ -239,6 +247,9 @@ def filter_setpoints(
     ok = np.ones(n, dtype=np.bool_) if valid is None else np.asarray(valid, dtype=np.bool_)
     if ok.shape != (n,):
         raise ValueError(f"valid must have {n} entries, got shape {ok.shape}")
+    wind = np.zeros((n, 3)) if wind_m_s is None else np.array(wind_m_s, dtype=np.float64)
+    if wind.shape != (n, 3) or not np.all(np.isfinite(wind)):
+        raise ValueError(f"wind_m_s must be finite and ({n}, 3), got shape {wind.shape}")
     if not (np.isfinite(dt_s) and dt_s >= 0.0):
         raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
     if isinstance(obstacles, np.ndarray):
@@ -248,7 +259,7 @@ def filter_setpoints(
     else:
         rows = obstacle_rows(obstacles)
     out, overridden, action, new_memory = run(
-        memory, pos, vel, ok, table, rows, float(dt_s), record(safety), record(envelope)
+        memory, pos, vel, wind, ok, table, rows, float(dt_s), record(safety), record(envelope)
     )
     return SafetyResult(
         setpoints=AttitudeSetpoints(out[:, 0], out[:, 1], out[:, 2]),
