@@ -12,6 +12,11 @@ Per cycle, all in ENU:
    obstacle term (rotational fields, or the general APF for comparisons), then
    μ = sat(K_v (v_d − v_n) + v̇_l) (Eq. 2), with the inward braking of the rotational method.
 4. μ → (T, L, φ) by Eq. 3 within the envelope, then the ``SET_ATTITUDE_TARGET`` fields.
+   Steps 2–3 work on the ground-relative states (the formation lives over the ground); Eq. 3
+   and the envelope's airspeed and flight-path barriers on the air-relative velocity
+   v_air = v_n − w_n, w_n the follower's wind (``FollowerStates.wind_m_s``). In a constant wind
+   p̈ = v̇_air (Eq. 1 moves the air-relative state; the wind only adds a drift), so the μ asked
+   over the ground is the μ to ask of the airframe, unchanged.
 5. With ``LawParams.safety.enabled``, the safety layer (:mod:`companion.law.safety`) keeps each
    follower's setpoint only if an escape turn remains from where it leads, and otherwise flies
    the best escape; the output is clamped into the envelope.
