@@ -327,12 +327,11 @@ def mode_tables(mode: str) -> dict[str, Any]:
     """The companion tables of an avoidance mode (:data:`MODES`), to merge into a document."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    formation: dict[str, Any] = {}
+    # Every mode says whether the layer is on: the suite's base files switch it on.
+    formation: dict[str, Any] = {"safety": {"enabled": mode.endswith(LAYER_SUFFIX)}}
     if mode.startswith("formation"):
         formation.update(leader={"avoid_obstacles": True}, avoidance={"size_by_reaction": False})
-    if mode.endswith(LAYER_SUFFIX):
-        formation["safety"] = {"enabled": True}
-    return {"formation": formation} if formation else {}
+    return {"formation": formation}
 
 
 def _mission(name: str, time_limit_s: float | None) -> dict[str, Any]:
