@@ -8,9 +8,10 @@ LOCAL_POSITION_NED), ``dt`` from aircraft 0's ``time_boot_ms``:
    navigator's target and gives each aircraft its setpoint;
 2. the navigator (:mod:`companion.navigator`) judges where the leader got to: waypoint reached,
    loiter counted, goal, time limit;
-3. the cycle is logged; when the mission is over, every aircraft is commanded to AUTO.LOITER
-   (hold) before the frame is answered, so a lockstep autopilot applies it within this very
-   period, on every aircraft alike;
+3. the cycle is logged and its formation state (leader, target, loiter progress, avoidance
+   modes) sent to the first aircraft (:mod:`mavwire.formation_state`); when the mission is
+   over, every aircraft is commanded to AUTO.LOITER (hold) before the frame is answered, so a
+   lockstep autopilot applies it within this very period, on every aircraft alike;
 4. each setpoint, stamped with the frame it answers, is latched in the keep-alive
    (:mod:`companion.streamer`); an aircraft's OFFBOARD request goes out once its stream has run
    1.2 s of autopilot time.
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +44,7 @@ from companion.services.offboard import (
 )
 from companion.startup import Plan, StartupError
 from companion.streamer import Streamer
+from mavwire.formation_state import formation_state_message
 
 __all__ = ["Flight"]
 
@@ -123,14 +126,15 @@ class Flight:
             flight_s = (now_ms - start_ms) / 1e3
             step = nav.update(out.leader_pos_m, flight_s)
             self._report(step, flight_s)
+            loiter = None
+            if nav.orbit is not None and step.loiter is not None:
+                done = step.reason is EndReason.LOITER_FLOWN
+                loiter = loiter_record(nav.orbit, step.loiter, done)
             if self._log is not None:
-                loiter = None
-                if nav.orbit is not None and step.loiter is not None:
-                    done = step.reason is EndReason.LOITER_FLOWN
-                    loiter = loiter_record(nav.orbit, step.loiter, done)
                 self._log.write(now_ms, start_ms, out, flown, target, self.fleet.aircraft, loiter)
             if step.done:
                 self.begin_hold()
+            self._send_state(now_ms, out, flown, target, loiter)
             self._publish(out, tele)
             self._check_offboard()
             if step.reason is not None:
@@ -150,6 +154,30 @@ class Flight:
             log.info("waypoint %d reached; next %d", step.reached, step.waypoint)
         if step.reason is EndReason.TIME_LIMIT:
             log.info("time limit of %g s reached: ending the flight", self.config.max_sim_time_s)
+
+    def _send_state(
+        self,
+        now_ms: int,
+        out: CycleOutput,
+        waypoint: int,
+        target_m: np.ndarray,
+        loiter: dict[str, Any] | None,
+    ) -> None:
+        """Send the cycle's formation state to the first aircraft, before the setpoints.
+
+        The autopilot's tlog keeps it (:mod:`mavwire.formation_state`), so the flight can be
+        rebuilt from the tlog alone; sent first, a lockstep autopilot logs it within the period.
+        """
+        msg = formation_state_message(
+            now_ms,
+            out.leader_pos_m.tolist(),
+            out.leader_vel_m_s.tolist(),
+            np.asarray(target_m, dtype=float).tolist(),
+            waypoint,
+            [int(m) for m in out.modes],
+            loiter,
+        )
+        self.fleet.aircraft[0].link.send(msg)
 
     def _publish(self, out: CycleOutput, tele: list[Telemetry]) -> None:
         """Answer the frame: each aircraft's setpoint, stamped with the frame it answers.

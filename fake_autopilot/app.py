@@ -11,7 +11,8 @@ physics steps (``--physics-rate-hz``) by the realtime driver (wall × speedup) o
 gate (one control period per answered telemetry frame). After each physics step the shell polls
 the sim-time streams; parameter changes take effect at the next step boundary. Heartbeats,
 parameter/mission pacing and the tlog flush run on wall time in their own task, so they keep
-going while ``t_sim`` stands still.
+going while ``t_sim`` stands still; the tlog's records are stamped with ``t_sim`` on the Unix
+origin ``unix_epoch_s`` (:mod:`~fake_autopilot.tlog`).
 
 Outputs: ``READY {json}`` on stdout once every socket is bound (ports, sysids, pinned CPU);
 ``--events`` JSON lines (:mod:`~fake_autopilot.event_log`: start, mode changes, collisions,
@@ -80,7 +81,12 @@ class Emulator:
         self._wall0 = time.monotonic()
         self.events = EventLog(config.events_path, self.wall_s, echo=not config.quiet)
         self.truth = TruthLog(config.truth_path)
-        self.tlog = TlogWriter(config.tlog_path) if config.tlog_path else None
+        # Tlog records on simulated time: the Unix origin at which t_sim was 0, plus t_sim.
+        self.tlog = (
+            TlogWriter(config.tlog_path, clock=lambda: self.unix_epoch_s + self.sim.t_s)
+            if config.tlog_path
+            else None
+        )
         self.gate = (
             LockstepGate(config.n_aircraft, config.clock.lockstep_timeout_s)
             if config.clock_mode == "lockstep"

@@ -5,10 +5,16 @@ microseconds since the Unix epoch followed by one raw MAVLink frame. ``mavlogdum
 ``mavutil.mavlink_connection(path)`` and QGroundControl read it. A batched datagram is written as
 one record per frame, so readers never see two frames under one timestamp.
 
+Each record is stamped by the ``clock`` the writer is given, in Unix seconds. The emulator
+stamps with its simulated time on a fixed Unix origin (the wall time at which ``t_sim`` was 0,
+the same origin as SYSTEM_TIME's ``time_unix_usec``): a record's stamp is ``origin + t_sim`` of
+the instant the frame was sent or received, in lockstep as in realtime, so pymavlink's tools
+(``mavflightmodes.py``, ``mavgraph.py``, MAVExplorer) see the flight on its simulated timeline.
+Frames exchanged while ``t_sim`` stands still (the lockstep start-up) share one stamp.
+
 The writer buffers in memory and flushes to the operating system at least once per
 ``flush_interval_s`` of wall time (checked on every write and by :meth:`flush_if_due`, which the
 application calls periodically), so a process killed with SIGKILL loses at most that much.
-The wall clock is used because tlog timestamps are, by format, Unix time.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ _STAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Append MAVLink frames with wall-clock timestamps to a tlog file.
+    """Append MAVLink frames, each stamped with ``clock()``, to a tlog file.
 
     Parameters
     ----------
@@ -31,8 +37,9 @@ class TlogWriter:
         File to create (truncated if it exists).
     flush_interval_s : float
         Longest wall time a record may stay in the user-space buffer.
-    wall_clock : callable, optional
-        Returns Unix time in seconds; injectable for tests.
+    clock : callable, optional
+        Returns the Unix time in seconds to stamp the next records with (default: the wall
+        clock; the emulator passes its simulated time on a Unix origin).
     monotonic : callable, optional
         Monotonic seconds used to pace flushes; injectable for tests.
     """
@@ -42,21 +49,21 @@ class TlogWriter:
         path: str | Path,
         *,
         flush_interval_s: float = 0.25,
-        wall_clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] = time.time,
         monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         if not flush_interval_s > 0.0:
             raise ValueError(f"flush_interval_s must be positive, got {flush_interval_s!r}")
         self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - lives as long as the writer
         self._flush_interval_s = flush_interval_s
-        self._wall_clock = wall_clock
+        self._clock = clock
         self._monotonic = monotonic
         self._last_flush_s = monotonic()
         self.records = 0
 
     def write_frames(self, frames: Iterable[bytes | bytearray]) -> None:
-        """Write each frame as one record, all stamped with the current wall time."""
-        stamp = _STAMP.pack(int(self._wall_clock() * 1e6))
+        """Write each frame as one record, all stamped with ``clock()`` now (µs, rounded)."""
+        stamp = _STAMP.pack(round(self._clock() * 1e6))
         f = self._file
         for frame in frames:
             f.write(stamp)

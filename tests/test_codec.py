@@ -192,7 +192,7 @@ def test_timesync_and_ping_replies():
 def test_tlog_round_trips_through_pymavlink(tmp_path):
     path = tmp_path / "run.tlog"
     clock = iter([1_700_000_000.0 + 0.01 * i for i in range(100)])
-    log = TlogWriter(path, wall_clock=lambda: next(clock))
+    log = TlogWriter(path, clock=lambda: next(clock))
     tx = Codec(1, 1)
     batch = _frames(tx, 3)
     beat = tx.encode(mavlink.MAVLink_heartbeat_message(1, 12, 1, LOITER, 3, 3))

@@ -18,6 +18,9 @@ the
    companion's JSON-lines log;
 5. when the companion exits, stop the emulator with SIGTERM and collect both processes' outputs.
 
+The scenario file and its plan are copied into the run directory (``scenario/``) first, so the
+directory holds what a replay (:mod:`tools.replay`) needs beside the tlog.
+
 Only loopback addresses are used. Nothing here sleeps to wait for a process: it waits on the
 READY line, on HEARTBEATs and on process exit, each with a timeout.
 """
@@ -29,6 +32,8 @@ import json
 import os
 import queue
 import random
+import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -71,6 +76,11 @@ class FlightFiles:
     @property
     def companion_log(self) -> Path:
         return self.directory / "companion.jsonl"
+
+    @property
+    def scenario_dir(self) -> Path:
+        """The copy of the scenario file and its plan the flight flew (what a replay reads)."""
+        return self.directory / "scenario"
 
     @property
     def emulator_stderr(self) -> Path:
@@ -205,6 +215,7 @@ def fly(
     files = FlightFiles(Path(out_dir).resolve())
     files.directory.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario_file(scenario_path)
+    copy_scenario(scenario_path, scenario.plan_path, files.scenario_dir)
     plan = scenario.plan
     n = len(scenario.emulator.aircraft)
     started = time.monotonic()
@@ -301,6 +312,32 @@ def fly(
         wall_time_s=time.monotonic() - started,
         ready=ready,
     )
+
+
+def copy_scenario(scenario_path: Path, plan_path: Path, dest: Path) -> Path:
+    """Copy the scenario file and its plan into ``dest``; the copy's path.
+
+    The plan keeps its path relative to the scenario file when it lies beside or below it;
+    otherwise it is copied beside the scenario and the copy's ``plan =`` names it there.
+    """
+    dest.mkdir(parents=True, exist_ok=True)
+    text = scenario_path.read_text()
+    try:
+        relative = plan_path.resolve().relative_to(scenario_path.parent)
+    except ValueError:
+        relative = Path(plan_path.name)
+        text = re.sub(
+            r'^(\s*plan\s*=\s*)"[^"]*"',
+            rf'\g<1>"{relative.as_posix()}"',
+            text,
+            count=1,
+            flags=re.MULTILINE,
+        )
+    (dest / relative).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(plan_path, dest / relative)
+    copy = dest / scenario_path.name
+    copy.write_text(text)
+    return copy
 
 
 def _pin(pid: int, cpu: int) -> None:
