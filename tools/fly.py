@@ -141,7 +141,7 @@ def _cycles(log_path: Path) -> list[dict[str, Any]]:
         return [json.loads(line) for line in f if line.endswith("\n")]
 
 
-def _outcome(
+def companion_outcome(
     cycles: list[dict[str, Any]], record: Any, companion_code: int, goal_radius_m: float
 ) -> MissionOutcome:
     """How the companion's mission ended, read back from its log (its own end condition).
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         return companion_code if companion_code > 0 else int(ExitCode.SETUP_FAILED)
     emu = result.emulator_summary
     sim_time = float(emu.get("sim_time_s", record.time_s[-1]))
-    outcome = _outcome(
+    outcome = companion_outcome(
         _cycles(files.companion_log), record, result.companion_returncode, config.goal_radius_m
     )
     summary = flight_summary(

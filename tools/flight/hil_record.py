@@ -156,25 +156,8 @@ def hil_record(
             cols["thrust_cmd"][k, i] = sp["thrust_frac"]
             mode[k, i] = int(sp.get("avoidance", 0))
 
-    airframe = scenario.airframe
-    config, params = companion_law_params(scenario, scenario_path)
-    obstacles = [
-        Obstacle(
-            frames.vec_enu_from_ned(np.array([c.north_m, c.east_m, -c.height_m / 2.0])),
-            c.radius_m,
-            c.height_m / 2.0,
-        )
-        for c in scenario.world.obstacles
-    ]
-    towers = law_towers(obstacles, params.avoidance)
-    last = cycles[int(cycle_ms[-1])]
-    # A plan ending in a loiter: the goal is the circle (its carrot, the target, runs round it).
-    loiter = last.get("loiter")
-    goal = np.asarray(last["target_m"] if loiter is None else loiter["center_m"], dtype=float)
-    goal_radius_m = config.goal_radius_m if loiter is None else float(loiter["radius_m"])
     # Load factor from the true state is not in the truth file; the emulator enforces n_max.
     load = np.full(shape, math.nan)
-
     events = [e for e in _events(events_path) if e.get("event") in _COLLISION_EVENTS]
     return TrajectoryRecord(
         time_s=np.array(times_ms, dtype=float) / 1000.0,
@@ -191,22 +174,64 @@ def hil_record(
         pitch_cmd_rad=cols["pitch_cmd"],
         thrust_frac_cmd=cols["thrust_cmd"],
         mode=mode,
-        obstacle_center_m=np.array([t.center_m for t in towers], dtype=float).reshape(-1, 3),
-        obstacle_radius_m=np.array([t.radius_m for t in towers], dtype=float),
-        obstacle_half_height_m=np.array([t.half_height_m for t in towers], dtype=float),
-        obstacle_semi_axes_m=np.array(
-            [(t.semi_axis_h_m, t.semi_axis_v_m) for t in towers], dtype=float
-        ).reshape(-1, 2),
-        goal_m=goal,
-        goal_radius_m=goal_radius_m,
-        formation_radius_m=equilibrium_radius_m(params.formation, n),
-        airspeed_min_m_s=airframe.airspeed_min_m_s,
-        bank_max_rad=airframe.bank_max_rad,
-        load_factor_max=airframe.load_factor_max,
-        event_time_s=np.array([e["t_sim_s"] for e in events], dtype=float),
-        event_kind=np.array([e.get("kind", "collision") for e in events], dtype="<U16"),
-        event_aircraft=np.array([e["aircraft"][0] for e in events], dtype=np.int64),
-        event_other=np.array(
-            [e["aircraft"][1] if len(e["aircraft"]) > 1 else -1 for e in events], dtype=np.int64
+        **scenario_fields(scenario, scenario_path, cycles[int(cycle_ms[-1])]),
+        **event_fields(
+            [
+                (
+                    e["t_sim_s"],
+                    e.get("kind", "collision"),
+                    e["aircraft"][0],
+                    e["aircraft"][1] if len(e["aircraft"]) > 1 else -1,
+                )
+                for e in events
+            ]
         ),
     )
+
+
+def scenario_fields(
+    scenario: Scenario, scenario_path: Path, last_cycle: dict[str, Any]
+) -> dict[str, Any]:
+    """The record's fields that come from the scenario and the companion's last cycle.
+
+    The obstacles as the law's towers, the goal (the last target; for a plan ending in a
+    loiter the circle, whose carrot, the target, runs round it), R* and the airframe's limits.
+    """
+    config, params = companion_law_params(scenario, scenario_path)
+    obstacles = [
+        Obstacle(
+            frames.vec_enu_from_ned(np.array([c.north_m, c.east_m, -c.height_m / 2.0])),
+            c.radius_m,
+            c.height_m / 2.0,
+        )
+        for c in scenario.world.obstacles
+    ]
+    towers = law_towers(obstacles, params.avoidance)
+    loiter = last_cycle.get("loiter")
+    airframe = scenario.airframe
+    return {
+        "obstacle_center_m": np.array([t.center_m for t in towers], dtype=float).reshape(-1, 3),
+        "obstacle_radius_m": np.array([t.radius_m for t in towers], dtype=float),
+        "obstacle_half_height_m": np.array([t.half_height_m for t in towers], dtype=float),
+        "obstacle_semi_axes_m": np.array(
+            [(t.semi_axis_h_m, t.semi_axis_v_m) for t in towers], dtype=float
+        ).reshape(-1, 2),
+        "goal_m": np.asarray(
+            last_cycle["target_m"] if loiter is None else loiter["center_m"], dtype=float
+        ),
+        "goal_radius_m": config.goal_radius_m if loiter is None else float(loiter["radius_m"]),
+        "formation_radius_m": equilibrium_radius_m(params.formation, len(scenario.aircraft)),
+        "airspeed_min_m_s": airframe.airspeed_min_m_s,
+        "bank_max_rad": airframe.bank_max_rad,
+        "load_factor_max": airframe.load_factor_max,
+    }
+
+
+def event_fields(events: list[tuple[float, str, int, int]]) -> dict[str, Any]:
+    """The record's collision fields from ``(t_s, kind, aircraft, other or -1)`` tuples."""
+    return {
+        "event_time_s": np.array([e[0] for e in events], dtype=float),
+        "event_kind": np.array([e[1] for e in events], dtype="<U16"),
+        "event_aircraft": np.array([e[2] for e in events], dtype=np.int64),
+        "event_other": np.array([e[3] for e in events], dtype=np.int64),
+    }

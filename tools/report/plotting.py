@@ -6,6 +6,7 @@ Two layers:
 :class:`tools.simulation.inprocess.TrajectoryRecord` onto a
   given Matplotlib axes, so that figures comparing runs (``tools.report.figures``) compose them;
 - ``plot_*(record, path)`` write one standard figure of one run to a PNG and return the path;
+  :func:`plot_compare` puts flights side by side (``tools.replay --compare``) and
   :func:`plot_campaign` draws the per-run outcomes of a campaign (``tools.campaign``).
 
 Everything is in the law's ENU frame (x east, y north, z up), metres, seconds and degrees.
@@ -314,6 +315,22 @@ def plot_heading_bank(record: TrajectoryRecord, path: str | Path, title: str = "
 def plot_airspeed(record: TrajectoryRecord, path: str | Path, title: str = "") -> Path:
     """Airspeed against time."""
     return _time_plot(draw_airspeed, record, path, title or "Airspeed", 3.5)
+
+
+def plot_compare(runs: Sequence[tuple[str, TrajectoryRecord]], path: str | Path) -> Path:
+    """Flights side by side: one column per run, its plan view above its distances."""
+    fig, axes = plt.subplots(2, len(runs), figsize=(6.5 * len(runs), 9), squeeze=False)
+    for col, (name, record) in enumerate(runs):
+        plan, dist = axes[0, col], axes[1, col]
+        draw_obstacles_plan(plan, record)
+        draw_plan(plan, record)
+        plan.set_title(f"{name}: plan view")
+        plan.legend(fontsize=7, loc="best")
+        draw_distances(dist, record)
+        dist.set_title(f"{name}: distances")
+        dist.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return save(fig, path)
 
 
 def plot_all(record: TrajectoryRecord, directory: str | Path, stem: str) -> list[Path]:

@@ -180,11 +180,11 @@ def summary_text(name: str, summary: dict[str, Any]) -> str:
         f"bank>max {summary['bank_over_max_s']:.1f} s, n>nmax {summary['load_over_max_s']:.1f} s",
         f"  airspeed               {num('airspeed_min_m_s', 'm/s')} .. "
         f"{num('airspeed_max_m_s', 'm/s')}   max bank {num('bank_abs_max_deg', 'deg')}",
-        f"  setpoints rejected     {summary['rejected_setpoints']}"
-        f"   lockstep timeouts {summary['lockstep_timeouts']}"
-        f"   offboard losses {summary['offboard_losses']}",
-        f"  simulated / wall time  {summary['sim_time_s']:.1f} s / {summary['wall_time_s']:.1f} s"
-        f"   (x{summary['x_realtime']:.1f} real time)",
+        f"  setpoints rejected     {num('rejected_setpoints', '', 'd')}"
+        f"   lockstep timeouts {num('lockstep_timeouts', '', 'd')}"
+        f"   offboard losses {num('offboard_losses', '', 'd')}",
+        f"  simulated / wall time  {num('sim_time_s', 's')} / {num('wall_time_s', 's')}"
+        f"   (x{num('x_realtime', '')} real time)",
     ]
     if "loiter_turns" in summary:
         lines.insert(
