@@ -58,6 +58,7 @@ input: a run directory of python -m tools.fly (its emulator.tlog and scenario/ c
 
 exit status:
   0    replayed: the flight met every [criteria] of its scenario (--compare, --udp: done)
+  1    internal error (a traceback on stderr)
   2    bad arguments, or an input that is missing, unreadable or holds no flight (one line)
   5    the replayed flight had a collision
   6    the replayed flight failed a criterion (the goal not reached, envelope, a bound missed)
