@@ -31,7 +31,12 @@ from companion.law.formation import equilibrium_radius_m
 from companion.law.obstacles import Obstacle
 from companion.law.params import LawParams
 from fake_autopilot.scenario import Scenario
-from tools.simulation.inprocess import TrajectoryRecord, envelope_from_airframe, law_towers
+from tools.simulation.inprocess import (
+    TrajectoryRecord,
+    envelope_from_airframe,
+    law_towers,
+    tower_arrays,
+)
 
 _COLLISION_EVENTS = {"collision"}
 
@@ -81,6 +86,37 @@ def companion_law_params(
     return config, config.law_params(envelope_from_airframe(scenario.airframe))
 
 
+def sample_arrays(n_samples: int, n: int) -> tuple[Any, ...]:
+    """Empty per-sample arrays of a record of ``n`` aircraft: positions and velocities
+    (S, N, 3), the per-aircraft columns (S, N) by name, the avoidance modes, the leader's
+    position and velocity (S, 3)."""
+    shape = (n_samples, n)
+    cols = {
+        k: np.empty(shape)
+        for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd", "pitch_cmd", "thrust_cmd")
+    }
+    return (
+        np.empty((*shape, 3)),
+        np.empty((*shape, 3)),
+        cols,
+        np.zeros(shape, dtype=np.int64),
+        np.empty((n_samples, 3)),
+        np.empty((n_samples, 3)),
+    )
+
+
+def leader_at(
+    cycles: dict[int, dict[str, Any]], cycle_ms: Any, ms: int, pos_out: Any, vel_out: Any
+) -> tuple[int, dict[str, Any]]:
+    """The companion cycle in force at ``ms`` (the latest at or before it), with its time in
+    ms; its virtual leader carried forward to ``ms`` is written to ``pos_out``/``vel_out``."""
+    cycle_at = int(cycle_ms[np.searchsorted(cycle_ms, ms, side="right") - 1])
+    cycle = cycles[cycle_at]
+    vel_out[:] = cycle["leader"]["vel_m_s"]
+    pos_out[:] = np.asarray(cycle["leader"]["pos_m"]) + vel_out * ((ms - cycle_at) / 1000.0)
+    return cycle_at, cycle
+
+
 def hil_record(
     scenario: Scenario,
     scenario_path: Path,
@@ -121,23 +157,9 @@ def hil_record(
     if not times_ms:
         raise ValueError(f"{truth_path}: no control period flown by {companion_log_path}")
 
-    shape = (len(times_ms), n)
-    pos = np.empty((*shape, 3))
-    vel = np.empty((*shape, 3))
-    cols = {
-        k: np.empty(shape)
-        for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd", "pitch_cmd", "thrust_cmd")
-    }
-    mode = np.zeros(shape, dtype=np.int64)
-    leader_pos = np.empty((len(times_ms), 3))
-    leader_vel = np.empty((len(times_ms), 3))
+    pos, vel, cols, mode, leader_pos, leader_vel = sample_arrays(len(times_ms), n)
     for k, ms in enumerate(times_ms):
-        cycle_at = int(cycle_ms[np.searchsorted(cycle_ms, ms, side="right") - 1])
-        cycle = cycles[cycle_at]
-        leader_vel[k] = cycle["leader"]["vel_m_s"]
-        leader_pos[k] = np.asarray(cycle["leader"]["pos_m"]) + leader_vel[k] * (
-            (ms - cycle_at) / 1000.0
-        )
+        _, cycle = leader_at(cycles, cycle_ms, ms, leader_pos[k], leader_vel[k])
         for i, row in enumerate(truth[ms]):
             ned = np.array([float(row["north_m"]), float(row["east_m"]), float(row["down_m"])])
             v, gamma, psi = (float(row[c]) for c in ("airspeed_m_s", "gamma_rad", "heading_rad"))
@@ -157,7 +179,7 @@ def hil_record(
             mode[k, i] = int(sp.get("avoidance", 0))
 
     # Load factor from the true state is not in the truth file; the emulator enforces n_max.
-    load = np.full(shape, math.nan)
+    load = np.full(mode.shape, math.nan)
     events = [e for e in _events(events_path) if e.get("event") in _COLLISION_EVENTS]
     return TrajectoryRecord(
         time_s=np.array(times_ms, dtype=float) / 1000.0,
@@ -210,12 +232,7 @@ def scenario_fields(
     loiter = last_cycle.get("loiter")
     airframe = scenario.airframe
     return {
-        "obstacle_center_m": np.array([t.center_m for t in towers], dtype=float).reshape(-1, 3),
-        "obstacle_radius_m": np.array([t.radius_m for t in towers], dtype=float),
-        "obstacle_half_height_m": np.array([t.half_height_m for t in towers], dtype=float),
-        "obstacle_semi_axes_m": np.array(
-            [(t.semi_axis_h_m, t.semi_axis_v_m) for t in towers], dtype=float
-        ).reshape(-1, 2),
+        **tower_arrays(towers),
         "goal_m": np.asarray(
             last_cycle["target_m"] if loiter is None else loiter["center_m"], dtype=float
         ),

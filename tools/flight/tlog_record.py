@@ -41,7 +41,7 @@ from companion import frames
 from fake_autopilot.services.setpoint import quaternion_to_roll_pitch
 from mavwire.codec import mavlink
 from mavwire.formation_state import parse_formation_state
-from tools.flight.hil_record import event_fields, scenario_fields
+from tools.flight.hil_record import event_fields, leader_at, sample_arrays, scenario_fields
 from tools.simulation.inprocess import TrajectoryRecord
 from tools.simulation.scenario_file import ScenarioFile
 
@@ -261,23 +261,9 @@ def _record(
     ]
     if not times_ms:
         raise ValueError("no control period flown by the companion in OFFBOARD")
-    shape = (len(times_ms), n)
-    pos = np.empty((*shape, 3))
-    vel = np.empty((*shape, 3))
-    cols = {
-        k: np.empty(shape)
-        for k in ("airspeed", "heading", "gamma", "bank", "roll_cmd", "pitch_cmd", "thrust_cmd")
-    }
-    mode = np.zeros(shape, dtype=np.int64)
-    leader_pos = np.empty((len(times_ms), 3))
-    leader_vel = np.empty((len(times_ms), 3))
+    pos, vel, cols, mode, leader_pos, leader_vel = sample_arrays(len(times_ms), n)
     for k, ms in enumerate(times_ms):
-        cycle_at = int(cycle_ms[np.searchsorted(cycle_ms, ms, side="right") - 1])
-        cycle = cycles[cycle_at]
-        leader_vel[k] = cycle["leader"]["vel_m_s"]
-        leader_pos[k] = np.asarray(cycle["leader"]["pos_m"]) + leader_vel[k] * (
-            (ms - cycle_at) / 1000.0
-        )
+        cycle_at, cycle = leader_at(cycles, cycle_ms, ms, leader_pos[k], leader_vel[k])
         for i in range(n):
             s = samples[ms][i + 1]
             ned = np.array([s.lpn.x, s.lpn.y, s.lpn.z], dtype=float)
@@ -306,7 +292,7 @@ def _record(
         heading_rad=cols["heading"],
         gamma_rad=cols["gamma"],
         bank_rad=cols["bank"],
-        load_factor=np.full(shape, math.nan),
+        load_factor=np.full(mode.shape, math.nan),
         roll_cmd_ned_rad=cols["roll_cmd"],
         pitch_cmd_rad=cols["pitch_cmd"],
         thrust_frac_cmd=cols["thrust_cmd"],

@@ -203,7 +203,7 @@ def kinematic_record(
         pitch_cmd_rad=nan,
         thrust_frac_cmd=nan,
         mode=np.zeros(speed.shape, dtype=np.int64) if mode is None else np.asarray(mode),
-        **_tower_arrays(towers),
+        **tower_arrays(towers),
         goal_m=np.asarray(goal_m, dtype=float),
         goal_radius_m=float(goal_radius_m),
         formation_radius_m=float(formation_radius_m),
@@ -214,8 +214,8 @@ def kinematic_record(
     )
 
 
-def _tower_arrays(towers: Sequence[Tower]) -> dict[str, FloatArray]:
-    """Obstacle fields of a record from scenario towers."""
+def tower_arrays(towers: Sequence[Tower]) -> dict[str, FloatArray]:
+    """The obstacle fields of a :class:`TrajectoryRecord` from towers."""
     return {
         "obstacle_center_m": np.array([t.center_m for t in towers], dtype=float).reshape(-1, 3),
         "obstacle_radius_m": np.array([t.radius_m for t in towers], dtype=float),
@@ -667,7 +667,7 @@ def _build_record(
         pitch_cmd_rad=setpoints[..., 1].copy(),
         thrust_frac_cmd=setpoints[..., 2].copy(),
         mode=modes,
-        **_tower_arrays(towers),
+        **tower_arrays(towers),
         goal_m=np.asarray(goal_m, dtype=float),
         goal_radius_m=float(goal_radius_m),
         formation_radius_m=float(formation_radius_m),
