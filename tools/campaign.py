@@ -345,7 +345,8 @@ def parser() -> argparse.ArgumentParser:
         metavar="LIST",
         help="comma-separated avoidance modes: individual (each follower avoids on its own), "
         "formation (the virtual leader avoids the obstacles inflated by R*), each also with "
-        "+layer (the per-aircraft safety layer on); default individual,formation",
+        "+layer (the per-aircraft safety layer on) and +layer+plan (and the leader's route "
+        "planned round the obstacles); default individual,formation",
     )
     p.add_argument(
         "--out",

@@ -85,10 +85,17 @@ from tools.simulation.fw_scenarios import (
     write_scenario_files,
 )
 
-MODES = ("individual", "formation", "individual+layer", "formation+layer")
+MODES = (
+    "individual",
+    "formation",
+    "individual+layer",
+    "formation+layer",
+    "individual+layer+plan",
+    "formation+layer+plan",
+)
 """Avoidance modes: followers on their own, or the formation-level leader avoidance; ``+layer``
-switches the per-aircraft safety layer on (``[formation.safety] enabled = true``)."""
-LAYER_SUFFIX = "+layer"
+switches the per-aircraft safety layer on (``[formation.safety] enabled = true``), ``+plan``
+the leader's route planned round the obstacles (``[companion] plan_path = true``)."""
 
 COURSE_LENGTH_M = 1600.0
 OBSTACLE_ALONG_M = 700.0
@@ -323,15 +330,17 @@ def forest_course(
 
 
 # --------------------------------------------------------------------------- writing
-def mode_tables(mode: str) -> dict[str, Any]:
-    """The companion tables of an avoidance mode (:data:`MODES`), to merge into a document."""
+def apply_mode(doc: dict[str, Any], mode: str) -> None:
+    """Write the tables of an avoidance mode (:data:`MODES`) into the document ``doc``."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    options = mode.split("+")[1:]
     # Every mode says whether the layer is on: the suite's base files switch it on.
-    formation: dict[str, Any] = {"safety": {"enabled": mode.endswith(LAYER_SUFFIX)}}
+    formation: dict[str, Any] = {"safety": {"enabled": "layer" in options}}
     if mode.startswith("formation"):
         formation.update(leader={"avoid_obstacles": True}, avoidance={"size_by_reaction": False})
-    return {"formation": formation}
+    doc["formation"] = formation
+    doc["companion"] = dict(doc.get("companion", {}), plan_path="plan" in options)
 
 
 def _mission(name: str, time_limit_s: float | None) -> dict[str, Any]:
@@ -379,7 +388,7 @@ def course_document(
         for north, east in [course.ned(c.along_m, c.left_m)]
     ]
     doc["companion"] = dict(doc["companion"], leader_start_m=list(leader))
-    doc.update(mode_tables(mode))
+    apply_mode(doc, mode)
     goal_north, goal_east = course.ned(COURSE_LENGTH_M, 0.0)
     plan = waypoint_plan((_r(goal_east), _r(goal_north), ALTITUDE_M), Home(**doc["home"]))
     return doc, plan
@@ -482,7 +491,7 @@ def loiter_tower(
     radius = round(rng.uniform(20.0, 40.0), 1)
     doc, plan = fw5_document(bearing, offset, radius)
     doc["mission"] = _mission(f"loiter_tower s{seed} {mode}", time_limit_s)
-    doc.update(mode_tables(mode))
+    apply_mode(doc, mode)
     geometry = f"tower bearing {bearing:g}°, gap {offset:g} m, radius {radius:g} m"
     header = _header("loiter_tower", seed, mode, geometry)
     return write_scenario_files(directory, f"loiter_tower_s{seed}_{mode}", doc, plan, header)
