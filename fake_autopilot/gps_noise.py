@@ -102,6 +102,7 @@ class GpsNoise:
         n = len(params)
         self.dt_s = float(dt_s)
         self._params = list(params)
+        self._quiet = all(p.quiet for p in self._params)
         self._rngs = [_stream(p.seed, i) for i, p in enumerate(self._params)]
         self._bias_unit = np.array([rng.standard_normal(3) for rng in self._rngs]).reshape(n, 3)
         self.position_error_ned_m = np.zeros((n, 3))
@@ -114,7 +115,7 @@ class GpsNoise:
     @property
     def quiet(self) -> bool:
         """True when every aircraft reports the truth."""
-        return all(p.quiet for p in self._params)
+        return self._quiet
 
     def params(self, index: int) -> GpsNoiseParams:
         """The noise parameters of aircraft ``index``."""
@@ -126,6 +127,7 @@ class GpsNoise:
             self._rngs[index] = _stream(params.seed, index)
             self._bias_unit[index] = self._rngs[index].standard_normal(3)
         self._params[index] = params
+        self._quiet = all(p.quiet for p in self._params)
         self.position_error_ned_m[index] = params.bias_sigma_m * self._bias_unit[index]
         self.velocity_error_ned_m_s[index] = 0.0
 

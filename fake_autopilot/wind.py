@@ -166,6 +166,7 @@ class WindField:
             self._rngs.append(_stream(p.seed, i, WIND_STREAM))
             self._z[i] = self._rngs[i].standard_normal(3)
             self._configure(i, p, v)
+        self._still = all(p.still for p in self._params)
 
     @property
     def n_aircraft(self) -> int:
@@ -175,7 +176,7 @@ class WindField:
     @property
     def still(self) -> bool:
         """True when every aircraft flies in still air (no mean wind, no gusts)."""
-        return all(p.still for p in self._params)
+        return self._still
 
     def params(self, index: int) -> WindParams:
         """The wind parameters of aircraft ``index``."""
@@ -196,6 +197,7 @@ class WindField:
             self._rngs[index] = _stream(params.seed, index, WIND_STREAM)
             self._z[index] = self._rngs[index].standard_normal(3)
         self._params[index] = params
+        self._still = all(p.still for p in self._params)
         self._configure(index, params, airspeed_m_s)
 
     def _configure(self, index: int, params: WindParams, airspeed_m_s: float) -> None:

@@ -264,6 +264,12 @@ class LawContext:
         The safety layer's parameters and the envelope as records.
     prisms : ndarray, [M, 6]
         The obstacles as the safety layer's prism rows (``safety.PRISM_COLUMNS``).
+    still_air : ndarray, [N, 3]
+        Zero wind rows, what the kernel reads when the followers' wind is unknown (never
+        written: built once so that a still-air cycle allocates nothing for them).
+    no_override : tuple of ndarray
+        The safety outputs of a cycle without the layer (nobody overridden, the nominal
+        action, infinite clearance), read-only.
     """
 
     params: LawParams
@@ -274,6 +280,8 @@ class LawContext:
     leader_regions: FloatArray
     safety_records: tuple[Any, Any]
     prisms: FloatArray
+    still_air: FloatArray
+    no_override: tuple[BoolArray, IntArray, FloatArray]
 
     @classmethod
     def build(
@@ -305,6 +313,12 @@ class LawContext:
             leader_regions,
             (record(params.safety), records[3]),
             obstacle_rows(obstacles),
+            np.zeros((n_followers, 3)),
+            _read_only(
+                np.zeros(n_followers, dtype=np.bool_),
+                np.zeros(n_followers, dtype=np.int8),
+                np.full(n_followers, np.inf),
+            ),
         )
 
     def serves(self, params: LawParams, obstacles: Sequence[Obstacle], n_followers: int) -> bool:
@@ -314,6 +328,12 @@ class LawContext:
         return len(obstacles) == len(self.obstacles) and all(
             map(operator.is_, obstacles, self.obstacles)
         )
+
+
+def _read_only(*arrays: NDArray[Any]) -> Any:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def _vec3(value: ArrayLike, name: str) -> FloatArray:
@@ -376,17 +396,15 @@ def _rows(value: ArrayLike) -> FloatArray:
     return arr if flags.c_contiguous and flags.writeable else arr.copy()
 
 
-def _wind_rows(wind_m_s: ArrayLike | None, n: int) -> tuple[FloatArray, BoolArray]:
+def _wind_rows(wind_m_s: ArrayLike, n: int) -> tuple[FloatArray, BoolArray]:
     """The wind rows [N, 3] the kernel reads, and which followers' rows were replaced by zero
-    (a component not finite or beyond ``VELOCITY_ABS_MAX_M_S``). None: all zero.
+    (a component not finite or beyond ``VELOCITY_ABS_MAX_M_S``).
 
     Raises
     ------
     ValueError
         Not [N, 3].
     """
-    if wind_m_s is None:
-        return np.zeros((n, 3)), np.zeros(n, dtype=np.bool_)
     wind = np.array(wind_m_s, dtype=np.float64)  # a copy: the bad rows are zeroed in place
     if wind.shape != (n, 3):
         raise ValueError(f"wind_m_s must be ({n}, 3), got {wind.shape}")
@@ -449,15 +467,17 @@ def control_cycle(
     n = memory.follower_modes.shape[0]
     if pos.shape != (n, 3) or vel.shape != (n, 3):
         raise ValueError(f"follower arrays must be ({n}, 3), got {pos.shape} and {vel.shape}")
-    wind, bad_wind = _wind_rows(followers.wind_m_s, n)
     if context is None:
         context = memory.context
         if context is None or not context.serves(params, obstacles, n):
             context = LawContext.build(params, obstacles, n)
     notes: list[str] = []
-    if bad_wind.any():
-        notes.append(f"followers {np.flatnonzero(bad_wind).tolist()}: bad wind taken as zero")
-    windy = bool(wind.any())
+    wind, windy = context.still_air, False
+    if followers.wind_m_s is not None:
+        wind, bad_wind = _wind_rows(followers.wind_m_s, n)
+        if bad_wind.any():
+            notes.append(f"followers {np.flatnonzero(bad_wind).tolist()}: bad wind taken as zero")
+        windy = bool(wind.any())
 
     dt, dt_replaced = _sanitise_dt(dt_s, params.dt_max_s)
     if dt_replaced:
@@ -533,9 +553,7 @@ def control_cycle(
                 f"followers {np.flatnonzero(overridden).tolist()}: escape flown by the safety layer"
             )
     else:
-        overridden = np.zeros(n, dtype=np.bool_)
-        action = np.zeros(n, dtype=np.int8)
-        clearance = np.full(n, np.inf)
+        overridden, action, clearance = context.no_override
 
     diagnostics = Diagnostics(
         invalid_state=invalid,
