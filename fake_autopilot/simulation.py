@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,9 +83,9 @@ class AircraftEvent:
     event: VehicleEvent
 
 
-@dataclass(frozen=True, slots=True)
-class StepResult:
-    """What one :meth:`Simulation.step` call did.
+class StepResult(NamedTuple):
+    """What one :meth:`Simulation.step` call did (a named tuple: built once per control
+    period, it must cost next to nothing).
 
     Attributes
     ----------

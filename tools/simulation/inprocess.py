@@ -592,7 +592,8 @@ def fly(
         result = sim.step(cmd, substeps)
         states[k + 1] = result.states
         vel_ned[k + 1] = result.velocity_ned_m_s
-        events.extend(_event_row(e) for e in result.collisions)
+        if result.collisions:
+            events.extend(_event_row(e) for e in result.collisions)
     n_samples = k + 1
     return _build_record(
         time_s[:n_samples],
