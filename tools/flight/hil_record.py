@@ -117,6 +117,30 @@ def leader_at(
     return cycle_at, cycle
 
 
+def sampled_fields(
+    times_ms: list[int], pos: Any, vel: Any, cols: dict[str, Any], mode: Any, *leader: Any
+) -> dict[str, Any]:
+    """The sampled fields of a record from :func:`sample_arrays`' arrays, filled. The load
+    factor is not on the wire nor in the truth file (the emulator enforces n_max): NaN."""
+    leader_pos, leader_vel = leader
+    return {
+        "time_s": np.array(times_ms, dtype=float) / 1000.0,
+        "leader_pos_m": leader_pos,
+        "leader_vel_m_s": leader_vel,
+        "pos_m": pos,
+        "vel_m_s": vel,
+        "airspeed_m_s": cols["airspeed"],
+        "heading_rad": cols["heading"],
+        "gamma_rad": cols["gamma"],
+        "bank_rad": cols["bank"],
+        "load_factor": np.full(mode.shape, math.nan),
+        "roll_cmd_ned_rad": cols["roll_cmd"],
+        "pitch_cmd_rad": cols["pitch_cmd"],
+        "thrust_frac_cmd": cols["thrust_cmd"],
+        "mode": mode,
+    }
+
+
 def hil_record(
     scenario: Scenario,
     scenario_path: Path,
@@ -178,24 +202,9 @@ def hil_record(
             cols["thrust_cmd"][k, i] = sp["thrust_frac"]
             mode[k, i] = int(sp.get("avoidance", 0))
 
-    # Load factor from the true state is not in the truth file; the emulator enforces n_max.
-    load = np.full(mode.shape, math.nan)
     events = [e for e in _events(events_path) if e.get("event") in _COLLISION_EVENTS]
     return TrajectoryRecord(
-        time_s=np.array(times_ms, dtype=float) / 1000.0,
-        leader_pos_m=leader_pos,
-        leader_vel_m_s=leader_vel,
-        pos_m=pos,
-        vel_m_s=vel,
-        airspeed_m_s=cols["airspeed"],
-        heading_rad=cols["heading"],
-        gamma_rad=cols["gamma"],
-        bank_rad=cols["bank"],
-        load_factor=load,
-        roll_cmd_ned_rad=cols["roll_cmd"],
-        pitch_cmd_rad=cols["pitch_cmd"],
-        thrust_frac_cmd=cols["thrust_cmd"],
-        mode=mode,
+        **sampled_fields(times_ms, pos, vel, cols, mode, leader_pos, leader_vel),
         **scenario_fields(scenario, scenario_path, cycles[int(cycle_ms[-1])]),
         **event_fields(
             [

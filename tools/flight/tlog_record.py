@@ -41,7 +41,13 @@ from companion import frames
 from fake_autopilot.services.setpoint import quaternion_to_roll_pitch
 from mavwire.codec import mavlink
 from mavwire.formation_state import parse_formation_state
-from tools.flight.hil_record import event_fields, leader_at, sample_arrays, scenario_fields
+from tools.flight.hil_record import (
+    event_fields,
+    leader_at,
+    sample_arrays,
+    sampled_fields,
+    scenario_fields,
+)
 from tools.simulation.inprocess import TrajectoryRecord
 from tools.simulation.scenario_file import ScenarioFile
 
@@ -283,20 +289,7 @@ def _record(
 
     events.sort()
     return TrajectoryRecord(
-        time_s=np.array(times_ms, dtype=float) / 1000.0,
-        leader_pos_m=leader_pos,
-        leader_vel_m_s=leader_vel,
-        pos_m=pos,
-        vel_m_s=vel,
-        airspeed_m_s=cols["airspeed"],
-        heading_rad=cols["heading"],
-        gamma_rad=cols["gamma"],
-        bank_rad=cols["bank"],
-        load_factor=np.full(mode.shape, math.nan),
-        roll_cmd_ned_rad=cols["roll_cmd"],
-        pitch_cmd_rad=cols["pitch_cmd"],
-        thrust_frac_cmd=cols["thrust_cmd"],
-        mode=mode,
+        **sampled_fields(times_ms, pos, vel, cols, mode, leader_pos, leader_vel),
         **scenario_fields(scenario, scenario_file.path, cycles[int(cycle_ms[-1])]),
         **event_fields(events),
     )
