@@ -51,6 +51,7 @@ import enum
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -186,9 +187,9 @@ def acceptance_radii(path: TargetPath, params: NavigatorParams) -> NDArray[np.fl
     return radii
 
 
-@dataclass(frozen=True, slots=True)
-class NavStep:
-    """What :meth:`Navigator.update` judged of the cycle just flown.
+class NavStep(NamedTuple):
+    """What :meth:`Navigator.update` judged of the cycle just flown (a named tuple: one is
+    built every control cycle).
 
     Attributes
     ----------
