@@ -4,7 +4,8 @@
 the flight's :class:`~tools.simulation.inprocess.TrajectoryRecord` and how the mission ended
 (:class:`MissionOutcome`) into one dictionary with the same keys and meanings, judged by the
 scenario's ``[criteria]``; :func:`write_summary` writes it as ``summary.txt``, ``summary.json``
-(strict JSON: a time never reached, or a metric with nothing to measure, is null) and the plots.
+(strict JSON: a time never reached, or a metric with nothing to measure, is null; every key is
+in ``docs/summary.md``) and the plots.
 The transport-only fields (rejected setpoints, lockstep timeouts, OFFBOARD losses, the programs'
 exit statuses) are 0 or null in process, where there is no wire.
 """
@@ -174,7 +175,8 @@ def summary_text(name: str, summary: dict[str, Any]) -> str:
         f"  formation RMS (e_R)    {num('formation_rms_m', 'm', '.2f')}"
         f"   max {num('radius_error_max_m', 'm')}   final {num('radius_error_final_m', 'm', '.2f')}"
         f"   (R* {summary['formation_radius_m']:.1f} m)",
-        f"  re-formation time      {num('reformation_time_s', 's')}",
+        f"  re-formation time      {num('reformation_time_s', 's')}"
+        f"   settle time {num('settle_time_s', 's')}",
         f"  min separation         {num('min_pairwise_m', 'm')}",
         f"  min obstacle clearance {num('min_clearance_m', 'm')}",
         f"  collisions (world)     {summary['collisions']}",
