@@ -32,11 +32,17 @@ from fake_autopilot.services.mission import (
     MissionService,
 )
 from fake_autopilot.services.params import ParamBank, ParamChanged, ParamService
-from fake_autopilot.services.setpoint import AttitudeSetpoint, RejectReason, SetpointService
+from fake_autopilot.services.setpoint import (
+    AttitudeSetpoint,
+    RejectReason,
+    SetpointOwner,
+    SetpointService,
+)
 from fake_autopilot.services.telemetry import TelemetryService, VehicleSample
 from fake_autopilot.services.timesync import TimesyncService
 from fake_autopilot.simulation import Simulation
 from fake_autopilot.vehicle import (
+    OFFBOARD_MIN_RATE_GAP_S,
     ArmedChanged,
     MissionItemReached,
     ModeChanged,
@@ -123,6 +129,9 @@ class Aircraft:
         self.timesync = TimesyncService()
         self.mission = MissionService(self.sysid, COMPID)
         self.ftp = FtpService(self.sysid, COMPID)
+        self._setpoint_owner = SetpointOwner(
+            OFFBOARD_MIN_RATE_GAP_S * self.vehicle.config.link_time_scale
+        )
         self.setpoint = SetpointService(
             self.sysid,
             COMPID,
@@ -180,10 +189,30 @@ class Aircraft:
 
     # -- inbound ----------------------------------------------------------------------------
     def on_link_messages(
-        self, link: Link, messages: list[mavlink.MAVLink_message], _source: Address
+        self, link: Link, messages: list[mavlink.MAVLink_message], source: Address
     ) -> None:
-        """Link callback: one datagram's valid messages (see :meth:`on_messages`)."""
-        self.on_messages(self._services_of[id(link)], messages)
+        """Link callback: one datagram's valid messages (see :meth:`on_messages`); setpoints of
+        a peer other than the one streaming them are refused first (:class:`SetpointOwner`)."""
+        services = self._services_of[id(link)]
+        if any(m.get_msgId() == mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET for m in messages):
+            messages = self._owned_setpoints(services, messages, (id(link), source))
+        self.on_messages(services, messages)
+
+    def _owned_setpoints(
+        self, services: LinkServices, messages: list[mavlink.MAVLink_message], peer: object
+    ) -> list[mavlink.MAVLink_message]:
+        kept: list[mavlink.MAVLink_message] = []
+        t_sim = self.sim.t_s
+        for msg in messages:
+            if (
+                msg.get_msgId() != mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
+                or msg.target_system not in (0, self.sysid)  # ignored by the intake
+                or self._setpoint_owner.admits(peer, t_sim)
+            ):
+                kept.append(msg)
+            else:
+                services.link.send(self.setpoint.reject_foreign(t_sim))
+        return kept
 
     def on_messages(self, services: LinkServices, messages: list[mavlink.MAVLink_message]) -> None:
         """Route one datagram's messages to the services; answer on the same link."""

@@ -361,3 +361,38 @@ def test_commands_for_other_targets_are_not_answered(command_link):
         command_link, ["COMMAND_ACK"], lambda m: seen.append(m.command) or m.command == 31_012
     )
     assert 31_011 not in seen
+
+
+def test_a_second_peer_cannot_fly_the_aircraft_while_the_companion_streams(emu, link):
+    """Another local process sends SET_ATTITUDE_TARGET to the API port while the companion
+    flies OFFBOARD: every one of its setpoints is refused (counted, reason named), and the
+    aircraft keeps flying the companion's roll."""
+    roll_deg = 20.0
+    stream = SetpointStream(link, math.radians(roll_deg), 0.6).start()
+    intruder = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{emu.api_port(0)}", source_system=191, source_component=191
+    )
+    try:
+        enter_offboard(link)
+        recv_until(link, ["ATTITUDE"], lambda m: abs(math.degrees(m.roll) - roll_deg) < 0.5)
+        q = attitude_q(math.radians(-30.0), 0.05)
+        for _ in range(20):
+            intruder.mav.set_attitude_target_send(0, SYSID, 1, 7, q, 0.0, 0.0, 0.0, 0.9)
+        text = recv_until(link, ["STATUSTEXT"], lambda m: "rejected" in m.text)
+        assert "from another peer" in text.text
+        t0 = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+        rolls = []
+        while not rolls or rolls[-1][0] < t0 + 500:
+            att = recv_until(link, ["ATTITUDE"], lambda m: True)
+            rolls.append((att.time_boot_ms, math.degrees(att.roll)))
+        assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
+        custom_mode_is(link, OFFBOARD)
+        refused = wait_for(
+            lambda: (
+                len(r := [e for e in emu.events() if e["event"] == "setpoint_rejected"]) == 20 and r
+            )
+        )
+        assert {e["reason"] for e in refused} == {"from another peer"}
+    finally:
+        stream.stop()
+        intruder.close()

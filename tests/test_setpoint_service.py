@@ -12,6 +12,7 @@ from fake_autopilot.services.heartbeat import HeartbeatService
 from fake_autopilot.services.setpoint import (
     AttitudeSetpoint,
     RejectReason,
+    SetpointOwner,
     SetpointParams,
     SetpointService,
     quaternion_to_roll_pitch,
@@ -267,3 +268,13 @@ def test_anything_delivered_is_finite_and_in_range(q, thrust, mask, stamp):
         assert all(math.isfinite(v) for v in (sp.roll_rad, sp.pitch_rad, sp.thrust_frac))
         assert abs(sp.roll_rad) <= math.pi and abs(sp.pitch_rad) <= math.pi / 2
         assert 0.0 <= sp.thrust_frac <= 1.0
+
+
+def test_the_first_peer_owns_the_setpoint_stream_until_it_falls_silent() -> None:
+    owner = SetpointOwner(gap_s=0.5)
+    assert owner.admits("companion", 0.0)
+    assert not owner.admits("intruder", 0.1)
+    assert owner.admits("companion", 0.2)
+    assert not owner.admits("intruder", 0.65)  # the owner spoke 0.45 s ago
+    assert owner.admits("intruder", 0.75)  # silent for the gap: a new owner
+    assert not owner.admits("companion", 0.85)

@@ -66,6 +66,7 @@ class RejectReason(Enum):
     BODY_RATES = "body rates unsupported"
     THRUST_BODY = "thrust_body not decoded"
     INCOMPLETE = "no earlier value to keep"
+    FOREIGN_PEER = "from another peer"
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +142,29 @@ class SetpointStats:
     def rejected_total(self) -> int:
         """All rejections, whatever the reason."""
         return sum(self.rejected.values())
+
+
+@dataclass(slots=True)
+class SetpointOwner:
+    """Which peer the offboard setpoints are taken from (pure; a peer is any hashable key, the
+    shell's (link, address)).
+
+    The first peer whose setpoint arrives owns the stream; setpoints of any other peer are
+    refused while the owner keeps streaming, as only the companion talks on a real companion
+    link. An owner silent for ``gap_s`` (the offboard gate's gap) loses the stream, so a
+    restarted companion on a new port takes over.
+    """
+
+    gap_s: float
+    owner: object | None = None
+    last_s: float = -math.inf
+
+    def admits(self, peer: object, now_s: float) -> bool:
+        """Whether ``peer``'s setpoint at ``now_s`` is taken (it then owns or keeps the stream)."""
+        if peer != self.owner and now_s - self.last_s < self.gap_s:
+            return False
+        self.owner, self.last_s = peer, now_s
+        return True
 
 
 def quaternion_to_roll_pitch(w: float, x: float, y: float, z: float) -> tuple[float, float]:
@@ -292,6 +316,11 @@ class SetpointService:
             return RejectReason.NON_UNIT_QUATERNION
         w, x, y, z = (c / norm for c in q)
         return quaternion_to_roll_pitch(w, x, y, z)
+
+    def reject_foreign(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Count a setpoint refused because another peer owns the stream (:class:`SetpointOwner`);
+        the paced rejection STATUSTEXT when one is due."""
+        return self._reject(RejectReason.FOREIGN_PEER, now_s)
 
     def _reject(self, reason: RejectReason, now_s: float) -> list[mavlink.MAVLink_message]:
         self._rejected[reason] = self._rejected.get(reason, 0) + 1
