@@ -282,6 +282,16 @@ def test_loss_timeout_and_action_follow_the_parameters(emu, link):
     assert left["t_sim_s"] - entered["t_sim_s"] >= loss_s
 
 
+def assert_roll_held(link: Any, roll_deg: float, span_ms: int) -> None:
+    """Every ATTITUDE over the next ``span_ms`` of autopilot time shows ``roll_deg`` (± 1°)."""
+    t0 = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
+    rolls = []
+    while not rolls or rolls[-1][0] < t0 + span_ms:
+        att = recv_until(link, ["ATTITUDE"], lambda m: True)
+        rolls.append((att.time_boot_ms, math.degrees(att.roll)))
+    assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
+
+
 def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):
     roll_deg = 20.0
     stream = SetpointStream(link, math.radians(roll_deg), 0.6).start()
@@ -292,12 +302,7 @@ def test_nan_setpoints_are_rejected_and_the_last_good_one_is_flown(emu, link):
         text = recv_until(link, ["STATUSTEXT"], lambda m: "rejected" in m.text)
         assert "attitude not finite" in text.text
         # Flying on: still OFFBOARD, roll still the last good 20°, over the next 0.5 s.
-        t0 = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
-        rolls = []
-        while not rolls or rolls[-1][0] < t0 + 500:
-            att = recv_until(link, ["ATTITUDE"], lambda m: True)
-            rolls.append((att.time_boot_ms, math.degrees(att.roll)))
-        assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
+        assert_roll_held(link, roll_deg, 500)
         custom_mode_is(link, OFFBOARD)
         rejected = [e for e in emu.events() if e["event"] == "setpoint_rejected"]
         assert [e["reason"] for e in rejected] == ["attitude not finite"] * 6
@@ -380,12 +385,7 @@ def test_a_second_peer_cannot_fly_the_aircraft_while_the_companion_streams(emu, 
             intruder.mav.set_attitude_target_send(0, SYSID, 1, 7, q, 0.0, 0.0, 0.0, 0.9)
         text = recv_until(link, ["STATUSTEXT"], lambda m: "rejected" in m.text)
         assert "from another peer" in text.text
-        t0 = recv_until(link, ["ATTITUDE"], lambda m: True).time_boot_ms
-        rolls = []
-        while not rolls or rolls[-1][0] < t0 + 500:
-            att = recv_until(link, ["ATTITUDE"], lambda m: True)
-            rolls.append((att.time_boot_ms, math.degrees(att.roll)))
-        assert all(abs(r - roll_deg) < 1.0 for _, r in rolls), rolls
+        assert_roll_held(link, roll_deg, 500)
         custom_mode_is(link, OFFBOARD)
         refused = wait_for(
             lambda: (
